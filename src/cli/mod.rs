@@ -1,0 +1,80 @@
+//! The command-line interface: argument parsing (clap) and one module per subcommand.
+//!
+//! Contract (DESIGN.md §4): human-readable text by default, machine-readable output with
+//! `--format json` (or CSV where stated); exit code 0 on success, 2 on bad input with a
+//! one-line message naming the file, line and field, 1 when valid input cannot be processed
+//! (for example a fit that does not converge).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// magcal: magnetometer calibration against the IGRF-14 reference field.
+#[derive(Debug, Parser)]
+#[command(name = "magcal", version, about, long_about = None)]
+pub struct Cli {
+    /// The subcommand to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands of `magcal`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print the version and exit (placeholder until the first real subcommand lands).
+    Version,
+}
+
+/// Why a subcommand failed; decides the exit code.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The input is malformed or unusable as given (exit code 2).
+    #[error("{0}")]
+    BadInput(String),
+    /// The input is valid but the work failed (exit code 1).
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The process exit code for this error.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::BadInput(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+/// Parses the command line, runs the subcommand and maps the outcome to an exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome: Result<(), CliError> = match cli.command {
+        Command::Version => {
+            println!("magcal {}", env!("CARGO_PKG_VERSION"));
+            Ok(())
+        }
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("magcal: error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+/// Output format shared by the subcommands that print a result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TextOrJson {
+    /// Human-readable text.
+    Text,
+    /// JSON.
+    Json,
+}
+
+/// Reads a whole input file as UTF-8, naming the file in the error.
+pub fn read_input(path: &std::path::Path) -> Result<String, CliError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| CliError::BadInput(format!("{}: cannot read: {e}", path.display())))
+}
