@@ -6,10 +6,12 @@
 //!
 //! | module | what it is for |
 //! |---|---|
+//! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
 
 pub mod cli;
+pub mod geomag;
 pub mod tabular;
 pub mod time;
