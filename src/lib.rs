@@ -6,11 +6,13 @@
 //!
 //! | module | what it is for |
 //! |---|---|
+//! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
 
+pub mod calibration;
 pub mod cli;
 pub mod geomag;
 pub mod tabular;

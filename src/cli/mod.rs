@@ -9,6 +9,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod calibrate;
+
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
 #[command(name = "magcal", version, about, long_about = None)]
@@ -21,8 +23,8 @@ pub struct Cli {
 /// The subcommands of `magcal`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Print the version and exit (placeholder until the first real subcommand lands).
-    Version,
+    /// Calibrate from a CSV of sensor vectors and reference magnitudes.
+    Calibrate(calibrate::Args),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -50,10 +52,7 @@ impl CliError {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome: Result<(), CliError> = match cli.command {
-        Command::Version => {
-            println!("magcal {}", env!("CARGO_PKG_VERSION"));
-            Ok(())
-        }
+        Command::Calibrate(args) => calibrate::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
