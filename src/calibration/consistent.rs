@@ -18,6 +18,7 @@ use super::CalibrationError;
 use super::linalg::{self, EquilibratedCholesky, Mat, Mat3, Vec3};
 use super::model::Params;
 use super::problem::Problem;
+use super::twostep;
 
 /// The converged consistent estimate.
 #[derive(Debug, Clone)]
@@ -86,7 +87,7 @@ pub(crate) fn iterate<const N: usize>(
         }
         p = admissible_step(&p, &step)?;
         eta_history.push(eta);
-        if eta < tolerance {
+        if eta < tolerance || twostep::at_working_precision(&step, &p.to_p::<N>()) {
             let pass = run_pass::<N>(problem, included, &p, s2.is_some())?;
             if estimate_noise {
                 s2 = Some(estimate_s2(&pass, s2.unwrap_or(0.0)));
@@ -143,12 +144,15 @@ fn score<const N: usize>(pass: &Pass<N>, s2: Option<f64>) -> (Mat<N>, [f64; N]) 
     }
 }
 
+/// Smallest s² (scaled) an estimate may take: 1e-9 of the field, quieter than any magnetometer.
+pub(crate) const MIN_S2: f64 = 1e-18;
+
 /// Solves s² = Σ (d_k − s²/R_k)² / (N − n_p) by fixed-point iteration from `previous`.
 fn estimate_s2<const N: usize>(pass: &Pass<N>, previous: f64) -> f64 {
     let dof = (pass.count.saturating_sub(N)).max(1) as f64;
     let mut s2 = previous.max(0.0);
     for _ in 0..5 {
-        s2 = ((pass.d2 - 2.0 * s2 * pass.dq + s2 * s2 * pass.q2) / dof).max(f64::MIN_POSITIVE);
+        s2 = ((pass.d2 - 2.0 * s2 * pass.dq + s2 * s2 * pass.q2) / dof).max(MIN_S2);
     }
     s2
 }

@@ -148,7 +148,7 @@ fn estimate_s2<const N: usize>(
     for _ in 0..5 {
         s2 = (d2 - 2.0 * s2 * dq + s2 * s2 * q2) / dof;
     }
-    s2.max(1e-24)
+    s2.max(consistent::MIN_S2)
 }
 
 fn stage_one<const N: usize>(

@@ -52,7 +52,7 @@ fn fisher<const N: usize>(sums: &CenteredSums<N>, h_bar: &[f64; N]) -> Mat<N> {
 /// Starting points for the iteration, in the order to try them: θ̃* itself when I + E is
 /// positive definite there (the paper's start, and the golden-data convention), then its
 /// projection on the overall-scale family (§4.5), which rescues the degenerate constant-|R|
-/// case when θ̃* is inadmissible or the iteration from it fails.
+/// case when θ̃* is inadmissible or the iteration from it fails, then θ' = 0.
 pub(crate) fn starting_points<const N: usize>(
     sums: &CenteredSums<N>,
     theta_centered: &[f64; N],
@@ -61,11 +61,63 @@ pub(crate) fn starting_points<const N: usize>(
     if centre(sums, theta_centered).is_some() {
         starts.push(*theta_centered);
     }
-    if let Some(t) = scale_family_start(sums, theta_centered).filter(|t| centre(sums, t).is_some())
+    if let Some(t) = family_anchor(sums, theta_centered)
+        .and_then(|anchor| scale_family_start(sums, &anchor))
+        .filter(|t| centre(sums, t).is_some())
     {
         starts.push(t);
     }
+    // Last resort: b = 0, D = 0 (θ' = 0), from which TWOSTEP converges in ~10 steps in good
+    // geometry (§4.4) even when the centered solution is unusable.
+    starts.push([0.0; N]);
     starts
+}
+
+/// A point of the centered solution line from which the scale family can be projected: θ̃*
+/// when I + E is definite there; otherwise (θ̃* collapsed near E = −I, where every scale
+/// family passes, §7.2) the nearest point θ̃* + t·x along the weakest direction x of F̃ where
+/// I + E is definite.
+fn family_anchor<const N: usize>(sums: &CenteredSums<N>, theta: &[f64; N]) -> Option<[f64; N]> {
+    if N < 6 {
+        return None;
+    }
+    if is_definite(&i_plus_e(theta)) {
+        return Some(*theta);
+    }
+    // Near E = −I the family direction cannot be read off θ̃* (I + E is rounding noise, and
+    // the mean |a_k|² is a difference of nearly equal numbers): step away along x.
+    let (_, _, vectors) = linalg::equilibrated_condition(&sums.f_tilde);
+    let weakest: [f64; N] =
+        std::array::from_fn(|i| vectors[i][0] / sums.f_tilde[i][i].max(f64::MIN_POSITIVE).sqrt());
+    let e_norm = weakest[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(e_norm > 0.0) {
+        return None;
+    }
+    let x = weakest.map(|v| v / e_norm);
+    (-8..=8)
+        .flat_map(|k| [1.0, -1.0].map(|sign| sign * 2f64.powi(k)))
+        .map(|t| std::array::from_fn(|i| theta[i] + t * x[i]))
+        .find(|candidate: &[f64; N]| is_definite(&i_plus_e(candidate)))
+}
+
+fn i_plus_e<const N: usize>(theta: &[f64; N]) -> Mat3 {
+    let e = model::theta_e(theta);
+    std::array::from_fn(|i| std::array::from_fn(|j| IDENTITY3[i][j] + e[i][j]))
+}
+
+/// Whether a symmetric matrix is clearly (positive or negative) definite: all eigenvalues of one
+/// sign, the smallest at least 10⁻³ of the largest, and the largest not lost in rounding.
+fn is_definite(m: &Mat3) -> bool {
+    let (eig, _) = linalg::symmetric_eigen(m);
+    let (lo, hi) = (eig[0], eig[2]);
+    let (small, large) = if lo > 0.0 {
+        (lo, hi)
+    } else if hi < 0.0 {
+        (-hi, -lo)
+    } else {
+        return false;
+    };
+    large >= 1e-3 && small >= 1e-3 * large
 }
 
 /// θ'(α) = [αc; vec6(α(I+E) − I)] with the α that zeroes the centre residual; `None` for the
@@ -78,9 +130,7 @@ fn scale_family_start<const N: usize>(
         return None;
     }
     let c = model::theta_c(theta);
-    let e = model::theta_e(theta);
-    let i_plus_e: Mat3 =
-        std::array::from_fn(|i| std::array::from_fn(|j| IDENTITY3[i][j] + e[i][j]));
+    let i_plus_e = i_plus_e(theta);
     let inv = linalg::invert(&i_plus_e)?;
     let beta = linalg::dot(&c, &linalg::mat_vec(&inv, &c));
     let a2_bar = sums.b2_bar - linalg::dot(&sums.l_bar, theta) + beta;
@@ -134,7 +184,7 @@ pub(crate) fn iterate<const N: usize>(
         theta = next_theta;
         current = next;
         eta_history.push(eta);
-        if eta < tolerance {
+        if eta < tolerance || at_working_precision(&step, &theta) {
             let information = fisher(sums, &current.h_bar);
             return Ok(TwoStepSolution {
                 theta,
@@ -149,6 +199,14 @@ pub(crate) fn iterate<const N: usize>(
         eta: eta_history.last().copied().unwrap_or(f64::NAN),
         max_iterations,
     })
+}
+
+/// Whether a step no longer changes any parameter beyond rounding (η can stall above a tight
+/// tolerance when the noise is tiny and F huge).
+pub(crate) fn at_working_precision<const N: usize>(step: &[f64; N], x: &[f64; N]) -> bool {
+    step.iter()
+        .zip(x)
+        .all(|(d, v)| d.abs() <= 1e-13 * v.abs().max(1e-3))
 }
 
 fn line_search<const N: usize>(
