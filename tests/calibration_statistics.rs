@@ -24,18 +24,13 @@ fn nees(c: &Calibration, truth: &Params) -> f64 {
     let n = c.estimated.len();
     let p = c.parameters();
     let t = truth.to_p9();
-    let mut cov: Mat<9> = linalg::zeros();
-    for i in 0..9 {
-        for j in 0..9 {
-            cov[i][j] = if i < n && j < n {
-                c.covariance[i][j]
-            } else if i == j {
-                1.0
-            } else {
-                0.0
-            };
-        }
-    }
+    let cov: Mat<9> = std::array::from_fn(|i| {
+        std::array::from_fn(|j| match (i < n && j < n, i == j) {
+            (true, _) => c.covariance[i][j],
+            (false, true) => 1.0,
+            (false, false) => 0.0,
+        })
+    });
     let inv = linalg::invert(&cov).expect("covariance invertible");
     let e: [f64; 9] = std::array::from_fn(|i| if i < n { p[i] - t[i] } else { 0.0 });
     linalg::quad_form(&inv, &e)
@@ -168,11 +163,11 @@ fn golden_truth_full_sphere_nees() {
     );
 }
 
-/// The paper's sensor, §10.3: (fields, sigma) for the full-sphere and the 40° cone cases.
-fn paper_cases() -> Vec<(
-    &'static str,
-    Box<dyn Fn(&mut rand::rngs::StdRng) -> Vec<[f64; 3]>>,
-)> {
+/// Generates the field vectors of one Monte Carlo run.
+type FieldGenerator = Box<dyn Fn(&mut rand::rngs::StdRng) -> Vec<[f64; 3]>>;
+
+/// The paper's sensor, §10.3: the full-sphere and the 40° cone cases.
+fn paper_cases() -> Vec<(&'static str, FieldGenerator)> {
     vec![
         (
             "full sphere, |R| = 48000 nT, N = 30000",

@@ -6,6 +6,7 @@
 //! samples (the "shifted data" form of the two-pass algorithm), so it stays accurate when the
 //! centres are large against the spread.
 
+use super::gram::{COLS, Gram, SCALAR_A, SCALAR_B};
 use super::linalg::{self, EquilibratedCholesky, Mat};
 use super::model::{Params, l_row};
 use super::problem::Problem;
@@ -47,6 +48,17 @@ pub enum CenteredStatus {
     Degenerate,
 }
 
+impl CenteredStatus {
+    /// The lower-case name used in JSON and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CenteredStatus::Ok => "ok",
+            CenteredStatus::IllConditioned => "ill_conditioned",
+            CenteredStatus::Degenerate => "degenerate",
+        }
+    }
+}
+
 /// The centered estimate θ̃* with its information matrix F̃.
 #[derive(Debug, Clone)]
 pub(crate) struct CenteredSolution<const N: usize> {
@@ -67,49 +79,66 @@ pub(crate) fn accumulate<const N: usize>(
     prior: &Params,
     weighting: Weighting,
 ) -> CenteredSums<N> {
+    match (problem.isotropic_s2(), weighting) {
+        (Some(s2), Weighting::ReferenceMagnitude) => {
+            accumulate_with::<N>(problem, included, |_, _, r| {
+                (-3.0 * s2, 4.0 * s2 * r * r + 6.0 * s2 * s2)
+            })
+        }
+        (Some(s2), Weighting::ZeroPrior) => accumulate_with::<N>(problem, included, |_, b, _| {
+            (-3.0 * s2, 4.0 * s2 * linalg::dot(b, b) + 6.0 * s2 * s2)
+        }),
+        (None, _) => accumulate_with::<N>(problem, included, |k, b, r| {
+            problem.z_moments(k, b, r, prior, weighting)
+        }),
+    }
+}
+
+/// The accumulation with `moments(k, B_k, R_k) = (μ_k, σ_k²)`.
+#[inline(always)]
+fn accumulate_with<const N: usize>(
+    problem: &Problem<'_>,
+    included: &[bool],
+    moments: impl Fn(usize, &[f64; 3], f64) -> (f64, f64),
+) -> CenteredSums<N> {
     let (shift_l, shift_y, shift_r2) = shift::<N>(problem, included);
     let mut count = 0usize;
-    let (mut sw, mut sy, mut sb2, mut st, mut sr2, mut sr2r2) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    let mut sl = [0.0; N];
-    let mut sll = linalg::zeros::<N>();
-    let mut sly = [0.0; N];
-    for (k, _) in included.iter().enumerate().filter(|(_, inc)| **inc) {
-        let (b, r) = problem.sample(k);
+    let (mut sb2, mut st, mut sr2, mut sr2r2) = (0.0, 0.0, 0.0, 0.0);
+    // Rows [L_k − shift, y_k − shift, 1]: their Gram matrix holds Σw L̃L̃ᵀ, Σw L̃ỹ, Σw L̃, Σw ỹ, Σw.
+    let mut gram = Gram::new();
+    problem.for_each_included(included, |k, b, r| {
         let b2 = linalg::dot(&b, &b);
-        let (mu, var) = problem.z_moments(k, &b, r, prior, weighting);
+        let (mu, var) = moments(k, &b, r);
         let w = 1.0 / var;
-        let y = b2 - r * r - mu - shift_y;
         let l = l_row::<N>(&b);
-        let dl: [f64; N] = std::array::from_fn(|i| l[i] - shift_l[i]);
+        let mut row = [0.0; COLS];
+        for i in 0..N {
+            row[i] = l[i] - shift_l[i];
+        }
+        row[SCALAR_A] = b2 - r * r - mu - shift_y;
+        row[SCALAR_B] = 1.0;
+        gram.push(w, &row);
         count += 1;
-        sw += w;
-        sy += w * y;
         sb2 += w * b2;
         st += w * (r * r + mu);
         let dr2 = r * r - shift_r2;
         sr2 += w * dr2;
         sr2r2 += w * dr2 * dr2;
-        for i in 0..N {
-            let wl = w * dl[i];
-            sl[i] += wl;
-            sly[i] += wl * y;
-            for j in i..N {
-                sll[i][j] += wl * dl[j];
-            }
-        }
-    }
-    linalg::mirror_upper(&mut sll);
-    let mean_l: [f64; N] = std::array::from_fn(|i| sl[i] / sw);
+    });
+    let m = gram.finish();
+    let sw = m[SCALAR_B][SCALAR_B];
+    let sy = m[SCALAR_A][SCALAR_B];
+    let mean_l: [f64; N] = std::array::from_fn(|i| m[i][SCALAR_B] / sw);
     let mean_y = sy / sw;
     let f_tilde =
-        std::array::from_fn(|i| std::array::from_fn(|j| sll[i][j] - sw * mean_l[i] * mean_l[j]));
+        std::array::from_fn(|i| std::array::from_fn(|j| m[i][j] - sw * mean_l[i] * mean_l[j]));
     CenteredSums {
         count,
         w_sum: sw,
         l_bar: std::array::from_fn(|i| shift_l[i] + mean_l[i]),
         y_bar: shift_y + mean_y,
         f_tilde,
-        g_tilde: std::array::from_fn(|i| sly[i] - sw * mean_l[i] * mean_y),
+        g_tilde: std::array::from_fn(|i| m[i][SCALAR_A] - sw * mean_l[i] * mean_y),
         b2_bar: sb2 / sw,
         target_bar: st / sw,
         r2_variance: (sr2r2 / sw - (sr2 / sw).powi(2)).max(0.0),

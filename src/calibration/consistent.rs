@@ -15,6 +15,7 @@
 //! pass, together with the fit.
 
 use super::CalibrationError;
+use super::gram::{COLS, Gram, SCALAR_A, SCALAR_B};
 use super::linalg::{self, EquilibratedCholesky, Mat, Mat3, Vec3};
 use super::model::Params;
 use super::problem::Problem;
@@ -45,11 +46,13 @@ struct Pass<const N: usize> {
     jq: [f64; N],
     /// Correction c (only the D rows are non-zero).
     correction: [f64; N],
-    /// Σ d², Σ d/R, Σ 1/R² (for s² estimation).
+    /// Σ d², Σ d/R, Σ 1/R² (for s² estimation; isotropic noise only).
     d2: f64,
     dq: f64,
     q2: f64,
     count: usize,
+    /// Whether some calibrated sample was zero (no direction u_k).
+    degenerate: bool,
 }
 
 /// Runs the corrected-score Newton iteration from `start` until η < `tolerance`.
@@ -88,14 +91,11 @@ pub(crate) fn iterate<const N: usize>(
         p = admissible_step(&p, &step)?;
         eta_history.push(eta);
         if eta < tolerance || twostep::at_working_precision(&step, &p.to_p::<N>()) {
-            let pass = run_pass::<N>(problem, included, &p, s2.is_some())?;
-            if estimate_noise {
-                s2 = Some(estimate_s2(&pass, s2.unwrap_or(0.0)));
-            }
-            let (information, _) = score(&pass, s2);
+            // H (and s²) of this pass were evaluated at the iterate before a step with
+            // η < tolerance, i.e. at the solution to within 10⁻⁵σ: no further pass is needed.
             return Ok(ConsistentSolution {
                 params: p,
-                information,
+                information: h,
                 iterations: iteration,
                 eta_history,
                 s2,
@@ -202,57 +202,27 @@ fn run_pass<const N: usize>(
     let g = linalg::invert(&corr).ok_or(CalibrationError::NotPositiveDefinite {
         stage: "consistent estimator",
     })?;
-    let mut pass = Pass {
-        h: linalg::zeros(),
-        jd: [0.0; N],
-        jq: [0.0; N],
-        correction: [0.0; N],
-        d2: 0.0,
-        dq: 0.0,
-        q2: 0.0,
-        count: 0,
-    };
     let mut m_general = [[0.0; 3]; 3];
-    for (k, _) in included.iter().enumerate().filter(|(_, inc)| **inc) {
-        let (b, r) = problem.sample(k);
-        let a: Vec3 = std::array::from_fn(|i| linalg::dot(&corr[i], &b) - p.b[i]);
-        let rho = linalg::norm3(&a);
-        if !(rho > 0.0) {
-            return Err(CalibrationError::NotPositiveDefinite {
-                stage: "consistent estimator (a calibrated sample is zero)",
-            });
-        }
-        let u = a.map(|v| v / rho);
-        let d = rho - r;
-        let q = 1.0 / r;
-        let j = jacobian_row::<N>(&u, &b);
-        let (inv_v, shift) = if isotropic {
-            (1.0, q)
-        } else {
-            let (v, trace) = problem.radial_moments(k, &u);
+    let mut pass = if isotropic {
+        accumulate::<N>(problem, included, p, |_, _, r| (1.0, 1.0 / r))
+    } else {
+        accumulate::<N>(problem, included, p, |k, u, r| {
+            let (v, trace) = problem.radial_moments(k, u);
             let cov = problem.covariance(k);
-            let gsu = linalg::mat_vec(&g, &linalg::mat_vec(&cov, &u));
+            let gsu = linalg::mat_vec(&g, &linalg::mat_vec(&cov, u));
             for (row, ui) in m_general.iter_mut().zip(u) {
                 for (cell, gj) in row.iter_mut().zip(gsu) {
                     *cell += ui * gj / v;
                 }
             }
             (1.0 / v, (trace - v) / (2.0 * r))
-        };
-        pass.count += 1;
-        pass.d2 += d * d;
-        pass.dq += d * q;
-        pass.q2 += q * q;
-        for i in 0..N {
-            let wj = inv_v * j[i];
-            pass.jd[i] += wj * d;
-            pass.jq[i] += wj * shift;
-            for jj in i..N {
-                pass.h[i][jj] += wj * j[jj];
-            }
-        }
+        })
+    };
+    if pass.degenerate {
+        return Err(CalibrationError::NotPositiveDefinite {
+            stage: "consistent estimator (a calibrated sample is zero)",
+        });
     }
-    linalg::mirror_upper(&mut pass.h);
     let m = if isotropic {
         // Σ u_k (G u_k)ᵀ = (Σ u_k u_kᵀ) G, and Σ u_k u_kᵀ is the bias block of H.
         let uu: Mat3 = std::array::from_fn(|i| std::array::from_fn(|j| pass.h[i][j]));
@@ -262,4 +232,45 @@ fn run_pass<const N: usize>(
     };
     fold_correction(&m, &mut pass.correction);
     Ok(pass)
+}
+
+/// One pass at p with `noise(k, u_k, R_k) = (1/v_k, shift_k)`.
+#[inline(always)]
+fn accumulate<const N: usize>(
+    problem: &Problem<'_>,
+    included: &[bool],
+    p: &Params,
+    mut noise: impl FnMut(usize, &Vec3, f64) -> (f64, f64),
+) -> Pass<N> {
+    let corr = p.correction();
+    let mut gram = Gram::new();
+    let mut degenerate = false;
+    let mut count = 0usize;
+    problem.for_each_included(included, |k, b, r| {
+        let a: Vec3 = std::array::from_fn(|i| linalg::dot(&corr[i], &b) - p.b[i]);
+        let rho = linalg::norm3(&a);
+        degenerate |= !(rho > 0.0);
+        let inv_rho = 1.0 / rho;
+        let u = a.map(|v| v * inv_rho);
+        let j = jacobian_row::<N>(&u, &b);
+        let (inv_v, shift) = noise(k, &u, r);
+        let mut row = [0.0; COLS];
+        row[..N].copy_from_slice(&j);
+        row[SCALAR_A] = rho - r;
+        row[SCALAR_B] = shift;
+        gram.push(inv_v, &row);
+        count += 1;
+    });
+    let m = gram.finish();
+    Pass {
+        h: std::array::from_fn(|i| std::array::from_fn(|jj| m[i][jj])),
+        jd: std::array::from_fn(|i| m[i][SCALAR_A]),
+        jq: std::array::from_fn(|i| m[i][SCALAR_B]),
+        correction: [0.0; N],
+        d2: m[SCALAR_A][SCALAR_A],
+        dq: m[SCALAR_A][SCALAR_B],
+        q2: m[SCALAR_B][SCALAR_B],
+        count,
+        degenerate,
+    }
 }

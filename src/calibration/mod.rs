@@ -31,6 +31,7 @@ pub mod quality;
 
 mod centered;
 mod consistent;
+mod gram;
 mod pipeline;
 mod problem;
 mod result;

@@ -135,14 +135,13 @@ fn estimate_s2<const N: usize>(
     previous: f64,
 ) -> f64 {
     let (mut d2, mut dq, mut q2, mut n) = (0.0, 0.0, 0.0, 0usize);
-    for (k, _) in included.iter().enumerate().filter(|(_, i)| **i) {
-        let (b, r) = problem.sample(k);
+    problem.for_each_included(included, |_, b, r| {
         let d = linalg::norm3(&params.apply(&b)) - r;
         d2 += d * d;
         dq += d / r;
         q2 += 1.0 / (r * r);
         n += 1;
-    }
+    });
     let dof = n.saturating_sub(N).max(1) as f64;
     let mut s2 = previous;
     for _ in 0..5 {

@@ -94,6 +94,18 @@ impl<'a> Problem<'a> {
         )
     }
 
+    /// Calls `f(k, B_k, R_k)` (scaled) for every included sample, in order.
+    #[inline(always)]
+    pub fn for_each_included(&self, included: &[bool], mut f: impl FnMut(usize, Vec3, f64)) {
+        let h = self.inv_h0;
+        for (k, (s, &inc)) in self.samples.iter().zip(included).enumerate() {
+            if inc {
+                let b = s.measured;
+                f(k, [b[0] * h, b[1] * h, b[2] * h], s.reference_magnitude * h);
+            }
+        }
+    }
+
     /// Σ_k in scaled units.
     #[inline(always)]
     pub fn covariance(&self, k: usize) -> Mat3 {

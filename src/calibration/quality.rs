@@ -35,8 +35,7 @@ pub(crate) fn summarize(
     let (mut before, mut after, mut chi, mut n) = (0.0, 0.0, 0.0, 0.0);
     let (mut r_sum, mut r2_sum) = (0.0, 0.0);
     let mut mean_dir = [0.0; 3];
-    for (k, _) in included.iter().enumerate().filter(|(_, i)| **i) {
-        let (b, r) = problem.sample(k);
+    problem.for_each_included(included, |k, b, r| {
         let a = params.apply(&b);
         let rho = linalg::norm3(&a);
         let u = a.map(|v| v / rho);
@@ -51,7 +50,7 @@ pub(crate) fn summarize(
             mean_dir[i] += u[i];
         }
         n += 1.0;
-    }
+    });
     let n = f64::max(n, 1.0);
     let mean_r = r_sum / n;
     ResidualSummary {

@@ -241,7 +241,7 @@ pub fn report(c: &Calibration) -> String {
         "condition number (equilibrated): {:.3e}",
         c.condition_number
     );
-    let _ = writeln!(s, "centered step: {:?}", c.centered_step);
+    let _ = writeln!(s, "centered step: {}", c.centered_step.as_str());
     if c.warnings.is_empty() {
         let _ = writeln!(s, "warnings: none");
     } else {
