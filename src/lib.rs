@@ -6,12 +6,14 @@
 //!
 //! | module | what it is for |
 //! |---|---|
+//! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
 
 pub mod cli;
+pub mod geodesy;
 pub mod geomag;
 pub mod tabular;
 pub mod time;
