@@ -25,11 +25,11 @@ use std::sync::OnceLock;
 use super::coefficients::{
     CoefficientError, CoefficientSet, CoefficientTable, Piece, VALID_TO_YEAR, piece_index, pieces,
 };
-use super::synthesis::{SphericalPoint, synthesize};
-use super::{FieldError, FieldModel};
-use crate::geodesy::{
-    GeodesyError, Geodetic, WGS84_A_KM, WGS84_B_KM, WGS84_E2, prime_vertical_radius_km,
+use super::evaluate::{
+    Coefficients, FieldComponents, GeocentricField, at_ecef, at_ecef_nt, at_geocentric, at_geodetic,
 };
+use super::{FieldError, FieldModel};
+use crate::geodesy::{Geodetic, WGS84_A_KM, WGS84_B_KM};
 use crate::time::Epoch;
 
 /// The official IGRF-14 coefficient table, as published (see `data/README.md`).
@@ -72,78 +72,6 @@ impl From<f64> for ModelTime {
             decimal_year,
             epoch: None,
         }
-    }
-}
-
-/// The field at one point, in the three component sets magcal uses; all in nT.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FieldComponents {
-    /// Towards geodetic (WGS84) north, nT.
-    pub north_nt: f64,
-    /// Towards east, nT.
-    pub east_nt: f64,
-    /// Along the downward WGS84 ellipsoid normal, nT.
-    pub down_nt: f64,
-    /// Geocentric radial component B_r, positive up (away from the centre), nT.
-    pub r_nt: f64,
-    /// Geocentric colatitude component B_θ, positive towards the south, nT.
-    pub theta_nt: f64,
-    /// Geocentric longitude component B_φ, positive towards the east, nT.
-    pub phi_nt: f64,
-    /// The field in ECEF (ITRF/WGS84) axes, [x, y, z], nT.
-    pub ecef_nt: [f64; 3],
-}
-
-impl FieldComponents {
-    /// [north, east, down] in the geodetic NED frame, nT.
-    pub fn ned_nt(&self) -> [f64; 3] {
-        [self.north_nt, self.east_nt, self.down_nt]
-    }
-
-    /// Total intensity F = |B|, nT.
-    pub fn total_nt(&self) -> f64 {
-        let h = self.horizontal_nt();
-        h.hypot(self.down_nt)
-    }
-
-    /// Horizontal intensity H = √(N² + E²) in the geodetic frame, nT.
-    pub fn horizontal_nt(&self) -> f64 {
-        self.north_nt.hypot(self.east_nt)
-    }
-
-    /// Declination D = atan2(E, N), degrees east of geodetic north (relative to the given
-    /// meridian at a pole).
-    pub fn declination_deg(&self) -> f64 {
-        self.east_nt.atan2(self.north_nt).to_degrees()
-    }
-
-    /// Inclination I = atan2(Down, H), degrees, positive downwards.
-    pub fn inclination_deg(&self) -> f64 {
-        self.down_nt.atan2(self.horizontal_nt()).to_degrees()
-    }
-}
-
-/// The field in geocentric spherical components at a point given geocentrically; nT.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GeocentricField {
-    /// Radial component B_r, positive up, nT.
-    pub r_nt: f64,
-    /// Colatitude component B_θ, positive towards the south, nT.
-    pub theta_nt: f64,
-    /// Longitude component B_φ, positive towards the east, nT.
-    pub phi_nt: f64,
-}
-
-impl GeocentricField {
-    /// [X, Y, Z] = [north (−B_θ), east (B_φ), down (−B_r)] in the local geocentric frame, nT:
-    /// the components of the official IGRF check values.
-    pub fn geocentric_ned_nt(&self) -> [f64; 3] {
-        [-self.theta_nt, self.phi_nt, -self.r_nt]
-    }
-
-    /// Total intensity F = |B|, nT.
-    pub fn total_nt(&self) -> f64 {
-        self.r_nt.hypot(self.theta_nt).hypot(self.phi_nt)
     }
 }
 
@@ -204,7 +132,12 @@ impl Igrf14 {
         &self,
         time: impl Into<ModelTime>,
     ) -> Result<CoefficientSet, FieldError> {
-        let time = time.into();
+        let (piece, year) = self.piece_at(time.into())?;
+        Ok(CoefficientSet::from_piece(piece, year))
+    }
+
+    /// The linear piece holding `time`, and the decimal year.
+    fn piece_at(&self, time: ModelTime) -> Result<(&Piece, f64), FieldError> {
         let year = time.decimal_year;
         let epoch_outside = time
             .epoch
@@ -216,7 +149,15 @@ impl Igrf14 {
             .pieces
             .get(piece_index(year))
             .ok_or_else(|| outside_validity(time))?;
-        Ok(CoefficientSet::from_piece(piece, year))
+        Ok((piece, year))
+    }
+
+    /// The coefficients at `time` as a piece evaluated inside the synthesis: the cheapest
+    /// form for a single point.
+    #[inline]
+    fn linear_at(&self, time: ModelTime) -> Result<Coefficients<'_>, FieldError> {
+        let (piece, year) = self.piece_at(time)?;
+        Ok(Coefficients::Linear(piece, year - piece.start_year))
     }
 
     /// The field at a geodetic (WGS84) position at `time`.
@@ -225,12 +166,11 @@ impl Igrf14 {
         time: impl Into<ModelTime>,
         position: &Geodetic,
     ) -> Result<FieldComponents, FieldError> {
-        check_geodetic(position)?;
-        self.coefficients_at(time)?.field_geodetic(position)
+        at_geodetic(self.linear_at(time.into())?, position)
     }
 
-    /// The field at a geocentric position: radius (km), colatitude θ and east longitude φ
-    /// (radians).
+    /// The field at a geocentric position: radius (km), colatitude θ in [0, π] and east
+    /// longitude φ (radians).
     pub fn field_geocentric(
         &self,
         time: impl Into<ModelTime>,
@@ -238,8 +178,7 @@ impl Igrf14 {
         colat_rad: f64,
         lon_rad: f64,
     ) -> Result<GeocentricField, FieldError> {
-        self.coefficients_at(time)?
-            .field_geocentric(r_km, colat_rad, lon_rad)
+        at_geocentric(self.linear_at(time.into())?, r_km, colat_rad, lon_rad)
     }
 
     /// The field at an ECEF (ITRF/WGS84 axes) position in km, with NED components at the
@@ -249,17 +188,16 @@ impl Igrf14 {
         time: impl Into<ModelTime>,
         position_ecef_km: [f64; 3],
     ) -> Result<FieldComponents, FieldError> {
-        check_ecef(position_ecef_km)?;
-        self.coefficients_at(time)?.field_ecef(position_ecef_km)
+        at_ecef(self.linear_at(time.into())?, position_ecef_km)
     }
 
-    /// The field at many (time, geodetic position) pairs, one result per pair, in order. The
-    /// coefficient interpolation is shared by consecutive pairs with the same decimal year.
+    /// The field at many (time, geodetic position) pairs, one result per pair, in order.
+    /// Consecutive pairs with the same decimal year share one coefficient interpolation.
     pub fn field_geodetic_batch<T: Copy + Into<ModelTime>>(
         &self,
         points: &[(T, Geodetic)],
     ) -> Vec<Result<FieldComponents, FieldError>> {
-        self.batch(points, |set, p| set.field_geodetic(p))
+        self.batch(points, at_geodetic)
     }
 
     /// The ECEF field (nT) at many (time, ECEF position in km) pairs, one result per pair, in
@@ -268,31 +206,39 @@ impl Igrf14 {
         &self,
         points: &[(T, [f64; 3])],
     ) -> Vec<Result<[f64; 3], FieldError>> {
-        self.batch(points, |set, p| set.field_ecef_nt(*p))
+        self.batch(points, |c, p| at_ecef_nt(c, *p))
     }
 
+    /// Evaluates `eval` at every point: a run of points with the same decimal year uses one
+    /// interpolated [`CoefficientSet`]; a point with a time of its own evaluates its piece
+    /// inside the synthesis.
     fn batch<T: Copy + Into<ModelTime>, P, R>(
         &self,
         points: &[(T, P)],
-        eval: impl Fn(&CoefficientSet, &P) -> Result<R, FieldError>,
+        eval: impl Fn(Coefficients<'_>, &P) -> Result<R, FieldError>,
     ) -> Vec<Result<R, FieldError>> {
-        let mut cached: Option<CoefficientSet> = None;
-        points
-            .iter()
-            .map(|(time, position)| {
-                let time: ModelTime = (*time).into();
-                let reuse = cached
-                    .as_ref()
-                    .is_some_and(|c| c.decimal_year().to_bits() == time.decimal_year.to_bits());
-                if !reuse {
-                    cached = Some(self.coefficients_at(time)?);
-                }
-                match &cached {
-                    Some(set) => eval(set, position),
-                    None => Err(outside_validity(time)),
-                }
-            })
-            .collect()
+        let mut out = Vec::with_capacity(points.len());
+        let mut shared: Option<CoefficientSet> = None;
+        let mut next: Option<ModelTime> = points.first().map(|(t, _)| (*t).into());
+        for (i, (_, position)) in points.iter().enumerate() {
+            let Some(time) = next.take() else { break };
+            next = points.get(i + 1).map(|(t, _)| (*t).into());
+            let bits = time.decimal_year.to_bits();
+            let same = |t: &ModelTime| t.decimal_year.to_bits() == bits;
+            let result = match shared
+                .as_ref()
+                .filter(|s| s.decimal_year().to_bits() == bits)
+            {
+                Some(set) => eval(Coefficients::Set(set), position),
+                None if next.as_ref().is_some_and(same) => match self.coefficients_at(time) {
+                    Ok(set) => eval(Coefficients::Set(shared.insert(set)), position),
+                    Err(e) => Err(e),
+                },
+                None => self.linear_at(time).and_then(|c| eval(c, position)),
+            };
+            out.push(result);
+        }
+        out
     }
 }
 
@@ -306,8 +252,7 @@ impl FieldModel for Igrf14 {
         epoch: Epoch,
         position_ecef_km: [f64; 3],
     ) -> Result<[f64; 3], FieldError> {
-        check_ecef(position_ecef_km)?;
-        self.coefficients_at(epoch)?.field_ecef_nt(position_ecef_km)
+        at_ecef_nt(self.linear_at(epoch.into())?, position_ecef_km)
     }
 
     fn field_ecef_nt_batch(
@@ -333,174 +278,6 @@ fn outside_validity(time: ModelTime) -> FieldError {
             valid_from: Igrf14::VALID_FROM_YEAR,
             valid_to: Igrf14::VALID_TO_YEAR,
         },
-    }
-}
-
-fn check_geodetic(p: &Geodetic) -> Result<(), FieldError> {
-    p.validate()?;
-    if !(Igrf14::MIN_ALT_KM..=Igrf14::MAX_ALT_KM).contains(&p.alt_km) {
-        return Err(FieldError::AltitudeOutOfRange {
-            alt_km: p.alt_km,
-            min_km: Igrf14::MIN_ALT_KM,
-            max_km: Igrf14::MAX_ALT_KM,
-        });
-    }
-    Ok(())
-}
-
-fn check_radius(r_km: f64) -> Result<(), FieldError> {
-    if !(Igrf14::MIN_RADIUS_KM..=Igrf14::MAX_RADIUS_KM).contains(&r_km) {
-        return Err(FieldError::RadiusOutOfRange {
-            r_km,
-            min_km: Igrf14::MIN_RADIUS_KM,
-            max_km: Igrf14::MAX_RADIUS_KM,
-        });
-    }
-    Ok(())
-}
-
-fn check_ecef(p: [f64; 3]) -> Result<f64, FieldError> {
-    for (quantity, value) in [("ECEF x", p[0]), ("ECEF y", p[1]), ("ECEF z", p[2])] {
-        if !value.is_finite() {
-            return Err(GeodesyError::NotFinite { quantity, value }.into());
-        }
-    }
-    let r_km = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-    check_radius(r_km)?;
-    Ok(r_km)
-}
-
-/// A geocentric point from ECEF; φ = 0 on the polar axis.
-#[inline]
-fn ecef_point([x, y, z]: [f64; 3], r_km: f64) -> SphericalPoint {
-    let rho = (x * x + y * y).sqrt();
-    let (cos_phi, sin_phi) = if rho > 0.0 {
-        (x / rho, y / rho)
-    } else {
-        (1.0, 0.0)
-    };
-    SphericalPoint {
-        r_km,
-        cos_theta: z / r_km,
-        sin_theta: rho / r_km,
-        cos_phi,
-        sin_phi,
-    }
-}
-
-/// The ECEF field from the spherical components, with the spherical unit vectors.
-#[inline]
-fn spherical_to_ecef(point: &SphericalPoint, [b_r, b_theta, b_phi]: [f64; 3]) -> [f64; 3] {
-    let b_rho = b_r * point.sin_theta + b_theta * point.cos_theta;
-    [
-        b_rho * point.cos_phi - b_phi * point.sin_phi,
-        b_rho * point.sin_phi + b_phi * point.cos_phi,
-        b_r * point.cos_theta - b_theta * point.sin_theta,
-    ]
-}
-
-/// All components from the spherical ones, given (sin, cos) of the geodetic latitude.
-#[inline]
-fn components(
-    point: &SphericalPoint,
-    (sin_lat, cos_lat): (f64, f64),
-    spherical: [f64; 3],
-) -> FieldComponents {
-    let [b_r, b_theta, b_phi] = spherical;
-    // ψ = geodetic − geocentric latitude; cos φ′ = sin θ, sin φ′ = cos θ.
-    let cos_psi = cos_lat * point.sin_theta + sin_lat * point.cos_theta;
-    let sin_psi = sin_lat * point.sin_theta - cos_lat * point.cos_theta;
-    FieldComponents {
-        north_nt: -b_theta * cos_psi - b_r * sin_psi,
-        east_nt: b_phi,
-        down_nt: b_theta * sin_psi - b_r * cos_psi,
-        r_nt: b_r,
-        theta_nt: b_theta,
-        phi_nt: b_phi,
-        ecef_nt: spherical_to_ecef(point, spherical),
-    }
-}
-
-impl CoefficientSet {
-    /// The field at a geodetic (WGS84) position.
-    pub fn field_geodetic(&self, position: &Geodetic) -> Result<FieldComponents, FieldError> {
-        check_geodetic(position)?;
-        let lat = position.lat_sin_cos();
-        let (sin_lon, cos_lon) = position.lon_sin_cos();
-        let (sin_lat, cos_lat) = lat;
-        let n = prime_vertical_radius_km(sin_lat);
-        let rho = (n + position.alt_km) * cos_lat;
-        let z = (n * (1.0 - WGS84_E2) + position.alt_km) * sin_lat;
-        let r_km = (rho * rho + z * z).sqrt();
-        let point = SphericalPoint {
-            r_km,
-            cos_theta: z / r_km,
-            sin_theta: rho / r_km,
-            cos_phi: cos_lon,
-            sin_phi: sin_lon,
-        };
-        Ok(components(&point, lat, synthesize(&self.gauss, &point)))
-    }
-
-    /// The field at a geocentric position: radius (km), colatitude θ in [0, π] and east
-    /// longitude φ (radians).
-    pub fn field_geocentric(
-        &self,
-        r_km: f64,
-        colat_rad: f64,
-        lon_rad: f64,
-    ) -> Result<GeocentricField, FieldError> {
-        for (quantity, value) in [
-            ("radius", r_km),
-            ("colatitude", colat_rad),
-            ("longitude", lon_rad),
-        ] {
-            if !value.is_finite() {
-                return Err(GeodesyError::NotFinite { quantity, value }.into());
-            }
-        }
-        check_radius(r_km)?;
-        if !(0.0..=std::f64::consts::PI).contains(&colat_rad) {
-            return Err(FieldError::ColatitudeOutOfRange {
-                colat_deg: colat_rad.to_degrees(),
-            });
-        }
-        let (sin_theta, cos_theta) = colat_rad.sin_cos();
-        let (sin_phi, cos_phi) = lon_rad.sin_cos();
-        let point = SphericalPoint {
-            r_km,
-            cos_theta,
-            sin_theta: sin_theta.max(0.0),
-            cos_phi,
-            sin_phi,
-        };
-        let [r_nt, theta_nt, phi_nt] = synthesize(&self.gauss, &point);
-        Ok(GeocentricField {
-            r_nt,
-            theta_nt,
-            phi_nt,
-        })
-    }
-
-    /// The field at an ECEF (ITRF/WGS84 axes) position in km, with the NED components at the
-    /// point's geodetic coordinates (on the polar axis, North is taken along longitude 0).
-    pub fn field_ecef(&self, position_ecef_km: [f64; 3]) -> Result<FieldComponents, FieldError> {
-        let r_km = check_ecef(position_ecef_km)?;
-        let geodetic = Geodetic::from_ecef_km(position_ecef_km)?;
-        let point = ecef_point(position_ecef_km, r_km);
-        Ok(components(
-            &point,
-            geodetic.lat_sin_cos(),
-            synthesize(&self.gauss, &point),
-        ))
-    }
-
-    /// The field in ECEF axes (nT) at an ECEF position in km: the geocentric route, no
-    /// ellipsoid involved.
-    pub fn field_ecef_nt(&self, position_ecef_km: [f64; 3]) -> Result<[f64; 3], FieldError> {
-        let r_km = check_ecef(position_ecef_km)?;
-        let point = ecef_point(position_ecef_km, r_km);
-        Ok(spherical_to_ecef(&point, synthesize(&self.gauss, &point)))
     }
 }
 

@@ -8,14 +8,17 @@
 //! |---|---|
 //! | [`igrf`] | IGRF-14: the model type, time handling, inputs and output components |
 //! | [`coefficients`] | the embedded coefficient table: parsing, interpolation in time |
+//! | [`evaluate`] | one point: input checks, geodetic/geocentric/ECEF routes, output components |
 //! | [`synthesis`] | the Schmidt-normalised Legendre recursions and the field sums |
 
 pub mod coefficients;
+pub mod evaluate;
 pub mod igrf;
 pub mod synthesis;
 
 pub use coefficients::{CoefficientError, CoefficientSet, CoefficientTable};
-pub use igrf::{FieldComponents, GeocentricField, Igrf14, ModelTime};
+pub use evaluate::{FieldComponents, GeocentricField};
+pub use igrf::{Igrf14, ModelTime};
 
 use crate::geodesy::GeodesyError;
 use crate::time::Epoch;

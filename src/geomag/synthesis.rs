@@ -1,15 +1,22 @@
 //! Spherical-harmonic synthesis of the field from Gauss coefficients (`igrf-notes.md` §1, §4).
 //!
-//! Given the coefficients at one time ([`GaussTriangle`]) and a geocentric position as r and
-//! (cos, sin) of the colatitude θ and the longitude φ, this computes B_r (up), B_θ (south) and
-//! B_φ (east) in nT. The Schmidt quasi-normalised Legendre functions Pₙᵐ(cos θ), their
-//! θ-derivatives and Tₙᵐ = m·Pₙᵐ/sin θ are carried together, row by row in n, with recursions
-//! that never divide by sin θ: the sectoral step Pₙⁿ = kₙ sin θ Pₙ₋₁ⁿ⁻¹ and the vertical step
-//! Pₙᵐ = aₙᵐ cos θ Pₙ₋₁ᵐ − bₙᵐ Pₙ₋₂ᵐ. T starts from T₁¹ = 1 and follows the same linear
-//! recursions, so B_φ is exact at the poles without a branch.
+//! Given the Gauss coefficients at one time and a geocentric position as r and (cos, sin) of
+//! the colatitude θ and the longitude φ, this computes B_r (up), B_θ (south) and B_φ (east) in
+//! nT. It works row by row in the degree n with Schmidt quasi-normalised functions:
 //!
-//! All recursion constants are precomputed once ([`Recursion`]); an evaluation does no
-//! allocation and no trigonometry (the caller supplies cos and sin).
+//! - m = 0: Pₙ⁰ by the vertical recursion Pₙ⁰ = aₙ⁰ cos θ Pₙ₋₁⁰ − bₙ⁰ Pₙ₋₂⁰, and
+//!   dPₙ⁰/dθ = −√(n(n+1)/2) Pₙ¹.
+//! - m ≥ 1: Sₙᵐ = Pₙᵐ / sin θ, carried through the same recursions (they are linear in P and
+//!   their coefficients contain no sin θ): S₁¹ = 1, Sₙⁿ = √((2n−1)/(2n)) sin θ Sₙ₋₁ⁿ⁻¹,
+//!   Sₙᵐ = aₙᵐ cos θ Sₙ₋₁ᵐ − bₙᵐ Sₙ₋₂ᵐ. Then Pₙᵐ = sin θ Sₙᵐ and
+//!   dPₙᵐ/dθ = n cos θ Sₙᵐ − √(n² − m²) Sₙ₋₁ᵐ (the classic derivative identity with the
+//!   division by sin θ already done by S).
+//!
+//! Nothing is divided by sin θ, so the poles need no branch: B_φ = Σ m Sₙᵐ (g sin mφ − h cos mφ)
+//! is exact there too. All recursion constants are precomputed once; an evaluation does no
+//! allocation and no trigonometry (the caller supplies cos and sin). The coefficients are
+//! either a set interpolated beforehand or a linear piece evaluated on the fly (one
+//! multiply-add per coefficient), for points that each have their own time.
 
 use std::sync::OnceLock;
 
@@ -19,51 +26,48 @@ use super::coefficients::{GaussTriangle, MAX_DEGREE, tri_index};
 pub const IGRF_REFERENCE_RADIUS_KM: f64 = 6371.2;
 
 const N1: usize = MAX_DEGREE + 1;
-/// Triangle length including the n = 0 row (P₀⁰).
-const FULL_LEN: usize = N1 * (N1 + 1) / 2;
+/// Row length of the constant and work arrays (indices m = 0..=13 are used).
+const ROW: usize = N1 + 2;
 
-/// Index of (n, m) in a triangle that includes n = 0.
-#[inline(always)]
-const fn full_index(n: usize, m: usize) -> usize {
-    n * (n + 1) / 2 + m
-}
-
-/// Constants of the Schmidt recursions for n, m ≤ 13.
+/// Constants of the Schmidt recursions for n, m ≤ 13, indexed [n][m].
 struct Recursion {
-    /// aₙᵐ = (2n − 1) / √(n² − m²) at `full_index(n, m)`, m < n.
-    a: [f64; FULL_LEN],
-    /// bₙᵐ = √((n − 1)² − m²) / √(n² − m²) at `full_index(n, m)`, m < n (0 for m = n − 1).
-    b: [f64; FULL_LEN],
-    /// Sectoral factors kₙ: P₁¹ = sin θ, Pₙⁿ = √((2n − 1)/(2n)) sin θ Pₙ₋₁ⁿ⁻¹ for n ≥ 2.
-    k: [f64; N1],
-    /// Sectoral factors of T = m P / sin θ: Tₙⁿ = kₙ · n/(n − 1) · sin θ · Tₙ₋₁ⁿ⁻¹, n ≥ 2.
-    kt: [f64; N1],
+    /// aₙᵐ = (2n − 1) / √(n² − m²), m < n.
+    a: [[f64; ROW]; N1],
+    /// bₙᵐ = √((n − 1)² − m²) / √(n² − m²), m < n − 1 (0 for m ≥ n − 1).
+    b: [[f64; ROW]; N1],
+    /// √(n² − m²), 1 ≤ m ≤ n.
+    root: [[f64; ROW]; N1],
+    /// Sectoral factors: Sₙⁿ = kₙ sin θ Sₙ₋₁ⁿ⁻¹ with kₙ = √((2n − 1)/(2n)), n ≥ 2.
+    k: [f64; ROW],
+    /// √(n (n + 1) / 2): dPₙ⁰/dθ = −that · Pₙ¹.
+    zonal: [f64; ROW],
 }
 
 impl Recursion {
     fn new() -> Self {
         let mut r = Self {
-            a: [0.0; FULL_LEN],
-            b: [0.0; FULL_LEN],
-            k: [0.0; N1],
-            kt: [0.0; N1],
+            a: [[0.0; ROW]; N1],
+            b: [[0.0; ROW]; N1],
+            root: [[0.0; ROW]; N1],
+            k: [0.0; ROW],
+            zonal: [0.0; ROW],
         };
         for n in 1..N1 {
             let nf = n as f64;
             for m in 0..n {
                 let mf = m as f64;
                 let denominator = (nf * nf - mf * mf).sqrt();
-                r.a[full_index(n, m)] = (2.0 * nf - 1.0) / denominator;
-                r.b[full_index(n, m)] =
-                    ((nf - 1.0) * (nf - 1.0) - mf * mf).max(0.0).sqrt() / denominator;
+                r.a[n][m] = (2.0 * nf - 1.0) / denominator;
+                if m + 1 < n {
+                    r.b[n][m] = ((nf - 1.0) * (nf - 1.0) - mf * mf).sqrt() / denominator;
+                }
             }
-            if n == 1 {
-                r.k[1] = 1.0;
-                r.kt[1] = 1.0;
-            } else {
-                r.k[n] = ((2.0 * nf - 1.0) / (2.0 * nf)).sqrt();
-                r.kt[n] = r.k[n] * nf / (nf - 1.0);
+            for m in 1..=n {
+                let mf = m as f64;
+                r.root[n][m] = (nf * nf - mf * mf).sqrt();
             }
+            r.k[n] = ((2.0 * nf - 1.0) / (2.0 * nf)).sqrt();
+            r.zonal[n] = (nf * (nf + 1.0) / 2.0).sqrt();
         }
         r
     }
@@ -90,77 +94,262 @@ pub(crate) struct SphericalPoint {
     pub sin_phi: f64,
 }
 
-/// The field in geocentric spherical components at `point`, nT: [B_r (up), B_θ (south),
-/// B_φ (east)].
+/// The field at `point` from coefficients already at the wanted time, nT:
+/// [B_r (up), B_θ (south), B_φ (east)].
 pub(crate) fn synthesize(gauss: &GaussTriangle, point: &SphericalPoint) -> [f64; 3] {
-    let rc = Recursion::get();
-    let (c, s) = (point.cos_theta, point.sin_theta);
-    let ratio = IGRF_REFERENCE_RADIUS_KM / point.r_km;
+    synthesize_generic::<false>(gauss, gauss, 0.0, point)
+}
 
-    let mut cos_m = [0.0; N1];
-    let mut sin_m = [0.0; N1];
-    cos_m[0] = 1.0;
-    cos_m[1] = point.cos_phi;
-    sin_m[1] = point.sin_phi;
-    for m in 2..N1 {
-        cos_m[m] = cos_m[m - 1] * point.cos_phi - sin_m[m - 1] * point.sin_phi;
-        sin_m[m] = sin_m[m - 1] * point.cos_phi + cos_m[m - 1] * point.sin_phi;
+/// The field at `point` from the linear piece `value + dt · slope` (dt in years), nT:
+/// [B_r (up), B_θ (south), B_φ (east)].
+pub(crate) fn synthesize_linear(
+    value: &GaussTriangle,
+    slope: &GaussTriangle,
+    dt: f64,
+    point: &SphericalPoint,
+) -> [f64; 3] {
+    synthesize_generic::<true>(value, slope, dt, point)
+}
+
+#[inline(always)]
+fn synthesize_generic<const LINEAR: bool>(
+    value: &GaussTriangle,
+    slope: &GaussTriangle,
+    dt: f64,
+    point: &SphericalPoint,
+) -> [f64; 3] {
+    let mut kernel = Kernel::<LINEAR>::new(value, slope, dt, point);
+    // One call per degree, with the degree as a constant so that every row is fully unrolled
+    // and all indices are known at compile time.
+    const _: () = assert!(MAX_DEGREE == 13);
+    kernel.row::<1>();
+    kernel.row::<2>();
+    kernel.row::<3>();
+    kernel.row::<4>();
+    kernel.row::<5>();
+    kernel.row::<6>();
+    kernel.row::<7>();
+    kernel.row::<8>();
+    kernel.row::<9>();
+    kernel.row::<10>();
+    kernel.row::<11>();
+    kernel.row::<12>();
+    kernel.row::<13>();
+    kernel.field
+}
+
+/// The state of one synthesis: inputs, longitude terms, the last Legendre rows and the sums.
+struct Kernel<'a, const LINEAR: bool> {
+    rc: &'static Recursion,
+    value: &'a GaussTriangle,
+    slope: &'a GaussTriangle,
+    dt: f64,
+    cos_theta: f64,
+    sin_theta: f64,
+    ratio: f64,
+    /// (a/r)ⁿ⁺² of the current degree.
+    q: f64,
+    cos_m: [f64; ROW],
+    sin_m: [f64; ROW],
+    m_cos_m: [f64; ROW],
+    m_sin_m: [f64; ROW],
+    /// Rows of S = P / sin θ (index m ≥ 1) of degrees n, n − 1, n − 2, at index n mod 3.
+    /// Entry m of a row of degree n' is written only for m ≤ n', so S at m > n' reads as 0.
+    rows: [[f64; ROW]; 3],
+    /// Pₙ₋₁⁰ and Pₙ₋₂⁰.
+    p0: [f64; 2],
+    /// [B_r, B_θ, B_φ] summed so far, nT.
+    field: [f64; 3],
+}
+
+impl<'a, const LINEAR: bool> Kernel<'a, LINEAR> {
+    #[inline(always)]
+    fn new(
+        value: &'a GaussTriangle,
+        slope: &'a GaussTriangle,
+        dt: f64,
+        point: &SphericalPoint,
+    ) -> Self {
+        // cos mφ, sin mφ by angle addition, and m times them.
+        let mut cos_m = [0.0; ROW];
+        let mut sin_m = [0.0; ROW];
+        cos_m[0] = 1.0;
+        cos_m[1] = point.cos_phi;
+        sin_m[1] = point.sin_phi;
+        for m in 2..N1 {
+            cos_m[m] = cos_m[m - 1] * point.cos_phi - sin_m[m - 1] * point.sin_phi;
+            sin_m[m] = sin_m[m - 1] * point.cos_phi + cos_m[m - 1] * point.sin_phi;
+        }
+        let mut m_cos_m = [0.0; ROW];
+        let mut m_sin_m = [0.0; ROW];
+        for m in 1..N1 {
+            m_cos_m[m] = m as f64 * cos_m[m];
+            m_sin_m[m] = m as f64 * sin_m[m];
+        }
+        let ratio = IGRF_REFERENCE_RADIUS_KM / point.r_km;
+        Self {
+            rc: Recursion::get(),
+            value,
+            slope,
+            dt,
+            cos_theta: point.cos_theta,
+            sin_theta: point.sin_theta,
+            ratio,
+            q: ratio * ratio,
+            cos_m,
+            sin_m,
+            m_cos_m,
+            m_sin_m,
+            rows: [[0.0; ROW]; 3],
+            p0: [1.0, 0.0],
+            field: [0.0; 3],
+        }
     }
 
-    // P, dP/dθ and T = m P / sin θ, in triangles including n = 0 (P₀⁰ = 1, T₀⁰ = 0).
-    let mut p = [0.0; FULL_LEN];
-    let mut dp = [0.0; FULL_LEN];
-    let mut t = [0.0; FULL_LEN];
-    p[0] = 1.0;
-
-    let mut q = ratio * ratio;
-    let (mut b_r, mut b_theta, mut b_phi) = (0.0, 0.0, 0.0);
-    for n in 1..N1 {
-        q *= ratio;
-        let row = full_index(n, 0);
-        let prev = full_index(n - 1, 0);
-        // Vertical step for m < n; P, dP and T of row n − 2 at m = n − 1 are absent (b = 0),
-        // and index into row n − 1 there, which is harmless.
-        let prev2 = if n >= 2 { full_index(n - 2, 0) } else { 0 };
-        for m in 0..n {
-            let a = rc.a[row + m];
-            let b = rc.b[row + m];
-            let ac = a * c;
-            let (p2, dp2, t2) = if m + 2 <= n {
-                (p[prev2 + m], dp[prev2 + m], t[prev2 + m])
-            } else {
-                (0.0, 0.0, 0.0)
-            };
-            p[row + m] = ac * p[prev + m] - b * p2;
-            dp[row + m] = a * (c * dp[prev + m] - s * p[prev + m]) - b * dp2;
-            t[row + m] = ac * t[prev + m] - b * t2;
+    /// The coefficients (g, h) of degree `N`, order `m`, at the wanted time.
+    #[inline(always)]
+    fn coefficient<const N: usize>(&self, m: usize) -> (f64, f64) {
+        let k = tri_index(N, m);
+        if LINEAR {
+            (
+                self.value.g[k] + self.dt * self.slope.g[k],
+                self.value.h[k] + self.dt * self.slope.h[k],
+            )
+        } else {
+            (self.value.g[k], self.value.h[k])
         }
-        // Sectoral step.
-        let k = rc.k[n];
-        p[row + n] = k * s * p[prev + n - 1];
-        dp[row + n] = k * (s * dp[prev + n - 1] + c * p[prev + n - 1]);
-        t[row + n] = if n == 1 {
+    }
+
+    /// The coefficients of degree `N`, orders `m` and `m + 1` (m + 1 ≤ N), at the wanted time.
+    #[inline(always)]
+    fn coefficient_pair<const N: usize>(&self, m: usize) -> (F2, F2) {
+        let k = tri_index(N, m);
+        let g = F2::load(&self.value.g, k);
+        let h = F2::load(&self.value.h, k);
+        if LINEAR {
+            let dt = F2::splat(self.dt);
+            (
+                g + dt * F2::load(&self.slope.g, k),
+                h + dt * F2::load(&self.slope.h, k),
+            )
+        } else {
+            (g, h)
+        }
+    }
+
+    /// Advances the recursions to degree `N` and adds its terms to the field. Orders are
+    /// taken in pairs (m, m + 1) so that the arithmetic runs two lanes at a time.
+    #[inline(always)]
+    fn row<const N: usize>(&mut self) {
+        let (cur, prev, prev2) = (N % 3, (N + 2) % 3, (N + 1) % 3);
+        let rc = self.rc;
+        let (a, b, root) = (&rc.a[N], &rc.b[N], &rc.root[N]);
+        let (c, s) = (self.cos_theta, self.sin_theta);
+        self.q *= self.ratio;
+
+        let p0 = a[0] * c * self.p0[0] - b[0] * self.p0[1];
+        // Vertical step for 1 ≤ m < N. A pair may reach m = N: a and b are 0 there, and the
+        // sectoral step below overwrites it.
+        let c2 = F2::splat(c);
+        let mut m = 1;
+        while m < N {
+            let value = F2::load(a, m) * c2 * F2::load(&self.rows[prev], m)
+                - F2::load(b, m) * F2::load(&self.rows[prev2], m);
+            value.store(&mut self.rows[cur], m);
+            m += 2;
+        }
+        self.rows[cur][N] = if N == 1 {
             1.0
         } else {
-            rc.kt[n] * s * t[prev + n - 1]
+            rc.k[N] * s * self.rows[prev][N - 1]
         };
 
-        let base = tri_index(n, 0);
-        let (mut sum_r, mut sum_theta, mut sum_phi) = (0.0, 0.0, 0.0);
-        for m in 0..=n {
-            let g = gauss.g[base + m];
-            let h = gauss.h[base + m];
-            let cos_part = g * cos_m[m] + h * sin_m[m];
-            let sin_part = g * sin_m[m] - h * cos_m[m];
-            sum_r += p[row + m] * cos_part;
-            sum_theta += dp[row + m] * cos_part;
-            sum_phi += t[row + m] * sin_part;
+        let (mut x, mut y, mut z) = (F2::ZERO, F2::ZERO, F2::ZERO);
+        let mut m = 1;
+        while m < N {
+            let (g, h) = self.coefficient_pair::<N>(m);
+            let cos_part = g * F2::load(&self.cos_m, m) + h * F2::load(&self.sin_m, m);
+            let sin_part = g * F2::load(&self.m_sin_m, m) - h * F2::load(&self.m_cos_m, m);
+            let u = F2::load(&self.rows[cur], m);
+            x = x + u * cos_part;
+            y = y + F2::load(root, m) * F2::load(&self.rows[prev], m) * cos_part;
+            z = z + u * sin_part;
+            m += 2;
         }
-        b_r += q * (n as f64 + 1.0) * sum_r;
-        b_theta -= q * sum_theta;
-        b_phi += q * sum_phi;
+        let (mut x, mut y, mut z) = (x.sum(), y.sum(), z.sum());
+        if N % 2 == 1 {
+            let (g, h) = self.coefficient::<N>(N);
+            let cos_part = g * self.cos_m[N] + h * self.sin_m[N];
+            let sin_part = g * self.m_sin_m[N] - h * self.m_cos_m[N];
+            let u = self.rows[cur][N];
+            x += u * cos_part;
+            y += root[N] * self.rows[prev][N] * cos_part;
+            z += u * sin_part;
+        }
+        let (g0, _) = self.coefficient::<N>(0);
+        let dp0 = -rc.zonal[N] * s * self.rows[cur][1];
+        let nf = N as f64;
+        let q = self.q;
+        self.field[0] += q * (nf + 1.0) * (p0 * g0 + s * x);
+        self.field[1] -= q * (dp0 * g0 + nf * c * x - y);
+        self.field[2] += q * z;
+        self.p0 = [p0, self.p0[0]];
     }
-    [b_r, b_theta, b_phi]
+}
+
+/// Two f64 lanes, for arithmetic the compiler maps onto one SIMD register (SSE2 on x86-64).
+/// Every operation is the plain IEEE operation per lane, so results do not depend on the
+/// target.
+#[derive(Clone, Copy)]
+struct F2([f64; 2]);
+
+impl F2 {
+    const ZERO: Self = Self([0.0; 2]);
+
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        Self([v, v])
+    }
+
+    #[inline(always)]
+    fn load(slice: &[f64], at: usize) -> Self {
+        Self([slice[at], slice[at + 1]])
+    }
+
+    #[inline(always)]
+    fn store(self, slice: &mut [f64], at: usize) {
+        slice[at] = self.0[0];
+        slice[at + 1] = self.0[1];
+    }
+
+    #[inline(always)]
+    fn sum(self) -> f64 {
+        self.0[0] + self.0[1]
+    }
+}
+
+impl std::ops::Add for F2 {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        Self([self.0[0] + o.0[0], self.0[1] + o.0[1]])
+    }
+}
+
+impl std::ops::Sub for F2 {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        Self([self.0[0] - o.0[0], self.0[1] - o.0[1]])
+    }
+}
+
+impl std::ops::Mul for F2 {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        Self([self.0[0] * o.0[0], self.0[1] * o.0[1]])
+    }
 }
 
 #[cfg(test)]
