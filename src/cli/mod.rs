@@ -9,6 +9,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod field;
+
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
 #[command(name = "magcal", version, about, long_about = None)]
@@ -23,6 +25,8 @@ pub struct Cli {
 pub enum Command {
     /// Print the version and exit (placeholder until the first real subcommand lands).
     Version,
+    /// The IGRF-14 field at the points of a CSV file (time, WGS84 geodetic position).
+    Field(field::FieldArgs),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -54,6 +58,7 @@ pub fn main() -> ExitCode {
             println!("magcal {}", env!("CARGO_PKG_VERSION"));
             Ok(())
         }
+        Command::Field(args) => field::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

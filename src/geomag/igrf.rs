@@ -26,7 +26,8 @@ use super::coefficients::{
     CoefficientError, CoefficientSet, CoefficientTable, Piece, VALID_TO_YEAR, piece_index, pieces,
 };
 use super::evaluate::{
-    Coefficients, FieldComponents, GeocentricField, at_ecef, at_ecef_nt, at_geocentric, at_geodetic,
+    Coefficients, FieldComponents, GeocentricField, at_ecef, at_ecef_nt, at_geocentric,
+    at_geodetic, check_geodetic,
 };
 use super::{FieldError, FieldModel};
 use crate::geodesy::{Geodetic, WGS84_A_KM, WGS84_B_KM};
@@ -134,6 +135,17 @@ impl Igrf14 {
     ) -> Result<CoefficientSet, FieldError> {
         let (piece, year) = self.piece_at(time.into())?;
         Ok(CoefficientSet::from_piece(piece, year))
+    }
+
+    /// Checks that `time` is within the model's validity, without evaluating anything.
+    pub fn check_time(&self, time: impl Into<ModelTime>) -> Result<(), FieldError> {
+        self.piece_at(time.into()).map(|_| ())
+    }
+
+    /// Checks that a geodetic position is accepted (finite, latitude in [−90°, 90°], height
+    /// in [−1000, 100 000] km), without evaluating anything.
+    pub fn check_geodetic(position: &Geodetic) -> Result<(), FieldError> {
+        check_geodetic(position)
     }
 
     /// The linear piece holding `time`, and the decimal year.
