@@ -128,17 +128,23 @@ impl Geodetic {
 /// above the ellipsoid (km): x = (N+h) cos φ cos λ, y = (N+h) cos φ sin λ, z = (N(1−e²)+h) sin φ.
 #[inline]
 pub(crate) fn ecef_from_sin_cos(
-    (sin_lat, cos_lat): (f64, f64),
+    lat: (f64, f64),
     (sin_lon, cos_lon): (f64, f64),
     alt_km: f64,
 ) -> [f64; 3] {
+    let (rho, z) = meridian_rho_z_km(lat, alt_km);
+    [rho * cos_lon, rho * sin_lon, z]
+}
+
+/// Distance from the polar axis ρ = (N+h) cos φ and height above the equatorial plane
+/// z = (N(1−e²)+h) sin φ, km, from (sin, cos) of the geodetic latitude and the height (km).
+#[inline]
+pub fn meridian_rho_z_km((sin_lat, cos_lat): (f64, f64), alt_km: f64) -> (f64, f64) {
     let n = prime_vertical_radius_km(sin_lat);
-    let rho = (n + alt_km) * cos_lat;
-    [
-        rho * cos_lon,
-        rho * sin_lon,
+    (
+        (n + alt_km) * cos_lat,
         (n * (1.0 - WGS84_E2) + alt_km) * sin_lat,
-    ]
+    )
 }
 
 /// Prime-vertical radius of curvature N = a / √(1 − e² sin²φ), km, from sin of the geodetic

@@ -391,6 +391,16 @@ fn batch_matches_single_evaluations() {
         assert_eq!(got, &igrf.field_geodetic(*t, p));
     }
     assert!(batch[2].is_err() && batch[3].is_err());
+    // Two instants with the same decimal year (2030.0): only the first is valid.
+    let end = Igrf14::VALID_TO_EPOCH;
+    let p = Geodetic::new(0.0, 0.0, 0.0).unwrap();
+    let after = end.checked_add_ns(1_000).unwrap();
+    assert_eq!(end.decimal_year(), after.decimal_year());
+    let ends = igrf.field_geodetic_batch(&[(end, p), (after, p), (end, p)]);
+    assert!(
+        ends[0].is_ok() && ends[1].is_err() && ends[2].is_ok(),
+        "{ends:?}"
+    );
     let ecef: Vec<(Epoch, [f64; 3])> = geo
         .iter()
         .filter(|(_, p)| p.lat_deg.abs() <= 90.0)

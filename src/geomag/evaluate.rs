@@ -14,7 +14,7 @@ use super::FieldError;
 use super::coefficients::{CoefficientSet, Piece};
 use super::igrf::Igrf14;
 use super::synthesis::{SphericalPoint, synthesize, synthesize_linear};
-use crate::geodesy::{GeodesyError, Geodetic, WGS84_E2, prime_vertical_radius_km};
+use crate::geodesy::{GeodesyError, Geodetic, meridian_rho_z_km};
 
 /// The field at one point, in the three component sets magcal uses; all in nT.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -202,11 +202,8 @@ pub(crate) fn at_geodetic(
 ) -> Result<FieldComponents, FieldError> {
     check_geodetic(position)?;
     let lat = position.lat_sin_cos();
-    let (sin_lat, cos_lat) = lat;
     let (sin_lon, cos_lon) = position.lon_sin_cos();
-    let n = prime_vertical_radius_km(sin_lat);
-    let rho = (n + position.alt_km) * cos_lat;
-    let z = (n * (1.0 - WGS84_E2) + position.alt_km) * sin_lat;
+    let (rho, z) = meridian_rho_z_km(lat, position.alt_km);
     let r_km = (rho * rho + z * z).sqrt();
     let point = SphericalPoint {
         r_km,

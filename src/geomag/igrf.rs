@@ -235,20 +235,27 @@ impl Igrf14 {
         for (i, (_, position)) in points.iter().enumerate() {
             let Some(time) = next.take() else { break };
             next = points.get(i + 1).map(|(t, _)| (*t).into());
-            let bits = time.decimal_year.to_bits();
-            let same = |t: &ModelTime| t.decimal_year.to_bits() == bits;
-            let result = match shared
-                .as_ref()
-                .filter(|s| s.decimal_year().to_bits() == bits)
-            {
-                Some(set) => eval(Coefficients::Set(set), position),
-                None if next.as_ref().is_some_and(same) => match self.coefficients_at(time) {
-                    Ok(set) => eval(Coefficients::Set(shared.insert(set)), position),
-                    Err(e) => Err(e),
-                },
-                None => self.linear_at(time).and_then(|c| eval(c, position)),
+            // Validity is checked for every point: two instants can share a decimal year.
+            let (piece, year) = match self.piece_at(time) {
+                Ok(found) => found,
+                Err(e) => {
+                    out.push(Err(e));
+                    continue;
+                }
             };
-            out.push(result);
+            let same_year = |y: f64| y.to_bits() == year.to_bits();
+            let is_shared = shared.as_ref().is_some_and(|s| same_year(s.decimal_year()));
+            let coefficients = if is_shared || next.is_some_and(|t| same_year(t.decimal_year)) {
+                if !is_shared {
+                    shared = None;
+                }
+                Coefficients::Set(
+                    shared.get_or_insert_with(|| CoefficientSet::from_piece(piece, year)),
+                )
+            } else {
+                Coefficients::Linear(piece, year - piece.start_year)
+            };
+            out.push(eval(coefficients, position));
         }
         out
     }
