@@ -59,13 +59,9 @@ fn bench_igrf(c: &mut Criterion) {
     group.throughput(Throughput::Elements(POINTS as u64));
     group.bench_function("geodetic, a different time per point", |b| {
         b.iter(|| {
-            let mut sum = 0.0;
             for (t, p) in &points {
-                if let Ok(f) = igrf.field_geodetic(*t, p) {
-                    sum += f.down_nt;
-                }
+                black_box(igrf.field_geodetic(black_box(*t), black_box(p)).ok());
             }
-            black_box(sum)
         })
     });
     group.bench_function("geodetic batch, a different time per point", |b| {
@@ -77,13 +73,9 @@ fn bench_igrf(c: &mut Criterion) {
     let model: &dyn FieldModel = igrf;
     group.bench_function("FieldModel ECEF, a different time per point", |b| {
         b.iter(|| {
-            let mut sum = 0.0;
             for (t, p) in &ecef {
-                if let Ok(v) = model.field_ecef_nt(*t, *p) {
-                    sum += v[2];
-                }
+                black_box(model.field_ecef_nt(black_box(*t), black_box(*p)).ok());
             }
-            black_box(sum)
         })
     });
     group.finish();
