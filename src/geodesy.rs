@@ -162,12 +162,8 @@ pub fn prime_vertical_radius_km(sin_lat: f64) -> f64 {
 /// latitude. On the polar axis (ρ = 0) the latitude is ±90° and the longitude 0. Meant for
 /// points outside the ellipsoid's evolute (more than about 50 km from the centre of the Earth).
 pub fn ecef_to_geodetic(position_ecef_km: [f64; 3]) -> Result<Geodetic, GeodesyError> {
+    check_ecef_finite(position_ecef_km)?;
     let [x, y, z] = position_ecef_km;
-    for (quantity, value) in [("ECEF x", x), ("ECEF y", y), ("ECEF z", z)] {
-        if !value.is_finite() {
-            return Err(GeodesyError::NotFinite { quantity, value });
-        }
-    }
     let rho = x.hypot(y);
     if rho == 0.0 {
         if z == 0.0 {
@@ -202,6 +198,17 @@ pub fn ecef_to_geodetic(position_ecef_km: [f64; 3]) -> Result<Geodetic, GeodesyE
         lon_deg: lon.to_degrees(),
         alt_km,
     })
+}
+
+/// Checks that every component of an ECEF position is finite.
+pub fn check_ecef_finite(position_ecef_km: [f64; 3]) -> Result<(), GeodesyError> {
+    let [x, y, z] = position_ecef_km;
+    for (quantity, value) in [("ECEF x", x), ("ECEF y", y), ("ECEF z", z)] {
+        if !value.is_finite() {
+            return Err(GeodesyError::NotFinite { quantity, value });
+        }
+    }
+    Ok(())
 }
 
 /// A position in geocentric spherical coordinates.

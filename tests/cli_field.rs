@@ -4,6 +4,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+use magcal::cli::field::OUTPUT_COLUMNS;
 use magcal::tabular::Table;
 
 const VECTORS: &str = include_str!("data/igrf/vectors_dev.csv");
@@ -46,16 +47,6 @@ fn vectors() -> (String, Vec<[f64; 7]>) {
     }
     (text, expected)
 }
-
-const OUTPUT_COLUMNS: [&str; 7] = [
-    "north_nt",
-    "east_nt",
-    "down_nt",
-    "total_nt",
-    "x_ecef_nt",
-    "y_ecef_nt",
-    "z_ecef_nt",
-];
 
 #[test]
 fn csv_output_matches_the_vectors() {

@@ -144,16 +144,43 @@ fn locate(line: usize, e: &FieldError) -> CsvError {
     }
 }
 
-fn output_values(f: &FieldComponents) -> [f64; 7] {
-    [
-        f.north_nt,
-        f.east_nt,
-        f.down_nt,
-        f.total_nt(),
-        f.ecef_nt[0],
-        f.ecef_nt[1],
-        f.ecef_nt[2],
-    ]
+/// The output columns of one row, in the order of [`OUTPUT_COLUMNS`].
+#[derive(Serialize)]
+struct Outputs {
+    north_nt: f64,
+    east_nt: f64,
+    down_nt: f64,
+    total_nt: f64,
+    x_ecef_nt: f64,
+    y_ecef_nt: f64,
+    z_ecef_nt: f64,
+}
+
+impl Outputs {
+    fn new(f: &FieldComponents) -> Self {
+        let [x_ecef_nt, y_ecef_nt, z_ecef_nt] = f.ecef_nt;
+        Self {
+            north_nt: f.north_nt,
+            east_nt: f.east_nt,
+            down_nt: f.down_nt,
+            total_nt: f.total_nt(),
+            x_ecef_nt,
+            y_ecef_nt,
+            z_ecef_nt,
+        }
+    }
+
+    fn values(&self) -> [f64; 7] {
+        [
+            self.north_nt,
+            self.east_nt,
+            self.down_nt,
+            self.total_nt,
+            self.x_ecef_nt,
+            self.y_ecef_nt,
+            self.z_ecef_nt,
+        ]
+    }
 }
 
 fn csv(names: &[String], rows: &[(&Row<'_>, FieldComponents)]) -> String {
@@ -165,7 +192,7 @@ fn csv(names: &[String], rows: &[(&Row<'_>, FieldComponents)]) -> String {
     out.push('\n');
     for (row, field) in rows {
         out.push_str(&row.fields.join(","));
-        for v in output_values(field) {
+        for v in Outputs::new(field).values() {
             out.push_str(&format!(",{v}"));
         }
         out.push('\n');
@@ -183,13 +210,8 @@ struct JsonRow<'a> {
     alt_km: f64,
     #[serde(flatten)]
     other: BTreeMap<&'a str, &'a str>,
-    north_nt: f64,
-    east_nt: f64,
-    down_nt: f64,
-    total_nt: f64,
-    x_ecef_nt: f64,
-    y_ecef_nt: f64,
-    z_ecef_nt: f64,
+    #[serde(flatten)]
+    outputs: Outputs,
 }
 
 fn json(
@@ -199,37 +221,19 @@ fn json(
 ) -> Result<String, CliError> {
     let objects: Vec<JsonRow<'_>> = rows
         .iter()
-        .map(|(row, field)| {
-            let other = names
+        .map(|(row, field)| JsonRow {
+            time: row.fields.get(columns[0]).copied().unwrap_or_default(),
+            lat_deg: row.position.lat_deg,
+            lon_deg: row.position.lon_deg,
+            alt_km: row.position.alt_km,
+            other: names
                 .iter()
                 .zip(&row.fields)
                 .enumerate()
                 .filter(|(i, _)| !columns.contains(i))
                 .map(|(_, (name, text))| (name.as_str(), *text))
-                .collect();
-            let [
-                north_nt,
-                east_nt,
-                down_nt,
-                total_nt,
-                x_ecef_nt,
-                y_ecef_nt,
-                z_ecef_nt,
-            ] = output_values(field);
-            JsonRow {
-                time: row.fields.get(columns[0]).copied().unwrap_or_default(),
-                lat_deg: row.position.lat_deg,
-                lon_deg: row.position.lon_deg,
-                alt_km: row.position.alt_km,
-                other,
-                north_nt,
-                east_nt,
-                down_nt,
-                total_nt,
-                x_ecef_nt,
-                y_ecef_nt,
-                z_ecef_nt,
-            }
+                .collect(),
+            outputs: Outputs::new(field),
         })
         .collect();
     let mut text = serde_json::to_string_pretty(&objects)

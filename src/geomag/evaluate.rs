@@ -14,7 +14,7 @@ use super::FieldError;
 use super::coefficients::{CoefficientSet, Piece};
 use super::igrf::Igrf14;
 use super::synthesis::{SphericalPoint, synthesize, synthesize_linear};
-use crate::geodesy::{GeodesyError, Geodetic, meridian_rho_z_km};
+use crate::geodesy::{GeodesyError, Geodetic, check_ecef_finite, meridian_rho_z_km};
 
 /// The field at one point, in the three component sets magcal uses; all in nT.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -133,11 +133,7 @@ fn check_radius(r_km: f64) -> Result<(), FieldError> {
 
 /// Checks an ECEF position (finite, radius in range) and returns its radius, km.
 pub(crate) fn check_ecef(p: [f64; 3]) -> Result<f64, FieldError> {
-    for (quantity, value) in [("ECEF x", p[0]), ("ECEF y", p[1]), ("ECEF z", p[2])] {
-        if !value.is_finite() {
-            return Err(GeodesyError::NotFinite { quantity, value }.into());
-        }
-    }
+    check_ecef_finite(p)?;
     let r_km = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
     check_radius(r_km)?;
     Ok(r_km)
