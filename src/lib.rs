@@ -7,6 +7,7 @@
 //! | module | what it is for |
 //! |---|---|
 //! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
+//! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
@@ -14,6 +15,7 @@
 
 pub mod calibration;
 pub mod cli;
+pub mod geodesy;
 pub mod geomag;
 pub mod tabular;
 pub mod time;
