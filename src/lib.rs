@@ -9,6 +9,8 @@
 //! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
 //! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
+//! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON readers |
+//! | [`store`] | the SQLite store (service layer: async, sqlx) |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
@@ -17,5 +19,7 @@ pub mod calibration;
 pub mod cli;
 pub mod geodesy;
 pub mod geomag;
+pub mod store;
 pub mod tabular;
+pub mod telemetry;
 pub mod time;
