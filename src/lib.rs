@@ -7,11 +7,15 @@
 //! | module | what it is for |
 //! |---|---|
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
+//! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
+//! | [`timescale`] | TAI, TT and GPS time and the leap-second table ([`timescale::TaiInstant`]) |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
 
 pub mod cli;
 pub mod geomag;
+pub mod orbit;
 pub mod tabular;
 pub mod time;
+pub mod timescale;

@@ -1,0 +1,426 @@
+//! Rotations from the frames ephemerides are written in to ITRF (= ECEF), through satkit.
+//!
+//! The chain (`docs/mcap-and-ephemerides.md` §2.6):
+//!
+//! * **TEME** (SGP4 output): GMST82(UT1) about z to PEF, then polar motion to ITRF — satkit's
+//!   `qteme2itrf` (Vallado eq. 3-90).
+//! * **GCRF / ICRF**: the full IERS 2010 reduction, as satkit's `qgcrf2itrf`: IAU 2006/2000A
+//!   precession-nutation (with the EOP pole offsets dX, dY) to CIRS, the Earth rotation angle
+//!   (UT1) to TIRS, polar motion to ITRF. ICRF axes are GCRF axes for an Earth-centred orbit.
+//! * **EME2000**: the IERS frame bias (dα₀ = −14.6 mas, ξ₀ = −16.617 mas, η₀ = −6.819 mas;
+//!   23 mas in all, under 1 m at LEO) to GCRF, then as GCRF.
+//! * **ITRF** (any realization, ITRF93 … ITRF2020; they differ by centimetres): no rotation.
+//!
+//! Earth orientation comes from an explicit [`EarthOrientation`] value; satkit's own EOP
+//! table, its data-directory search and its stderr warnings are never touched. satkit reads
+//! time through the [`satkit::TimeLike`] trait, which this module implements with the UT1
+//! and TT of the instant computed here.
+//!
+//! **Error without EOP** (UT1 = UTC, no polar motion, no dX/dY): |UT1 − UTC| ≤ 0.9 s turns the
+//! Earth by up to 13.5″, below 0.5 km at LEO (≈ 0.45 km worst case, about 0.2 km for the
+//! 2004 Vallado case in the tests); polar motion adds ≲ 15 m. With a `finals2000A.all` table the
+//! rotation is good to about a metre.
+//!
+//! **Speed.** The precession-nutation series (thousands of terms) costs tens of microseconds,
+//! so it and the polar motion are evaluated on a one-hour UTC grid and interpolated linearly;
+//! only the Earth rotation (ERA or GMST, one `sin_cos`) is evaluated per instant. The shortest
+//! nutation period is 5.6 days (amplitude below 0.03″; the fortnightly term has 0.2″), so the
+//! interpolation error is below 1e-10 rad, under 1 mm at LEO (checked in the tests against
+//! satkit's per-instant `qgcrf2itrf`).
+
+use std::collections::HashMap;
+use std::f64::consts::PI;
+
+use satkit::frametransform;
+use satkit::{Instant, Quaternion, TimeLike, TimeScale as SatkitScale};
+
+use super::OrbitError;
+use super::eop::{EarthOrientation, EopValues};
+use crate::time::{Epoch, NANOS_PER_SECOND};
+use crate::timescale::{TT_MINUS_TAI_NS, TaiInstant, mjd_of_ns};
+
+/// A 3×3 rotation matrix, row-major: `v_out[i] = Σ_j m[i][j] v_in[j]`.
+pub type Matrix3 = [[f64; 3]; 3];
+
+/// The reference frame of a position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Frame {
+    /// Earth mean equator and equinox of J2000.0 (CCSDS `EME2000`).
+    Eme2000,
+    /// Geocentric Celestial Reference Frame.
+    Gcrf,
+    /// International Celestial Reference Frame (Earth-centred: the GCRF axes).
+    Icrf,
+    /// International Terrestrial Reference Frame (= ECEF, WGS84 axes to centimetres).
+    Itrf,
+    /// True Equator, Mean Equinox of date: the SGP4 output frame.
+    Teme,
+}
+
+impl Frame {
+    /// The frame named `name` as in a CCSDS `REF_FRAME` (case-insensitive): `EME2000`,
+    /// `GCRF`, `ICRF`, `TEME`, `ITRF` or a realization such as `ITRF-93`, `ITRF2000`,
+    /// `ITRF2014`, `ITRF2020`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        let upper = name.trim().to_ascii_uppercase();
+        match upper.as_str() {
+            "EME2000" => return Some(Self::Eme2000),
+            "GCRF" => return Some(Self::Gcrf),
+            "ICRF" => return Some(Self::Icrf),
+            "TEME" => return Some(Self::Teme),
+            "ITRF" => return Some(Self::Itrf),
+            _ => {}
+        }
+        let year = upper.strip_prefix("ITRF")?;
+        let year = year.strip_prefix('-').unwrap_or(year);
+        let digits = year.len() == 2 || year.len() == 4;
+        (digits && year.bytes().all(|b| b.is_ascii_digit())).then_some(Self::Itrf)
+    }
+
+    /// The canonical CCSDS name (`"EME2000"`, `"GCRF"`, `"ICRF"`, `"ITRF"`, `"TEME"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Eme2000 => "EME2000",
+            Self::Gcrf => "GCRF",
+            Self::Icrf => "ICRF",
+            Self::Itrf => "ITRF",
+            Self::Teme => "TEME",
+        }
+    }
+}
+
+impl std::fmt::Display for Frame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Spacing of the grid on which the slowly varying rotations are tabulated: one hour.
+pub const GRID_STEP_NS: i64 = 3_600 * NANOS_PER_SECOND;
+
+const ARCSEC_TO_RAD: f64 = PI / 180.0 / 3_600.0;
+
+/// The IERS 2003 frame bias matrix: GCRS → mean J2000 (EME2000), `x_eme = B · x_gcrs`.
+pub fn frame_bias() -> Matrix3 {
+    let mas = ARCSEC_TO_RAD * 1e-3;
+    let d_alpha0 = -14.6 * mas;
+    // ξ₀ = δψ_b sin ε₀ with δψ_b = −41.775 mas and ε₀ = 84381.448″ (IERS 2003 / ERFA bi00).
+    let xi0 = -41.775 * mas * (84_381.448 * ARCSEC_TO_RAD).sin();
+    let eta0 = -6.8192 * mas;
+    mat_mul(
+        &mat_mul(&passive_x(-eta0), &passive_y(xi0)),
+        &passive_z(d_alpha0),
+    )
+}
+
+/// The rotation from `frame` to ITRF at the UTC instant `utc`: `r_itrf = M · r_frame`.
+///
+/// Uses the same one-hour grid as the ephemeris batches (see the module docs), so repeated
+/// calls agree with [`super::Ephemeris::positions_itrf_km`] exactly.
+pub fn rotation_to_itrf(
+    frame: Frame,
+    utc: Epoch,
+    eop: &EarthOrientation,
+) -> Result<Matrix3, OrbitError> {
+    let tai = TaiInstant::from_utc(utc)?;
+    Ok(ItrfRotator::new(eop).matrix(frame, utc, tai))
+}
+
+/// The rotation from `frame` to ITRF evaluated without the grid (every factor at `utc`).
+/// Slower (tens of microseconds); the reference that the grid is tested against.
+pub fn rotation_to_itrf_exact(
+    frame: Frame,
+    utc: Epoch,
+    eop: &EarthOrientation,
+) -> Result<Matrix3, OrbitError> {
+    let tai = TaiInstant::from_utc(utc)?;
+    let slow = SlowParts::at(eop, utc, tai);
+    Ok(compose(frame, &slow, utc, tai))
+}
+
+/// `position_km` in `frame` at `utc`, rotated to ITRF (km).
+pub fn to_itrf_km(
+    frame: Frame,
+    utc: Epoch,
+    position_km: [f64; 3],
+    eop: &EarthOrientation,
+) -> Result<[f64; 3], OrbitError> {
+    Ok(mat_vec(&rotation_to_itrf(frame, utc, eop)?, position_km))
+}
+
+/// An instant as satkit's rotation functions read it: MJDs on the scales they ask for.
+struct Moment {
+    utc_ns: i64,
+    mjd_utc: f64,
+    mjd_tai: f64,
+    mjd_tt: f64,
+    mjd_ut1: f64,
+}
+
+impl Moment {
+    fn new(utc: Epoch, tai: TaiInstant, ut1_minus_utc_s: f64) -> Self {
+        let mjd_utc = mjd_of_ns(utc.unix_ns());
+        Self {
+            utc_ns: utc.unix_ns(),
+            mjd_utc,
+            mjd_tai: tai.mjd_tai(),
+            mjd_tt: mjd_of_ns(tai.tai_ns().saturating_add(TT_MINUS_TAI_NS)),
+            mjd_ut1: mjd_utc + ut1_minus_utc_s / 86_400.0,
+        }
+    }
+}
+
+impl TimeLike for Moment {
+    fn as_mjd_with_scale(&self, scale: SatkitScale) -> f64 {
+        match scale {
+            SatkitScale::UTC => self.mjd_utc,
+            SatkitScale::TAI => self.mjd_tai,
+            SatkitScale::GPS => self.mjd_tai - 19.0 / 86_400.0,
+            SatkitScale::UT1 => self.mjd_ut1,
+            // TDB − TT is below 2 ms; no rotation used here reads TDB.
+            SatkitScale::TT | SatkitScale::TDB => self.mjd_tt,
+            SatkitScale::Invalid => f64::NAN,
+        }
+    }
+
+    fn as_instant(&self) -> Instant {
+        Instant::from_unixtime_microseconds(self.utc_ns.div_euclid(1_000))
+    }
+}
+
+/// The slowly varying factors at one instant.
+#[derive(Debug, Clone, Copy)]
+struct SlowParts {
+    /// GCRS → CIRS (precession-nutation with dX, dY).
+    pn_gcrf: Matrix3,
+    /// EME2000 → CIRS (the above after the frame bias).
+    pn_eme: Matrix3,
+    /// TIRS → ITRF (polar motion and the TIO locator s′).
+    polar_t: Matrix3,
+    /// UT1 − TAI in seconds (continuous across leap seconds).
+    ut1_minus_tai_s: f64,
+}
+
+impl SlowParts {
+    fn at(eop: &EarthOrientation, utc: Epoch, tai: TaiInstant) -> Self {
+        let tai_minus_utc = (tai.tai_ns() - utc.unix_ns()).div_euclid(NANOS_PER_SECOND);
+        let v: EopValues = eop.at(utc, tai_minus_utc);
+        let moment = Moment::new(utc, tai, v.ut1_minus_utc_s);
+        let q_cirs2gcrs = frametransform::qcirs2gcrs_dxdy(&moment, Some((v.dx_mas, v.dy_mas)));
+        let pn_gcrf = quaternion_matrix(&q_cirs2gcrs.conjugate());
+        let pn_eme = mat_mul(&pn_gcrf, &transpose(&frame_bias()));
+        // ITRF → TIRS is rotz(s′)·roty(−xp)·rotx(−yp) (active), as satkit's qitrf2tirs.
+        let t_tt = (moment.mjd_tt - 51_544.5) / 36_525.0;
+        let s_prime = -47.0e-6 * ARCSEC_TO_RAD * t_tt;
+        let q_itrf2tirs = Quaternion::rotz(s_prime)
+            * Quaternion::roty(-v.xp_arcsec * ARCSEC_TO_RAD)
+            * Quaternion::rotx(-v.yp_arcsec * ARCSEC_TO_RAD);
+        let polar_t = quaternion_matrix(&q_itrf2tirs.conjugate());
+        Self {
+            pn_gcrf,
+            pn_eme,
+            polar_t,
+            ut1_minus_tai_s: v.ut1_minus_utc_s - tai_minus_utc as f64,
+        }
+    }
+
+    fn lerp(a: &Self, b: &Self, w: f64) -> Self {
+        Self {
+            pn_gcrf: mat_lerp(&a.pn_gcrf, &b.pn_gcrf, w),
+            pn_eme: mat_lerp(&a.pn_eme, &b.pn_eme, w),
+            polar_t: mat_lerp(&a.polar_t, &b.polar_t, w),
+            ut1_minus_tai_s: a.ut1_minus_tai_s + (b.ut1_minus_tai_s - a.ut1_minus_tai_s) * w,
+        }
+    }
+}
+
+/// The rotation for `frame` from slow parts valid at `utc` and the per-instant Earth rotation.
+fn compose(frame: Frame, slow: &SlowParts, utc: Epoch, tai: TaiInstant) -> Matrix3 {
+    let ut1_minus_utc = slow.ut1_minus_tai_s + (tai.tai_ns() - utc.unix_ns()) as f64 * 1e-9;
+    let moment = Moment::new(utc, tai, ut1_minus_utc);
+    match frame {
+        Frame::Itrf => IDENTITY,
+        Frame::Teme => {
+            let gmst = frametransform::gmst(&moment);
+            mat_mul(&slow.polar_t, &passive_z(gmst))
+        }
+        Frame::Gcrf | Frame::Icrf | Frame::Eme2000 => {
+            let era = frametransform::earth_rotation_angle(&moment);
+            let pn = if frame == Frame::Eme2000 {
+                &slow.pn_eme
+            } else {
+                &slow.pn_gcrf
+            };
+            mat_mul(&mat_mul(&slow.polar_t, &passive_z(era)), pn)
+        }
+    }
+}
+
+/// Rotates positions to ITRF for many instants, tabulating the slow factors on the one-hour
+/// grid once per node (memoized, so unsorted instants cost no more nodes than sorted ones).
+pub(crate) struct ItrfRotator<'a> {
+    eop: &'a EarthOrientation,
+    nodes: HashMap<i64, SlowParts>,
+}
+
+impl<'a> ItrfRotator<'a> {
+    pub(crate) fn new(eop: &'a EarthOrientation) -> Self {
+        Self {
+            eop,
+            nodes: HashMap::new(),
+        }
+    }
+
+    fn node(&mut self, k: i64) -> SlowParts {
+        let eop = self.eop;
+        *self.nodes.entry(k).or_insert_with(|| {
+            let utc = Epoch::from_unix_ns(k.saturating_mul(GRID_STEP_NS));
+            // A node one step before 1972 (only for instants in 1972's first hour) reuses
+            // the instant's own offset: the slow factors do not depend on it measurably.
+            let tai = TaiInstant::from_utc(utc).unwrap_or(TaiInstant::from_tai_ns(
+                utc.unix_ns().saturating_add(10 * NANOS_PER_SECOND),
+            ));
+            SlowParts::at(eop, utc, tai)
+        })
+    }
+
+    /// The rotation from `frame` to ITRF at `utc` (whose TAI instant is `tai`).
+    pub(crate) fn matrix(&mut self, frame: Frame, utc: Epoch, tai: TaiInstant) -> Matrix3 {
+        if frame == Frame::Itrf {
+            return IDENTITY;
+        }
+        let k = utc.unix_ns().div_euclid(GRID_STEP_NS);
+        let w = utc.unix_ns().rem_euclid(GRID_STEP_NS) as f64 / GRID_STEP_NS as f64;
+        let (a, b) = (self.node(k), self.node(k + 1));
+        compose(frame, &SlowParts::lerp(&a, &b, w), utc, tai)
+    }
+
+    /// `position_km` in `frame` at `utc` rotated to ITRF (km).
+    pub(crate) fn rotate_km(
+        &mut self,
+        frame: Frame,
+        utc: Epoch,
+        tai: TaiInstant,
+        position_km: [f64; 3],
+    ) -> [f64; 3] {
+        if frame == Frame::Itrf {
+            return position_km;
+        }
+        mat_vec(&self.matrix(frame, utc, tai), position_km)
+    }
+}
+
+const IDENTITY: Matrix3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// The matrix of the active rotation `v ↦ q v q*`.
+fn quaternion_matrix(q: &Quaternion) -> Matrix3 {
+    let m = q.to_rotation_matrix();
+    let mut out = IDENTITY;
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, cell) in row.iter_mut().enumerate() {
+            *cell = m[(i, j)];
+        }
+    }
+    out
+}
+
+/// Frame (passive) rotation about x by `a` radians.
+fn passive_x(a: f64) -> Matrix3 {
+    let (s, c) = a.sin_cos();
+    [[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]]
+}
+
+/// Frame (passive) rotation about y by `a` radians.
+fn passive_y(a: f64) -> Matrix3 {
+    let (s, c) = a.sin_cos();
+    [[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]]
+}
+
+/// Frame (passive) rotation about z by `a` radians.
+fn passive_z(a: f64) -> Matrix3 {
+    let (s, c) = a.sin_cos();
+    [[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]
+}
+
+/// Matrix product `a · b`.
+pub fn mat_mul(a: &Matrix3, b: &Matrix3) -> Matrix3 {
+    let mut out = [[0.0; 3]; 3];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, cell) in row.iter_mut().enumerate() {
+            *cell = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+        }
+    }
+    out
+}
+
+/// Matrix-vector product `m · v`.
+pub fn mat_vec(m: &Matrix3, v: [f64; 3]) -> [f64; 3] {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+    ]
+}
+
+/// The transpose (for a rotation, the inverse).
+pub fn transpose(m: &Matrix3) -> Matrix3 {
+    let mut out = [[0.0; 3]; 3];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, cell) in row.iter_mut().enumerate() {
+            *cell = m[j][i];
+        }
+    }
+    out
+}
+
+fn mat_lerp(a: &Matrix3, b: &Matrix3, w: f64) -> Matrix3 {
+    let mut out = *a;
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, cell) in row.iter_mut().enumerate() {
+            *cell += (b[i][j] - a[i][j]) * w;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_names() {
+        for (name, frame) in [
+            ("EME2000", Frame::Eme2000),
+            ("gcrf", Frame::Gcrf),
+            ("ICRF", Frame::Icrf),
+            ("TEME", Frame::Teme),
+            ("ITRF", Frame::Itrf),
+            ("ITRF-93", Frame::Itrf),
+            ("ITRF2014", Frame::Itrf),
+            ("ITRF2020", Frame::Itrf),
+            ("ITRF-2000", Frame::Itrf),
+        ] {
+            assert_eq!(Frame::from_name(name), Some(frame), "{name}");
+        }
+        for bad in ["", "TOD", "ITRF-", "ITRF201", "ITRFX", "J2000", "ITRF2014a"] {
+            assert_eq!(Frame::from_name(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn frame_bias_matches_the_iers_values() {
+        // Off-diagonal elements of the IAU 2000 frame bias matrix (SOFA/ERFA `bp00` rb).
+        let b = frame_bias();
+        let expected = [
+            (0, 1, -0.707_827_974_419_922_5e-7),
+            (0, 2, 0.805_621_714_697_613_4e-7),
+            (1, 0, 0.707_827_947_785_733_7e-7),
+            (1, 2, 0.330_604_145_422_213_7e-7),
+            (2, 0, -0.805_621_738_098_697_2e-7),
+            (2, 1, -0.330_604_088_398_055_3e-7),
+        ];
+        for (i, j, v) in expected {
+            assert!((b[i][j] - v).abs() < 1e-14, "b[{i}][{j}] = {:e}", b[i][j]);
+        }
+    }
+}
