@@ -17,16 +17,16 @@
 //! and TT of the instant computed here.
 //!
 //! **Error without EOP** (UT1 = UTC, no polar motion, no dX/dY): |UT1 − UTC| ≤ 0.9 s turns the
-//! Earth by up to 13.5″, below 0.5 km at LEO (≈ 0.45 km worst case, about 0.2 km for the
-//! 2004 Vallado case in the tests); polar motion adds ≲ 15 m. With a `finals2000A.all` table the
-//! rotation is good to about a metre.
+//! Earth by up to 13.5″, below 0.5 km at LEO (≈ 0.45 km worst case; 0.26 km for the 2004
+//! Vallado case in the tests, where UT1 − UTC = −0.44 s); polar motion adds ≲ 15 m. With EOP
+//! the Vallado case is reproduced to about 1 cm (GCRF and TEME).
 //!
 //! **Speed.** The precession-nutation series (thousands of terms) costs tens of microseconds,
 //! so it and the polar motion are evaluated on a one-hour UTC grid and interpolated linearly;
 //! only the Earth rotation (ERA or GMST, one `sin_cos`) is evaluated per instant. The shortest
 //! nutation period is 5.6 days (amplitude below 0.03″; the fortnightly term has 0.2″), so the
-//! interpolation error is below 1e-10 rad, under 1 mm at LEO (checked in the tests against
-//! satkit's per-instant `qgcrf2itrf`).
+//! interpolation error is about 1e-11 rad, 0.1 mm at LEO (measured in the tests against the
+//! per-instant rotation and satkit's `qgcrf2itrf`).
 
 use std::collections::HashMap;
 use std::f64::consts::PI;
@@ -263,8 +263,17 @@ pub(crate) struct ItrfRotator<'a> {
     nodes: HashMap<i64, SlowParts>,
 }
 
+/// Silences satkit's one-time EOP warnings (stderr). magcal never asks satkit for its own EOP
+/// table (UT1 and the pole come from [`EarthOrientation`]), so they cannot fire today; this
+/// keeps it so should a satkit call that reads its table be added.
+pub(crate) fn quiet_satkit() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(satkit::earth_orientation_params::disable_eop_time_warning);
+}
+
 impl<'a> ItrfRotator<'a> {
     pub(crate) fn new(eop: &'a EarthOrientation) -> Self {
+        quiet_satkit();
         Self {
             eop,
             nodes: HashMap::new(),

@@ -202,6 +202,7 @@ impl ElementSet {
         // satkit caches its SGP4 initialisation in the element set: work on a copy so that
         // the ephemeris stays shareable between threads.
         let mut tle = self.tle.clone();
+        super::frames::quiet_satkit();
         let state = sgp4(&mut tle, &instants).map_err(|e| OrbitError::Propagation {
             instant: self.epoch,
             reason: e.to_string(),
