@@ -61,8 +61,8 @@ fn sgp4_agrees_with_the_sgp4_crate_to_a_millimetre() {
         let mut worst = 0.0f64;
         for (&m, s) in minutes.iter().zip(&ours) {
             let theirs = independent(l1, l2, m);
-            for c in 0..3 {
-                worst = worst.max((s.position_km[c] - theirs[c]).abs());
+            for (a, b) in s.position_km.iter().zip(theirs) {
+                worst = worst.max((a - b).abs());
             }
         }
         assert!(worst < 1e-6, "{}: {worst} km", &l1[2..7]);
@@ -82,12 +82,8 @@ fn sgp4_matches_vallados_published_vectors() {
     assert_eq!(set.name.as_deref(), Some("VANGUARD 1"));
     let times: Vec<Epoch> = cases.iter().map(|(m, _)| after(set.epoch, *m)).collect();
     for (s, (m, want)) in set.propagate_teme(&times).unwrap().iter().zip(cases) {
-        for c in 0..3 {
-            assert!(
-                (s.position_km[c] - want[c]).abs() < 1e-6,
-                "t={m}: {:?}",
-                s.position_km
-            );
+        for (a, b) in s.position_km.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "t={m}: {:?}", s.position_km);
         }
     }
 }
