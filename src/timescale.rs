@@ -13,7 +13,7 @@
 //!
 //! Pure: no I/O.
 
-use crate::time::{Epoch, NANOS_PER_SECOND, SECONDS_PER_DAY, days_from_civil};
+use crate::time::{Epoch, NANOS_PER_SECOND, SECONDS_PER_DAY};
 
 /// TT − TAI, exactly 32.184 s, in nanoseconds.
 pub const TT_MINUS_TAI_NS: i64 = 32_184_000_000;
@@ -110,10 +110,32 @@ pub enum TimeScaleError {
     },
 }
 
+/// Days since 1970-01-01 of a Gregorian date, usable in constants (same algorithm as
+/// [`crate::time::days_from_civil`], which the tests compare it with).
+const fn const_days_from_civil(year: i64, month: u32, day: u32) -> i64 {
+    let y = if month <= 2 { year - 1 } else { year };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let m = month as i64;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + day as i64 - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
 /// The UTC instant from which each leap-second offset applies, as Unix nanoseconds.
+const LEAP_STARTS_NS: [i64; 28] = {
+    let mut out = [0i64; 28];
+    let mut i = 0;
+    while i < 28 {
+        let ((y, m, d), _) = LEAP_SECONDS[i];
+        out[i] = const_days_from_civil(y, m, d) * SECONDS_PER_DAY * NANOS_PER_SECOND;
+        i += 1;
+    }
+    out
+};
+
 fn table_start_ns(index: usize) -> i64 {
-    let ((y, m, d), _) = LEAP_SECONDS[index];
-    days_from_civil(y, m, d) * SECONDS_PER_DAY * NANOS_PER_SECOND
+    LEAP_STARTS_NS[index]
 }
 
 /// TAI − UTC in whole seconds at the UTC instant `utc`.
@@ -121,9 +143,11 @@ fn table_start_ns(index: usize) -> i64 {
 /// During a leap second (which a UTC [`Epoch`] cannot name) the offset after it applies.
 pub fn tai_minus_utc_s(utc: Epoch) -> Result<i64, TimeScaleError> {
     let ns = utc.unix_ns();
-    let count = (0..LEAP_SECONDS.len())
-        .take_while(|&i| table_start_ns(i) <= ns)
-        .count();
+    // Most instants are after the last leap second: check it first.
+    if ns >= LEAP_STARTS_NS[27] {
+        return Ok(LEAP_SECONDS[27].1);
+    }
+    let count = LEAP_STARTS_NS.partition_point(|&start| start <= ns);
     match count.checked_sub(1) {
         Some(i) => Ok(LEAP_SECONDS[i].1),
         None => Err(TimeScaleError::BeforeLeapSecondTable { instant: utc }),
@@ -223,7 +247,9 @@ impl TaiInstant {
 
     /// SI seconds from `earlier` to `self` (negative when `self` is earlier).
     pub fn seconds_since(self, earlier: TaiInstant) -> f64 {
-        (self.ns as i128 - earlier.ns as i128) as f64 * 1e-9
+        // i64 arithmetic (an i128 → f64 conversion is a slow library call); instants 292
+        // years apart saturate, far beyond any ephemeris.
+        self.ns.saturating_sub(earlier.ns) as f64 * 1e-9
     }
 
     /// Modified Julian Date of this instant on the TAI scale.
@@ -300,6 +326,16 @@ mod tests {
         }
         let early = Epoch::parse_ccsds("1971-06-01T00:00:00").unwrap();
         assert!(TaiInstant::from_reading(TimeScale::Tai, early).is_err());
+    }
+
+    #[test]
+    fn table_starts_are_the_calendar_dates() {
+        for (i, ((y, m, d), _)) in LEAP_SECONDS.iter().enumerate() {
+            let want =
+                crate::time::days_from_civil(*y, *m, *d) * SECONDS_PER_DAY * NANOS_PER_SECOND;
+            assert_eq!(LEAP_STARTS_NS[i], want);
+        }
+        assert!(LEAP_STARTS_NS.windows(2).all(|w| w[0] < w[1]));
     }
 
     #[test]

@@ -22,8 +22,9 @@
 //! the Vallado case is reproduced to about 1 cm (GCRF and TEME).
 //!
 //! **Speed.** The precession-nutation series (thousands of terms) costs tens of microseconds,
-//! so it and the polar motion are evaluated on a one-hour UTC grid and interpolated linearly;
-//! only the Earth rotation (ERA or GMST, one `sin_cos`) is evaluated per instant. The shortest
+//! so it and the polar motion are evaluated on a one-hour UTC grid and interpolated linearly.
+//! The Earth rotation angle (ERA, or GMST82 for TEME) is taken from satkit at the nodes and
+//! interpolated in UT1, in which it is linear, so per instant only one `sin_cos` remains. The shortest
 //! nutation period is 5.6 days (amplitude below 0.03″; the fortnightly term has 0.2″), so the
 //! interpolation error is about 1e-11 rad, 0.1 mm at LEO (measured in the tests against the
 //! per-instant rotation and satkit's `qgcrf2itrf`).
@@ -115,8 +116,8 @@ pub fn frame_bias() -> Matrix3 {
 
 /// The rotation from `frame` to ITRF at the UTC instant `utc`: `r_itrf = M · r_frame`.
 ///
-/// Uses the same one-hour grid as the ephemeris batches (see the module docs), so repeated
-/// calls agree with [`super::Ephemeris::positions_itrf_km`] exactly.
+/// Uses the same one-hour grid as the ephemeris batches (see the module docs), so it agrees
+/// with [`super::Ephemeris::positions_itrf_km`] to rounding.
 pub fn rotation_to_itrf(
     frame: Frame,
     utc: Epoch,
@@ -199,6 +200,12 @@ struct SlowParts {
     polar_t: Matrix3,
     /// UT1 − TAI in seconds (continuous across leap seconds).
     ut1_minus_tai_s: f64,
+    /// The instant these were evaluated at (UTC ns) and UT1 − UTC there, seconds.
+    utc_ns: i64,
+    ut1_minus_utc_s: f64,
+    /// Earth rotation angle and GMST82 there, radians in [0, 2π) (satkit).
+    era: f64,
+    gmst: f64,
 }
 
 impl SlowParts {
@@ -221,46 +228,89 @@ impl SlowParts {
             pn_eme,
             polar_t,
             ut1_minus_tai_s: v.ut1_minus_utc_s - tai_minus_utc as f64,
+            utc_ns: utc.unix_ns(),
+            ut1_minus_utc_s: v.ut1_minus_utc_s,
+            era: frametransform::earth_rotation_angle(&moment),
+            gmst: frametransform::gmst(&moment),
         }
     }
 
+    /// The matrices and UT1 − TAI interpolated between `a` and `b` (weight `w` on `b`); the
+    /// angles are those of `a` (the grid interpolates them separately, see [`grid_angle`]).
     fn lerp(a: &Self, b: &Self, w: f64) -> Self {
         Self {
             pn_gcrf: mat_lerp(&a.pn_gcrf, &b.pn_gcrf, w),
             pn_eme: mat_lerp(&a.pn_eme, &b.pn_eme, w),
             polar_t: mat_lerp(&a.polar_t, &b.polar_t, w),
             ut1_minus_tai_s: a.ut1_minus_tai_s + (b.ut1_minus_tai_s - a.ut1_minus_tai_s) * w,
+            ..*a
         }
     }
 }
 
-/// The rotation for `frame` from slow parts valid at `utc` and the per-instant Earth rotation.
-fn compose(frame: Frame, slow: &SlowParts, utc: Epoch, tai: TaiInstant) -> Matrix3 {
-    let ut1_minus_utc = slow.ut1_minus_tai_s + (tai.tai_ns() - utc.unix_ns()) as f64 * 1e-9;
-    let moment = Moment::new(utc, tai, ut1_minus_utc);
+/// The Earth rotation angle (ERA for celestial frames, GMST82 for TEME) at `utc`, between grid
+/// nodes `a` and `b`. Both are linear in UT1 (ERA exactly; GMST82's quadratic term moves it by
+/// 1e-18 rad over an hour), so they are interpolated in UT1 from satkit's values at the nodes:
+/// no `fmod` per instant, and no approximation beyond rounding.
+fn grid_angle(
+    frame: Frame,
+    a: &SlowParts,
+    b: &SlowParts,
+    w: f64,
+    utc: Epoch,
+    tai: TaiInstant,
+) -> f64 {
+    let ut1_minus_tai = a.ut1_minus_tai_s + (b.ut1_minus_tai_s - a.ut1_minus_tai_s) * w;
+    let ut1_minus_utc = ut1_minus_tai + (tai.tai_ns() - utc.unix_ns()) as f64 * 1e-9;
+    let from_a = (utc.unix_ns() - a.utc_ns) as f64 * 1e-9 + (ut1_minus_utc - a.ut1_minus_utc_s);
+    let span = (b.utc_ns - a.utc_ns) as f64 * 1e-9 + (b.ut1_minus_utc_s - a.ut1_minus_utc_s);
+    let (start, end) = match frame {
+        Frame::Teme => (a.gmst, b.gmst),
+        _ => (a.era, b.era),
+    };
+    let mut advance = end - start;
+    if advance < 0.0 {
+        advance += 2.0 * PI;
+    }
+    start + advance * (from_a / span)
+}
+
+/// The rotation for `frame` from slow parts and the Earth rotation angle `angle` (ERA for
+/// celestial frames, GMST82 for TEME).
+fn assemble(frame: Frame, slow: &SlowParts, angle: f64) -> Matrix3 {
     match frame {
         Frame::Itrf => IDENTITY,
-        Frame::Teme => {
-            let gmst = frametransform::gmst(&moment);
-            mat_mul(&slow.polar_t, &passive_z(gmst))
-        }
+        Frame::Teme => mat_mul(&slow.polar_t, &passive_z(angle)),
         Frame::Gcrf | Frame::Icrf | Frame::Eme2000 => {
-            let era = frametransform::earth_rotation_angle(&moment);
             let pn = if frame == Frame::Eme2000 {
                 &slow.pn_eme
             } else {
                 &slow.pn_gcrf
             };
-            mat_mul(&mat_mul(&slow.polar_t, &passive_z(era)), pn)
+            mat_mul(&mat_mul(&slow.polar_t, &passive_z(angle)), pn)
         }
     }
 }
 
+/// The rotation with every factor evaluated by satkit at the instant itself.
+fn compose(frame: Frame, slow: &SlowParts, utc: Epoch, tai: TaiInstant) -> Matrix3 {
+    let ut1_minus_utc = slow.ut1_minus_tai_s + (tai.tai_ns() - utc.unix_ns()) as f64 * 1e-9;
+    let moment = Moment::new(utc, tai, ut1_minus_utc);
+    let angle = match frame {
+        Frame::Teme => frametransform::gmst(&moment),
+        _ => frametransform::earth_rotation_angle(&moment),
+    };
+    assemble(frame, slow, angle)
+}
+
 /// Rotates positions to ITRF for many instants, tabulating the slow factors on the one-hour
-/// grid once per node (memoized, so unsorted instants cost no more nodes than sorted ones).
+/// grid once per node (memoized, so unsorted instants cost no more nodes than sorted ones;
+/// the two nodes around the last instant are kept at hand for sorted walks).
 pub(crate) struct ItrfRotator<'a> {
     eop: &'a EarthOrientation,
     nodes: HashMap<i64, SlowParts>,
+    pair_k: Option<i64>,
+    pair: [SlowParts; 2],
 }
 
 /// Silences satkit's one-time EOP warnings (stderr). magcal never asks satkit for its own EOP
@@ -271,12 +321,25 @@ pub(crate) fn quiet_satkit() {
     ONCE.call_once(satkit::earth_orientation_params::disable_eop_time_warning);
 }
 
+const ZERO_PARTS: SlowParts = SlowParts {
+    pn_gcrf: IDENTITY,
+    pn_eme: IDENTITY,
+    polar_t: IDENTITY,
+    ut1_minus_tai_s: 0.0,
+    utc_ns: 0,
+    ut1_minus_utc_s: 0.0,
+    era: 0.0,
+    gmst: 0.0,
+};
+
 impl<'a> ItrfRotator<'a> {
     pub(crate) fn new(eop: &'a EarthOrientation) -> Self {
         quiet_satkit();
         Self {
             eop,
             nodes: HashMap::new(),
+            pair_k: None,
+            pair: [ZERO_PARTS; 2],
         }
     }
 
@@ -293,18 +356,29 @@ impl<'a> ItrfRotator<'a> {
         })
     }
 
+    /// The grid interval of `utc` and the weight of its upper node; loads the two nodes.
+    fn locate(&mut self, utc: Epoch) -> f64 {
+        let k = utc.unix_ns().div_euclid(GRID_STEP_NS);
+        if self.pair_k != Some(k) {
+            self.pair = [self.node(k), self.node(k + 1)];
+            self.pair_k = Some(k);
+        }
+        utc.unix_ns().rem_euclid(GRID_STEP_NS) as f64 / GRID_STEP_NS as f64
+    }
+
     /// The rotation from `frame` to ITRF at `utc` (whose TAI instant is `tai`).
     pub(crate) fn matrix(&mut self, frame: Frame, utc: Epoch, tai: TaiInstant) -> Matrix3 {
         if frame == Frame::Itrf {
             return IDENTITY;
         }
-        let k = utc.unix_ns().div_euclid(GRID_STEP_NS);
-        let w = utc.unix_ns().rem_euclid(GRID_STEP_NS) as f64 / GRID_STEP_NS as f64;
-        let (a, b) = (self.node(k), self.node(k + 1));
-        compose(frame, &SlowParts::lerp(&a, &b, w), utc, tai)
+        let w = self.locate(utc);
+        let [a, b] = &self.pair;
+        let angle = grid_angle(frame, a, b, w, utc, tai);
+        assemble(frame, &SlowParts::lerp(a, b, w), angle)
     }
 
-    /// `position_km` in `frame` at `utc` rotated to ITRF (km).
+    /// `position_km` in `frame` at `utc` rotated to ITRF (km). The same rotation as
+    /// [`Self::matrix`], applied factor by factor to the vector (fewer operations).
     pub(crate) fn rotate_km(
         &mut self,
         frame: Frame,
@@ -315,8 +389,32 @@ impl<'a> ItrfRotator<'a> {
         if frame == Frame::Itrf {
             return position_km;
         }
-        mat_vec(&self.matrix(frame, utc, tai), position_km)
+        let w = self.locate(utc);
+        let [a, b] = &self.pair;
+        let angle = grid_angle(frame, a, b, w, utc, tai);
+        let celestial = match frame {
+            Frame::Teme => position_km,
+            Frame::Eme2000 => lerp_mat_vec(&a.pn_eme, &b.pn_eme, w, position_km),
+            _ => lerp_mat_vec(&a.pn_gcrf, &b.pn_gcrf, w, position_km),
+        };
+        let (s, c) = angle.sin_cos();
+        let terrestrial = [
+            c * celestial[0] + s * celestial[1],
+            -s * celestial[0] + c * celestial[1],
+            celestial[2],
+        ];
+        lerp_mat_vec(&a.polar_t, &b.polar_t, w, terrestrial)
     }
+}
+
+/// `(a + (b − a) w) · v`.
+fn lerp_mat_vec(a: &Matrix3, b: &Matrix3, w: f64, v: [f64; 3]) -> [f64; 3] {
+    let row = |i: usize| {
+        (0..3)
+            .map(|j| (a[i][j] + (b[i][j] - a[i][j]) * w) * v[j])
+            .sum::<f64>()
+    };
+    [row(0), row(1), row(2)]
 }
 
 const IDENTITY: Matrix3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];

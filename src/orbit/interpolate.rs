@@ -72,6 +72,8 @@ pub struct Segment {
     times: Vec<i64>,
     states: Vec<State>,
     usable: (TaiInstant, TaiInstant),
+    /// Lagrange only: barycentric weights of every window, `window × (states − window + 1)`.
+    weights: Vec<f64>,
 }
 
 /// Why a run of states cannot form a segment.
@@ -125,13 +127,18 @@ impl Segment {
         if usable.0 > usable.1 {
             return Err(SegmentError::EmptySpan);
         }
-        let times = states.iter().map(|s| s.tai.tai_ns()).collect();
+        let times: Vec<i64> = states.iter().map(|s| s.tai.tai_ns()).collect();
+        let weights = match method {
+            Method::Hermite { .. } => Vec::new(),
+            _ => barycentric_weights(&times, method.window().min(times.len())),
+        };
         Ok(Self {
             frame,
             method,
             times,
             states,
             usable,
+            weights,
         })
     }
 
@@ -201,9 +208,51 @@ impl Segment {
         let window = &self.states[start..start + k];
         match self.method {
             Method::Hermite { .. } => hermite(window, t),
-            _ => lagrange(window, t),
+            _ => match self.weights.get(start * k..start * k + k) {
+                Some(w) => barycentric(window, w, t),
+                None => lagrange(window, t),
+            },
         }
     }
+}
+
+/// Barycentric weights `w_j = 1 / Π_{m≠j} (t_j − t_m)` (seconds) of every window of `k`
+/// consecutive instants, window after window.
+fn barycentric_weights(times: &[i64], k: usize) -> Vec<f64> {
+    let starts = times.len() + 1 - k;
+    let mut out = Vec::with_capacity(starts * k);
+    for start in 0..starts {
+        let window = &times[start..start + k];
+        for (j, &tj) in window.iter().enumerate() {
+            let product: f64 = window
+                .iter()
+                .enumerate()
+                .filter(|&(m, _)| m != j)
+                .map(|(_, &tm)| tj.saturating_sub(tm) as f64 * 1e-9)
+                .product();
+            out.push(1.0 / product);
+        }
+    }
+    out
+}
+
+/// Lagrange interpolation in barycentric form with precomputed weights: one division per
+/// state, and exactly the tabulated value at a tabulated instant.
+fn barycentric(window: &[State], weights: &[f64], t: TaiInstant) -> [f64; 3] {
+    let mut num = [0.0; 3];
+    let mut den = 0.0;
+    for (state, &w) in window.iter().zip(weights) {
+        let d = t.seconds_since(state.tai);
+        if d == 0.0 {
+            return state.position_km;
+        }
+        let c = w / d;
+        den += c;
+        for (n, p) in num.iter_mut().zip(state.position_km) {
+            *n += c * p;
+        }
+    }
+    num.map(|n| n / den)
 }
 
 /// Calls `f` with the abscissae of `window` relative to `t` (seconds), without allocating
@@ -230,12 +279,15 @@ fn lagrange(window: &[State], t: TaiInstant) -> [f64; 3] {
 fn lagrange_at_zero(window: &[State], x: &[f64]) -> [f64; 3] {
     let mut out = [0.0; 3];
     for (j, state) in window.iter().enumerate() {
-        let mut basis = 1.0;
+        // L_j(0) = Π_{m≠j} (0 − x_m) / (x_j − x_m), with a single division.
+        let (mut num, mut den) = (1.0, 1.0);
         for (m, &xm) in x.iter().enumerate() {
             if m != j {
-                basis *= -xm / (x[j] - xm);
+                num *= -xm;
+                den *= x[j] - xm;
             }
         }
+        let basis = num / den;
         for (o, p) in out.iter_mut().zip(state.position_km) {
             *o += basis * p;
         }
@@ -252,14 +304,15 @@ fn hermite_at_zero(window: &[State], x: &[f64]) -> [f64; 3] {
     let mut out = [0.0; 3];
     for (j, state) in window.iter().enumerate() {
         // L_j(0) and L_j'(x_j) for the Lagrange basis on the window's abscissae.
-        let mut basis = 1.0;
-        let mut slope = 0.0;
+        let (mut num, mut den, mut slope) = (1.0, 1.0, 0.0);
         for (m, &xm) in x.iter().enumerate() {
             if m != j {
-                basis *= -xm / (x[j] - xm);
+                num *= -xm;
+                den *= x[j] - xm;
                 slope += 1.0 / (x[j] - xm);
             }
         }
+        let basis = num / den;
         let l2 = basis * basis;
         // At the evaluation point 0, (0 - x_j) = -x_j.
         let h = (1.0 + 2.0 * x[j] * slope) * l2;
