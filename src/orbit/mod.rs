@@ -96,6 +96,18 @@ pub enum OrbitError {
 }
 
 impl OrbitError {
+    /// The instant the error is about, for coverage, propagation and time-scale errors.
+    pub fn instant(&self) -> Option<Epoch> {
+        match self {
+            Self::OutsideSpan { instant, .. }
+            | Self::InGap { instant, .. }
+            | Self::Propagation { instant, .. } => Some(*instant),
+            Self::TimeScale(TimeScaleError::BeforeLeapSecondTable { instant })
+            | Self::TimeScale(TimeScaleError::OutOfRange { instant }) => Some(*instant),
+            Self::Parse { .. } | Self::Csv(_) | Self::Eop { .. } => None,
+        }
+    }
+
     /// A parse error at `line` about `key`.
     pub fn parse(line: usize, key: Option<&str>, message: impl Into<String>) -> Self {
         Self::Parse {

@@ -23,14 +23,19 @@ pub fn parse(text: &str, frame: Frame) -> Result<Segment, OrbitError> {
     let pos = [h.require("x_km")?, h.require("y_km")?, h.require("z_km")?];
     let vel_names = ["vx_km_s", "vy_km_s", "vz_km_s"];
     let vel_cols: Vec<Option<usize>> = vel_names.iter().map(|n| h.position(n)).collect();
-    let vel = if vel_cols.iter().all(Option::is_some) {
-        Some(vel_cols.iter().flatten().copied().collect::<Vec<_>>())
-    } else if let Some(i) = vel_cols.iter().position(Option::is_none)
-        && vel_cols.iter().any(Option::is_some)
-    {
-        return Err(h.require(vel_names[i]).unwrap_err().into());
-    } else {
-        None
+    let vel = match vel_cols.as_slice() {
+        [Some(x), Some(y), Some(z)] => Some([*x, *y, *z]),
+        [None, None, None] => None,
+        _ => {
+            // Some velocity columns but not all: name the first missing one.
+            let missing = vel_names
+                .iter()
+                .zip(&vel_cols)
+                .find(|(_, c)| c.is_none())
+                .map_or("vx_km_s", |(n, _)| *n);
+            h.require(missing)?;
+            None
+        }
     };
     let mut states = Vec::with_capacity(table.len());
     let mut lines = Vec::with_capacity(table.len());
