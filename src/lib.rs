@@ -7,6 +7,7 @@
 //! | module | what it is for |
 //! |---|---|
 //! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
+//! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
@@ -16,6 +17,7 @@
 
 pub mod calibration;
 pub mod cli;
+pub mod geodesy;
 pub mod geomag;
 pub mod orbit;
 pub mod tabular;

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod calibrate;
+pub mod field;
 
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
@@ -25,6 +26,8 @@ pub struct Cli {
 pub enum Command {
     /// Calibrate from a CSV of sensor vectors and reference magnitudes.
     Calibrate(calibrate::Args),
+    /// The IGRF-14 field at the points of a CSV file (time, WGS84 geodetic position).
+    Field(field::FieldArgs),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -53,6 +56,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome: Result<(), CliError> = match cli.command {
         Command::Calibrate(args) => calibrate::run(&args),
+        Command::Field(args) => field::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
