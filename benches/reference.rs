@@ -1,12 +1,15 @@
-//! Reference-field throughput: ITRF positions (and, with the field model, R_k) for 10^6
-//! instants from an OEM ephemeris.
+//! Reference-field throughput for 10^6 instants from an OEM ephemeris: the full reference
+//! field (position, geodetic coordinates, IGRF-14 in ECEF and NED, |R|; parallel on rayon's
+//! pool) and, for scale, the ITRF positions alone on one thread.
 //!
 //! Run: `cargo bench --bench reference`.
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use magcal::geomag::igrf::Igrf14;
 use magcal::orbit::Ephemeris;
+use magcal::reference::reference_field;
 use magcal::time::Epoch;
 
 const INSTANTS: usize = 1_000_000;
@@ -62,6 +65,10 @@ fn bench(c: &mut Criterion) {
     let times = instants();
     let mut group = c.benchmark_group("reference_1e6_instants");
     group.sample_size(10);
+    let model = Igrf14::get();
+    group.bench_function("reference_field_parallel", |b| {
+        b.iter(|| black_box(reference_field(&eph, model, black_box(&times)).unwrap()))
+    });
     group.bench_function("positions_itrf_sequential", |b| {
         b.iter(|| black_box(eph.positions_itrf_km(black_box(&times)).unwrap()))
     });

@@ -10,6 +10,7 @@
 //! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
+//! | [`reference`] | ephemeris + field model → the reference field R_k (ECEF, NED, \|R_k\|) per instant |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`timescale`] | TAI, TT and GPS time and the leap-second table ([`timescale::TaiInstant`]) |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
@@ -20,6 +21,7 @@ pub mod cli;
 pub mod geodesy;
 pub mod geomag;
 pub mod orbit;
+pub mod reference;
 pub mod tabular;
 pub mod time;
 pub mod timescale;

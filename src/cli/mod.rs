@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 
 pub mod calibrate;
 pub mod field;
+pub mod reference;
 
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
@@ -28,6 +29,8 @@ pub enum Command {
     Calibrate(calibrate::Args),
     /// The IGRF-14 field at the points of a CSV file (time, WGS84 geodetic position).
     Field(field::FieldArgs),
+    /// The IGRF-14 reference field along an orbit (OEM, TLE or state-vector CSV) at given times.
+    Reference(reference::Args),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -57,6 +60,7 @@ pub fn main() -> ExitCode {
     let outcome: Result<(), CliError> = match cli.command {
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Field(args) => field::run(&args),
+        Command::Reference(args) => reference::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
