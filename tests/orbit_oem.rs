@@ -45,7 +45,12 @@ fn the_shared_sample_parses() {
     let eph = Ephemeris::from_oem(SAMPLE).unwrap();
     assert_eq!(eph.object(), Some("TESTSAT"));
     assert_eq!(eph.notes().len(), 1);
-    assert!(eph.notes()[0].contains("has 3"), "{}", eph.notes()[0]);
+    assert!(
+        eph.notes()[0]
+            .contains("needs 8 states but the segment has 3: interpolating with all 3 (degree 2)"),
+        "{}",
+        eph.notes()[0]
+    );
     assert_eq!(
         eph.span(),
         Span::Intervals(vec![magcal::orbit::Interval {

@@ -37,6 +37,16 @@ pub enum Method {
     Linear,
 }
 
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Lagrange { degree } => write!(f, "Lagrange interpolation of degree {degree}"),
+            Self::Hermite { degree } => write!(f, "Hermite interpolation of degree {degree}"),
+            Self::Linear => f.write_str("linear interpolation"),
+        }
+    }
+}
+
 impl Method {
     /// The number of states the method wants in its window.
     pub fn window(self) -> usize {
@@ -178,7 +188,7 @@ impl Segment {
                 _ => have - 1,
             };
             format!(
-                "{:?} wants {want} states but the segment has {have}: interpolating with all {have} (degree {used})",
+                "{} needs {want} states but the segment has {have}: interpolating with all {have} (degree {used})",
                 self.method
             )
         })
@@ -381,7 +391,9 @@ mod tests {
         let seg = Segment::new(Frame::Gcrf, Method::Lagrange { degree: 7 }, states, None).unwrap();
         let note = seg.degree_note().unwrap();
         assert!(
-            note.contains("wants 8 states but the segment has 3"),
+            note.contains(
+                "Lagrange interpolation of degree 7 needs 8 states but the segment has 3"
+            ),
             "{note}"
         );
     }
