@@ -220,7 +220,12 @@ impl Segment {
             Method::Hermite { .. } => hermite(window, t),
             _ => match self.weights.get(start * k..start * k + k) {
                 Some(w) => barycentric(window, w, t),
-                None => lagrange(window, t),
+                // Not reached (the table covers every window); computed afresh if it were.
+                None => barycentric(
+                    window,
+                    &barycentric_weights(&self.times[start..start + k], k),
+                    t,
+                ),
             },
         }
     }
@@ -279,30 +284,6 @@ fn with_abscissae<R>(window: &[State], t: TaiInstant, f: impl FnOnce(&[f64]) -> 
         let x: Vec<f64> = window.iter().map(|s| s.tai.seconds_since(t)).collect();
         f(&x)
     }
-}
-
-/// Lagrange interpolation through the positions of `window`, evaluated at `t`.
-fn lagrange(window: &[State], t: TaiInstant) -> [f64; 3] {
-    with_abscissae(window, t, |x| lagrange_at_zero(window, x))
-}
-
-fn lagrange_at_zero(window: &[State], x: &[f64]) -> [f64; 3] {
-    let mut out = [0.0; 3];
-    for (j, state) in window.iter().enumerate() {
-        // L_j(0) = Π_{m≠j} (0 − x_m) / (x_j − x_m), with a single division.
-        let (mut num, mut den) = (1.0, 1.0);
-        for (m, &xm) in x.iter().enumerate() {
-            if m != j {
-                num *= -xm;
-                den *= x[j] - xm;
-            }
-        }
-        let basis = num / den;
-        for (o, p) in out.iter_mut().zip(state.position_km) {
-            *o += basis * p;
-        }
-    }
-    out
 }
 
 /// Hermite interpolation through positions and velocities of `window`, evaluated at `t`.

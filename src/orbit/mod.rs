@@ -375,12 +375,18 @@ impl Ephemeris {
 
     /// The frames positions are computed in before the rotation to ITRF.
     pub fn source_frames(&self) -> Vec<Frame> {
-        let mut frames = match &self.source {
-            Source::Tabulated { segments, .. } => segments.iter().map(Segment::frame).collect(),
+        match &self.source {
+            Source::Tabulated { segments, .. } => {
+                let mut frames: Vec<Frame> = Vec::new();
+                for f in segments.iter().map(Segment::frame) {
+                    if !frames.contains(&f) {
+                        frames.push(f);
+                    }
+                }
+                frames
+            }
             Source::Sgp4 { .. } => vec![Frame::Teme],
-        };
-        frames.dedup();
-        frames
+        }
     }
 
     /// The usable span: first and last instant and the gaps between segments.

@@ -418,8 +418,12 @@ fn build_metadata(raw: &RawMeta, stop: usize) -> Result<OemMetadata, OrbitError>
             .map(|(line, value)| epoch(value, line, key, time_system))
             .transpose()
     };
-    let start_time = time("START_TIME")?.ok_or_else(|| missing(raw, "START_TIME", stop))?;
-    let stop_time = time("STOP_TIME")?.ok_or_else(|| missing(raw, "STOP_TIME", stop))?;
+    let required_time = |key: &str| -> Result<TaiInstant, OrbitError> {
+        let (line, value) = raw.require(key, stop)?;
+        epoch(value, line, key, time_system)
+    };
+    let start_time = required_time("START_TIME")?;
+    let stop_time = required_time("STOP_TIME")?;
     let useable_start_time = time("USEABLE_START_TIME")?;
     let useable_stop_time = time("USEABLE_STOP_TIME")?;
     let line_of = |key: &str| raw.get(key).map_or(stop, |(l, _)| l);
@@ -461,12 +465,6 @@ fn build_metadata(raw: &RawMeta, stop: usize) -> Result<OemMetadata, OrbitError>
         useable_stop_time,
         method: method(raw)?,
     })
-}
-
-fn missing(raw: &RawMeta, key: &str, stop: usize) -> OrbitError {
-    raw.require(key, stop)
-        .err()
-        .unwrap_or_else(|| OrbitError::parse(stop, Some(key), "missing"))
 }
 
 /// The interpolation method from `INTERPOLATION` and `INTERPOLATION_DEGREE`.

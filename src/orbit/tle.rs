@@ -241,13 +241,16 @@ pub(crate) fn propagate_teme_km(
         .windows(2)
         .map(|w| w[0].epoch.unix_ns() / 2 + w[1].epoch.unix_ns() / 2)
         .collect();
-    let choice: Vec<usize> = times
-        .iter()
-        .map(|t| bounds.partition_point(|&b| b <= t.unix_ns()))
-        .collect();
+    // Instants grouped by the set that serves them, in one pass.
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); sets.len()];
+    for (k, t) in times.iter().enumerate() {
+        let s = bounds.partition_point(|&b| b <= t.unix_ns());
+        if let Some(g) = groups.get_mut(s) {
+            g.push(k);
+        }
+    }
     let mut out = vec![[0.0; 3]; times.len()];
-    for (s, set) in sets.iter().enumerate() {
-        let idx: Vec<usize> = (0..times.len()).filter(|&k| choice[k] == s).collect();
+    for (set, idx) in sets.iter().zip(&groups) {
         if idx.is_empty() {
             continue;
         }
