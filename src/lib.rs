@@ -11,7 +11,10 @@
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON readers |
 //! | [`store`] | the SQLite store (service layer: async, sqlx) |
+//! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
+//! | [`reference`] | ephemeris + field model → the reference field R_k (ECEF, NED, \|R_k\|) per instant |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
+//! | [`timescale`] | TAI, TT and GPS time and the leap-second table ([`timescale::TaiInstant`]) |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
 
@@ -19,7 +22,10 @@ pub mod calibration;
 pub mod cli;
 pub mod geodesy;
 pub mod geomag;
+pub mod orbit;
+pub mod reference;
 pub mod store;
 pub mod tabular;
 pub mod telemetry;
 pub mod time;
+pub mod timescale;
