@@ -41,33 +41,47 @@ impl Store {
         sensor_key: i64,
         samples: &[TelemetrySample],
     ) -> Result<IngestCounts, StoreError> {
+        let counts = self.insert_telemetry_many(&[(sensor_key, samples)]).await?;
+        Ok(counts[0])
+    }
+
+    /// Stores the samples of several sensors in one transaction (all or nothing), returning
+    /// the counts per entry.
+    pub async fn insert_telemetry_many(
+        &self,
+        batches: &[(i64, &[TelemetrySample])],
+    ) -> Result<Vec<IngestCounts>, StoreError> {
         let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
         let full_sql = insert_sql(ROWS_PER_STATEMENT);
-        let mut stored = 0u64;
-        for chunk in samples.chunks(ROWS_PER_STATEMENT) {
-            let sql = if chunk.len() == ROWS_PER_STATEMENT {
-                full_sql.clone()
-            } else {
-                insert_sql(chunk.len())
-            };
-            let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
-            for s in chunk {
-                query = query
-                    .bind(sensor_key)
-                    .bind(s.time.unix_ns())
-                    .bind(s.b_nt[0])
-                    .bind(s.b_nt[1])
-                    .bind(s.b_nt[2]);
+        let mut counts = Vec::with_capacity(batches.len());
+        for &(sensor_key, samples) in batches {
+            let mut stored = 0u64;
+            for chunk in samples.chunks(ROWS_PER_STATEMENT) {
+                let sql = if chunk.len() == ROWS_PER_STATEMENT {
+                    full_sql.clone()
+                } else {
+                    insert_sql(chunk.len())
+                };
+                let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
+                for s in chunk {
+                    query = query
+                        .bind(sensor_key)
+                        .bind(s.time.unix_ns())
+                        .bind(s.b_nt[0])
+                        .bind(s.b_nt[1])
+                        .bind(s.b_nt[2]);
+                }
+                stored += query.execute(&mut *tx).await?.rows_affected();
             }
-            stored += query.execute(&mut *tx).await?.rows_affected();
+            let stored = stored as usize;
+            counts.push(IngestCounts {
+                received: samples.len(),
+                stored,
+                duplicates: samples.len() - stored,
+            });
         }
         tx.commit().await?;
-        let stored = stored as usize;
-        Ok(IngestCounts {
-            received: samples.len(),
-            stored,
-            duplicates: samples.len() - stored,
-        })
+        Ok(counts)
     }
 
     /// The samples of a sensor with `start <= time < end`, in time order.
