@@ -10,7 +10,10 @@
 //! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
 //! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON readers |
-//! | [`store`] | the SQLite store (service layer: async, sqlx) |
+//! | [`store`] | service layer: the SQLite store (sqlx) |
+//! | [`jobs`] | service layer: the calibration job pipeline and its worker pool |
+//! | [`http`] | service layer: the HTTP API (axum), one module per resource |
+//! | [`server`] | the service assembled: store + workers + HTTP, clean shutdown |
 //! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
 //! | [`reference`] | ephemeris + field model → the reference field R_k (ECEF, NED, \|R_k\|) per instant |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
@@ -22,8 +25,11 @@ pub mod calibration;
 pub mod cli;
 pub mod geodesy;
 pub mod geomag;
+pub mod http;
+pub mod jobs;
 pub mod orbit;
 pub mod reference;
+pub mod server;
 pub mod store;
 pub mod tabular;
 pub mod telemetry;

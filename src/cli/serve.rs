@@ -1,0 +1,101 @@
+//! `magcal serve`: the HTTP service on an embedded SQLite file.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use tracing_subscriber::EnvFilter;
+
+use super::CliError;
+use crate::http::HttpConfig;
+use crate::jobs::WorkerConfig;
+use crate::orbit::EarthOrientation;
+use crate::server::{self, ServiceConfig};
+
+/// Arguments of `magcal serve`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Address to listen on (`127.0.0.1:0` picks a free port and prints it).
+    #[arg(long, env = "MAGCAL_LISTEN", default_value = "127.0.0.1:8080")]
+    pub listen: String,
+    /// The SQLite database file (created when missing).
+    #[arg(long, env = "MAGCAL_DATABASE", default_value = "magcal.db")]
+    pub database: PathBuf,
+    /// Calibration workers (default: the number of cores).
+    #[arg(long, env = "MAGCAL_WORKERS")]
+    pub workers: Option<usize>,
+    /// Largest accepted request body, MiB.
+    #[arg(long, env = "MAGCAL_MAX_BODY_MB", default_value_t = 512)]
+    pub max_body_mb: u64,
+    /// Request time limit, seconds.
+    #[arg(long, env = "MAGCAL_REQUEST_TIMEOUT_S", default_value_t = 300)]
+    pub request_timeout_s: u64,
+    /// An IERS finals2000A file for Earth orientation (default: none, UT1 = UTC, < 0.5 km).
+    #[arg(long, env = "MAGCAL_EOP_FILE")]
+    pub eop: Option<PathBuf>,
+    /// Log format: `text` or `json` (level from RUST_LOG, default info).
+    #[arg(long, env = "MAGCAL_LOG_FORMAT", default_value = "text")]
+    pub log_format: String,
+}
+
+/// Runs `magcal serve` until SIGINT or SIGTERM.
+pub fn run(args: &Args) -> Result<(), CliError> {
+    init_tracing(&args.log_format)?;
+    let mut workers = WorkerConfig::default();
+    if let Some(n) = args.workers {
+        if n == 0 {
+            return Err(CliError::BadInput("--workers must be at least 1".into()));
+        }
+        workers.workers = n;
+    }
+    if let Some(path) = &args.eop {
+        let text = super::read_input(path)?;
+        let eop = EarthOrientation::from_finals2000a(&text)
+            .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
+        workers.earth_orientation = Some(eop);
+    }
+    let config = ServiceConfig {
+        database: args.database.clone(),
+        http: HttpConfig {
+            max_body_bytes: args.max_body_mb.saturating_mul(1024 * 1024),
+            request_timeout: Duration::from_secs(args.request_timeout_s.max(1)),
+        },
+        workers,
+        shutdown_grace: Duration::from_secs(30),
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::Failed(format!("cannot start the runtime: {e}")))?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(&args.listen)
+            .await
+            .map_err(|e| CliError::BadInput(format!("--listen {}: {e}", args.listen)))?;
+        let address = listener
+            .local_addr()
+            .map_err(|e| CliError::Failed(e.to_string()))?;
+        eprintln!(
+            "magcal: listening on http://{address} (database {})",
+            args.database.display()
+        );
+        server::run(config, listener, server::shutdown_signal())
+            .await
+            .map_err(|e| CliError::Failed(e.to_string()))
+    })
+}
+
+fn init_tracing(format: &str) -> Result<(), CliError> {
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    let result = match format {
+        "text" => builder.try_init(),
+        "json" => builder.json().try_init(),
+        other => {
+            return Err(CliError::BadInput(format!(
+                "--log-format must be text or json, not {other:?}"
+            )));
+        }
+    };
+    result.map_err(|e| CliError::Failed(format!("cannot start logging: {e}")))
+}

@@ -1,0 +1,181 @@
+//! The HTTP API (axum): one module per resource, each with its own `router()`.
+//!
+//! Contract: DESIGN.md §5, prefix `/api/v1`, JSON unless stated; errors are
+//! `{"error": {"code", "message"}}` ([`error`]). Cross-cutting layers: a request id
+//! (`x-request-id`, generated when absent and echoed back), a tracing span per request that
+//! carries it, a request timeout, a body limit, and the JSON rewriting of layer errors.
+//! Handlers do I/O through the [`Store`](crate::store::Store) and hand CPU work (parsing
+//! ephemerides, the field model) to blocking threads.
+
+pub mod calibrations;
+pub mod ephemerides;
+pub mod error;
+pub mod field;
+pub mod jobs;
+pub mod ops;
+pub mod satellites;
+pub mod telemetry;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, FromRequest, Request};
+use axum::http::{HeaderName, StatusCode};
+use axum::middleware;
+use serde::de::DeserializeOwned;
+use tower::ServiceBuilder;
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::TraceLayer;
+
+pub use error::ApiError;
+
+use crate::jobs::JobQueue;
+use crate::store::Store;
+use crate::time::Epoch;
+
+/// Settings of the HTTP layer.
+#[derive(Debug, Clone)]
+pub struct HttpConfig {
+    /// Largest accepted request body, bytes.
+    pub max_body_bytes: u64,
+    /// Time limit of a request, from its start to its response.
+    pub request_timeout: Duration,
+}
+
+impl Default for HttpConfig {
+    fn default() -> Self {
+        Self {
+            max_body_bytes: 512 * 1024 * 1024,
+            request_timeout: Duration::from_secs(300),
+        }
+    }
+}
+
+/// What every handler can reach.
+#[derive(Clone)]
+pub struct AppState {
+    /// The store.
+    pub store: Store,
+    /// The job queue (to wake the workers).
+    pub jobs: JobQueue,
+    /// Settings.
+    pub config: Arc<HttpConfig>,
+}
+
+/// The whole application: API routes under `/api/v1`, operations routes also at the root.
+pub fn router(state: AppState) -> Router {
+    let api = Router::new()
+        .merge(satellites::router())
+        .merge(telemetry::router())
+        .merge(ephemerides::router())
+        .merge(field::router())
+        .merge(jobs::router())
+        .merge(calibrations::router())
+        .merge(ops::router());
+    let request_id = HeaderName::from_static("x-request-id");
+    let body_limit = usize::try_from(state.config.max_body_bytes).unwrap_or(usize::MAX);
+    let layers = ServiceBuilder::new()
+        .layer(middleware::from_fn(error::json_errors))
+        .layer(SetRequestIdLayer::new(request_id.clone(), MakeRequestUuid))
+        .layer(TraceLayer::new_for_http().make_span_with(|req: &Request| {
+            let id = req.headers().get("x-request-id").and_then(|v| v.to_str().ok()).unwrap_or("-");
+            tracing::info_span!("request", method = %req.method(), uri = %req.uri(), request_id = %id)
+        }))
+        .layer(PropagateRequestIdLayer::new(request_id))
+        .layer(TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, state.config.request_timeout))
+        .layer(DefaultBodyLimit::max(body_limit));
+    Router::new()
+        .nest("/api/v1", api)
+        .merge(ops::router())
+        .fallback(|| async { ApiError::NotFound("no such route".into()) })
+        .layer(layers)
+        .with_state(state)
+}
+
+/// A JSON body whose rejections are mapped to [`ApiError`]: wrong content type 415, too large
+/// 413, malformed 400.
+pub struct ApiJson<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+        use axum::extract::rejection::JsonRejection;
+        match axum::Json::<T>::from_request(req, state).await {
+            Ok(axum::Json(v)) => Ok(ApiJson(v)),
+            Err(JsonRejection::MissingJsonContentType(_)) => Err(ApiError::UnsupportedMediaType(
+                "expected Content-Type: application/json".into(),
+            )),
+            Err(JsonRejection::BytesRejection(e))
+                if e.status() == StatusCode::PAYLOAD_TOO_LARGE =>
+            {
+                Err(ApiError::PayloadTooLarge(
+                    "request body exceeds the configured limit".into(),
+                ))
+            }
+            Err(e) => Err(ApiError::BadRequest(e.body_text())),
+        }
+    }
+}
+
+/// Parses an RFC 3339 query or body field, naming it in the error (400).
+pub fn parse_time(name: &str, value: &str) -> Result<Epoch, ApiError> {
+    Epoch::parse_rfc3339(value).map_err(|e| ApiError::BadRequest(format!("{name}: {e}")))
+}
+
+/// Checks a client-chosen id: 1 to 64 characters of letters, digits, `.`, `_`, `-`, starting with
+/// a letter or digit (422 otherwise).
+pub fn check_id(kind: &str, id: &str) -> Result<(), ApiError> {
+    let ok = !id.is_empty()
+        && id.len() <= 64
+        && id
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b))
+        && id.as_bytes()[0].is_ascii_alphanumeric();
+    if ok {
+        Ok(())
+    } else {
+        Err(ApiError::Unprocessable(format!(
+            "{kind} id {id:?}: use 1 to 64 letters, digits, '.', '_' or '-', starting with a letter or digit"
+        )))
+    }
+}
+
+/// The media type of a request (lower case, without parameters), if any.
+pub fn media_type(headers: &axum::http::HeaderMap) -> Option<String> {
+    headers
+        .get(axum::http::header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .map(|v| {
+            v.split(';')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_ascii_lowercase()
+        })
+}
+
+/// Rejects a declared Content-Length above the limit before reading (413).
+pub fn check_content_length(headers: &axum::http::HeaderMap, limit: u64) -> Result<(), ApiError> {
+    let declared = headers
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    match declared {
+        Some(n) if n > limit => Err(ApiError::PayloadTooLarge(format!(
+            "request body of {n} bytes exceeds the limit of {limit} bytes"
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// Runs CPU-bound work on the blocking pool.
+pub async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| ApiError::Internal(format!("worker thread failed: {e}")))
+}

@@ -1,0 +1,101 @@
+//! The service assembled: store, job workers and the HTTP API, with a clean shutdown.
+//!
+//! Start-up: open the database (migrations applied), queue again the jobs a dead process left
+//! running, start the workers, serve HTTP. Shutdown (SIGINT, SIGTERM or the caller's future):
+//! stop accepting connections and finish in-flight requests, stop the workers (a running job is
+//! released to the queue at its next stage boundary), close the database.
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::net::TcpListener;
+
+use crate::http::{self, AppState, HttpConfig};
+use crate::jobs::{JobQueue, WorkerConfig, WorkerPool};
+use crate::store::{Store, StoreError};
+
+/// Everything the service needs to start.
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    /// The SQLite file (created when missing).
+    pub database: PathBuf,
+    /// HTTP settings.
+    pub http: HttpConfig,
+    /// Worker settings.
+    pub workers: WorkerConfig,
+    /// How long shutdown waits for running jobs to reach a stage boundary.
+    pub shutdown_grace: Duration,
+}
+
+/// Why the service stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// The database could not be opened or migrated.
+    #[error("{0}")]
+    Store(#[from] StoreError),
+    /// The HTTP server failed.
+    #[error("HTTP server: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Runs the service on `listener` until `shutdown` completes.
+pub async fn run(
+    config: ServiceConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServiceError> {
+    let store = Store::open(&config.database).await?;
+    let requeued = store.requeue_running_jobs().await?;
+    if requeued > 0 {
+        tracing::warn!(
+            requeued,
+            "jobs left running by a previous process are queued again"
+        );
+    }
+    let queue = JobQueue::new();
+    let pool = WorkerPool::start(store.clone(), queue.clone(), config.workers.clone());
+    let state = AppState {
+        store: store.clone(),
+        jobs: queue,
+        config: Arc::new(config.http.clone()),
+    };
+    tracing::info!(address = %listener.local_addr()?, database = %config.database.display(), "serving");
+    let served = axum::serve(listener, http::router(state))
+        .with_graceful_shutdown(shutdown)
+        .await;
+    tracing::info!("shutting down: stopping the workers");
+    pool.shutdown(config.shutdown_grace).await;
+    store.close().await;
+    served?;
+    Ok(())
+}
+
+/// Completes on SIGINT (Ctrl-C) or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        if let Err(e) = tokio::signal::ctrl_c().await {
+            tracing::error!(error = %e, "cannot listen for Ctrl-C");
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "cannot listen for SIGTERM");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = terminate => {}
+    }
+}
