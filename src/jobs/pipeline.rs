@@ -111,8 +111,10 @@ async fn run(
     let fit: Fit = job.fit.parse().map_err(Stop::Failed)?;
     let sensor = store.sensor_by_key(job.sensor_key).await?;
 
+    let mut timer = StageTimer::new();
     stage(store, job, shutdown, 0.05, "loading telemetry").await?;
     let telemetry = store.telemetry(job.sensor_key, job.start, job.end).await?;
+    timer.lap("load");
     let needed = fit.parameter_count() + usize::from(sensor.noise_sigma_nt.is_none());
     let (Some(first), Some(last)) = (
         telemetry.first().map(|s| s.time),
@@ -134,6 +136,7 @@ async fn run(
 
     stage(store, job, shutdown, 0.15, "finding an ephemeris").await?;
     let (record, text) = find_ephemeris(store, &sensor.satellite_id, &telemetry).await?;
+    timer.lap("ephemeris");
 
     stage(store, job, shutdown, 0.25, "computing the reference field").await?;
     let times: Vec<Epoch> = telemetry.iter().map(|s| s.time).collect();
@@ -158,6 +161,7 @@ async fn run(
     })
     .await?
     .map_err(Stop::Failed)?;
+    timer.lap("reference");
 
     stage(store, job, shutdown, 0.7, "calibrating").await?;
     let samples: Vec<Sample> = telemetry
@@ -183,6 +187,7 @@ async fn run(
     })
     .await?
     .map_err(|e| Stop::Failed(e.to_string()))?;
+    timer.lap("calibrate");
 
     stage(store, job, shutdown, 0.9, "storing the version").await?;
     let previous = store.current_calibration(job.sensor_key).await?;
@@ -205,9 +210,45 @@ async fn run(
         body,
     };
     match store.complete_job(&job.id, &new).await {
-        Ok(v) => Ok(v),
+        Ok(v) => {
+            timer.lap("store");
+            tracing::info!(samples = telemetry.len(), stages = %timer, "job stage timings");
+            Ok(v)
+        }
         Err(StoreError::Conflict(_)) => Err(Stop::Cancelled),
         Err(e) => Err(e.into()),
+    }
+}
+
+/// Wall-clock time per stage, for the log.
+struct StageTimer {
+    last: std::time::Instant,
+    laps: Vec<(&'static str, f64)>,
+}
+
+impl StageTimer {
+    fn new() -> Self {
+        Self {
+            last: std::time::Instant::now(),
+            laps: Vec::new(),
+        }
+    }
+
+    fn lap(&mut self, name: &'static str) {
+        let now = std::time::Instant::now();
+        self.laps.push((name, (now - self.last).as_secs_f64()));
+        self.last = now;
+    }
+}
+
+impl std::fmt::Display for StageTimer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let parts: Vec<String> = self
+            .laps
+            .iter()
+            .map(|(n, s)| format!("{n} {s:.3} s"))
+            .collect();
+        f.write_str(&parts.join(", "))
     }
 }
 

@@ -1,0 +1,341 @@
+//! Helpers for the service tests: a simulated pass (OEM + telemetry with known truth), an
+//! in-process server on an ephemeral port with a real SQLite file, and a small HTTP client.
+#![allow(dead_code)]
+
+use std::fmt::Write as _;
+use std::time::Duration;
+
+use magcal::calibration::Params;
+use magcal::calibration::linalg;
+use magcal::geomag::igrf::Igrf14;
+use magcal::http::HttpConfig;
+use magcal::jobs::WorkerConfig;
+use magcal::orbit::Ephemeris;
+use magcal::reference::reference_field;
+use magcal::server::{self, ServiceConfig};
+use magcal::time::Epoch;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use tokio::net::TcpListener;
+use tokio::sync::oneshot;
+
+const MU_KM3_S2: f64 = 398_600.4418;
+
+/// A simulated pass: an EME2000 OEM of a 500 km, 97.4° circular orbit and magnetometer
+/// telemetry of a randomly tumbling spacecraft, with the truth.
+pub struct Dataset {
+    /// CCSDS OEM 2.0 (KVN) text.
+    pub oem: String,
+    /// Telemetry CSV `time,bx_nt,by_nt,bz_nt`.
+    pub telemetry_csv: String,
+    /// True b (nT) and D.
+    pub truth: Params,
+    /// Noise sigma, nT.
+    pub sigma_nt: f64,
+    /// First sample instant.
+    pub first: Epoch,
+    /// Last sample instant.
+    pub last: Epoch,
+    /// Number of samples.
+    pub samples: usize,
+}
+
+/// Orbit start: 2026-06-01T00:00:00Z.
+pub fn orbit_epoch() -> Epoch {
+    Epoch::parse_rfc3339("2026-06-01T00:00:00Z").unwrap()
+}
+
+fn state(t_s: f64) -> ([f64; 3], [f64; 3]) {
+    let r = 6378.137 + 500.0;
+    let (inc, raan) = (97.4_f64.to_radians(), 30.0_f64.to_radians());
+    let n = (MU_KM3_S2 / (r * r * r)).sqrt();
+    let u = n * t_s;
+    let p = [raan.cos(), raan.sin(), 0.0];
+    let q = [-inc.cos() * raan.sin(), inc.cos() * raan.cos(), inc.sin()];
+    let v = (MU_KM3_S2 / r).sqrt();
+    let pos = std::array::from_fn(|i| r * (u.cos() * p[i] + u.sin() * q[i]));
+    let vel = std::array::from_fn(|i| v * (-u.sin() * p[i] + u.cos() * q[i]));
+    (pos, vel)
+}
+
+/// The OEM of the orbit from `start` for `duration_s` (plus 10 minutes each side), states every
+/// 60 s.
+pub fn oem_text(start: Epoch, duration_s: f64) -> String {
+    let margin = 600.0;
+    let first = start.checked_add_ns(-(margin * 1e9) as i64).unwrap();
+    let count = ((duration_s + 2.0 * margin) / 60.0).ceil() as i64 + 1;
+    let last = first.checked_add_ns((count - 1) * 60_000_000_000).unwrap();
+    let stamp = |e: Epoch| e.to_rfc3339().trim_end_matches('Z').to_string();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "CCSDS_OEM_VERS = 2.0\nCREATION_DATE = 2026-05-31T00:00:00\nORIGINATOR = MAGCAL-TESTS\n"
+    );
+    let _ = writeln!(
+        s,
+        "META_START\nOBJECT_NAME = TESTSAT\nOBJECT_ID = 2026-001A\nCENTER_NAME = EARTH"
+    );
+    let _ = writeln!(
+        s,
+        "REF_FRAME = EME2000\nTIME_SYSTEM = UTC\nSTART_TIME = {}\nSTOP_TIME = {}",
+        stamp(first),
+        stamp(last)
+    );
+    let _ = writeln!(
+        s,
+        "INTERPOLATION = LAGRANGE\nINTERPOLATION_DEGREE = 7\nMETA_STOP\n"
+    );
+    for k in 0..count {
+        let e = first.checked_add_ns(k * 60_000_000_000).unwrap();
+        let (p, v) = state(e.seconds_since(start));
+        let _ = writeln!(
+            s,
+            "{} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9}",
+            stamp(e),
+            p[0],
+            p[1],
+            p[2],
+            v[0],
+            v[1],
+            v[2]
+        );
+    }
+    s
+}
+
+fn random_rotation(rng: &mut impl RngExt) -> [[f64; 3]; 3] {
+    let q: [f64; 4] = std::array::from_fn(|_| StandardNormal.sample(rng));
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let [w, x, y, z] = q.map(|v| v / n);
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
+/// The default truth of the service tests: b = [120, −80, 200] nT and a small symmetric D.
+pub fn truth() -> Params {
+    Params::from_p(&[
+        120.0, -80.0, 200.0, 0.02, -0.01, 0.015, 0.003, -0.002, 0.004,
+    ])
+}
+
+/// A pass of `samples` samples every `step_s` seconds from the orbit epoch.
+pub fn dataset(samples: usize, step_s: f64, seed: u64) -> Dataset {
+    let start = orbit_epoch();
+    let duration = step_s * (samples.saturating_sub(1)) as f64;
+    let oem = oem_text(start, duration);
+    let times: Vec<Epoch> = (0..samples)
+        .map(|k| {
+            start
+                .checked_add_ns((k as f64 * step_s * 1e9) as i64)
+                .unwrap()
+        })
+        .collect();
+    let ephemeris = Ephemeris::from_oem(&oem).unwrap();
+    let field = reference_field(&ephemeris, Igrf14::get(), &times).unwrap();
+    let truth = truth();
+    let sigma_nt = 5.0;
+    let inverse = linalg::invert(&truth.correction()).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut csv = String::with_capacity(samples * 80);
+    csv.push_str("time,bx_nt,by_nt,bz_nt\n");
+    for (t, r) in times.iter().zip(&field) {
+        let h = linalg::mat_vec(&random_rotation(&mut rng), &r.field_ecef_nt);
+        let noise: [f64; 3] = std::array::from_fn(|_| {
+            let g: f64 = StandardNormal.sample(&mut rng);
+            sigma_nt * g
+        });
+        let v: [f64; 3] = std::array::from_fn(|i| h[i] + truth.b[i] + noise[i]);
+        let b = linalg::mat_vec(&inverse, &v);
+        let _ = writeln!(csv, "{t},{},{},{}", b[0], b[1], b[2]);
+    }
+    Dataset {
+        oem,
+        telemetry_csv: csv,
+        truth,
+        sigma_nt,
+        first: times[0],
+        last: times[samples - 1],
+        samples,
+    }
+}
+
+/// A service running in this process on an ephemeral port, on a SQLite file in a temp dir.
+pub struct TestServer {
+    /// `http://127.0.0.1:PORT/api/v1`.
+    pub api: String,
+    /// `http://127.0.0.1:PORT`.
+    pub root: String,
+    /// The HTTP client.
+    pub client: reqwest::Client,
+    stop: Option<oneshot::Sender<()>>,
+    handle: Option<tokio::task::JoinHandle<Result<(), server::ServiceError>>>,
+    /// Keeps the database directory alive.
+    pub dir: tempfile::TempDir,
+}
+
+impl TestServer {
+    /// Starts a server with `workers` workers and a body limit of `max_body_bytes`.
+    pub async fn start(workers: usize, max_body_bytes: u64) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        Self::start_in(dir, workers, max_body_bytes).await
+    }
+
+    /// Starts a server on the database in `dir`.
+    pub async fn start_in(dir: tempfile::TempDir, workers: usize, max_body_bytes: u64) -> Self {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let config = ServiceConfig {
+            database: dir.path().join("magcal.db"),
+            http: HttpConfig {
+                max_body_bytes,
+                request_timeout: Duration::from_secs(120),
+            },
+            workers: WorkerConfig {
+                workers,
+                poll_interval: Duration::from_millis(50),
+                earth_orientation: None,
+            },
+            shutdown_grace: Duration::from_secs(20),
+        };
+        let (tx, rx) = oneshot::channel::<()>();
+        let handle = tokio::spawn(server::run(config, listener, async {
+            let _ = rx.await;
+        }));
+        let root = format!("http://{addr}");
+        Self {
+            api: format!("{root}/api/v1"),
+            root,
+            client: reqwest::Client::new(),
+            stop: Some(tx),
+            handle: Some(handle),
+            dir,
+        }
+    }
+
+    /// Shuts the server down cleanly and returns its database directory.
+    pub async fn stop(mut self) -> tempfile::TempDir {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        if let Some(h) = self.handle.take() {
+            h.await.unwrap().unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        std::mem::replace(&mut self.dir, dir)
+    }
+
+    /// POSTs JSON; returns status and body.
+    pub async fn post_json(&self, path: &str, body: serde_json::Value) -> (u16, serde_json::Value) {
+        let r = self
+            .client
+            .post(format!("{}{path}", self.api))
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        let status = r.status().as_u16();
+        (status, r.json().await.unwrap_or(serde_json::Value::Null))
+    }
+
+    /// POSTs a raw body with a content type; returns status and JSON body.
+    pub async fn post_body(
+        &self,
+        path: &str,
+        content_type: &str,
+        body: impl Into<reqwest::Body>,
+    ) -> (u16, serde_json::Value) {
+        let r = self
+            .client
+            .post(format!("{}{path}", self.api))
+            .header("content-type", content_type)
+            .body(body)
+            .send()
+            .await
+            .unwrap();
+        let status = r.status().as_u16();
+        (status, r.json().await.unwrap_or(serde_json::Value::Null))
+    }
+
+    /// GETs JSON; returns status and body.
+    pub async fn get(&self, path: &str) -> (u16, serde_json::Value) {
+        let r = self
+            .client
+            .get(format!("{}{path}", self.api))
+            .send()
+            .await
+            .unwrap();
+        let status = r.status().as_u16();
+        (status, r.json().await.unwrap_or(serde_json::Value::Null))
+    }
+
+    /// Creates a satellite and a sensor.
+    pub async fn create_sensor(&self, sat: &str, sensor: &str, sigma: Option<f64>) {
+        let (s, _) = self
+            .post_json("/satellites", serde_json::json!({"id": sat, "name": sat}))
+            .await;
+        assert!(s == 201 || s == 409, "satellite: {s}");
+        let body = match sigma {
+            Some(sg) => serde_json::json!({"id": sensor, "noise_sigma_nt": sg}),
+            None => serde_json::json!({"id": sensor}),
+        };
+        let (s, b) = self
+            .post_json(&format!("/satellites/{sat}/sensors"), body)
+            .await;
+        assert_eq!(s, 201, "sensor: {b}");
+    }
+
+    /// Polls a job until it leaves queued/running (at most `timeout`).
+    pub async fn wait_job(&self, id: &str, timeout: Duration) -> serde_json::Value {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let (s, job) = self.get(&format!("/jobs/{id}")).await;
+            assert_eq!(s, 200, "{job}");
+            let status = job["status"].as_str().unwrap_or("").to_string();
+            if status != "queued" && status != "running" {
+                return job;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "job {id} still {status} after {timeout:?}"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+}
+
+/// The nine parameters of a version body.
+pub fn version_parameters(v: &serde_json::Value) -> [f64; 9] {
+    let b: Vec<f64> = v["bias"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let d = |i: usize, j: usize| v["d"][i][j].as_f64().unwrap();
+    [
+        b[0],
+        b[1],
+        b[2],
+        d(0, 0),
+        d(1, 1),
+        d(2, 2),
+        d(0, 1),
+        d(0, 2),
+        d(1, 2),
+    ]
+}
