@@ -9,6 +9,7 @@
 //! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
 //! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
+//! | [`simulation`] | the paper's Monte Carlo experiment: orbit and spherical profiles, reports, plots |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
@@ -17,5 +18,6 @@ pub mod calibration;
 pub mod cli;
 pub mod geodesy;
 pub mod geomag;
+pub mod simulation;
 pub mod tabular;
 pub mod time;

@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 
 pub mod calibrate;
 pub mod field;
+pub mod simulate;
 
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
@@ -28,6 +29,9 @@ pub enum Command {
     Calibrate(calibrate::Args),
     /// The IGRF-14 field at the points of a CSV file (time, WGS84 geodetic position).
     Field(field::FieldArgs),
+    /// The paper's Monte Carlo experiment (orbital and spherical profiles), or a simulated data
+    /// set with --write-dataset.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -57,6 +61,7 @@ pub fn main() -> ExitCode {
     let outcome: Result<(), CliError> = match cli.command {
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Field(args) => field::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
