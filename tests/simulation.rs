@@ -376,3 +376,24 @@ fn dataset_files_are_service_inputs() {
     // The same seed gives the same files.
     assert_eq!(dataset::pass(&settings).unwrap(), data);
 }
+
+#[test]
+fn the_committed_example_pass_is_what_the_simulation_writes() {
+    // data/examples/pass: `magcal simulate --write-dataset data/examples/pass --attitude
+    // tumbling --duration-h 2 --step-s 10`.
+    let mut settings = Settings {
+        attitude: AttitudeKind::Tumbling,
+        ..Settings::default()
+    };
+    settings.orbit.duration_s = 7200.0;
+    settings.orbit.step_s = 10.0;
+    let data = dataset::pass(&settings).unwrap();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/examples/pass");
+    for (name, contents) in data.files() {
+        let committed = std::fs::read_to_string(dir.join(name)).unwrap();
+        assert!(
+            committed == contents,
+            "data/examples/pass/{name} is out of date"
+        );
+    }
+}

@@ -218,7 +218,12 @@ pub fn settings(args: &SimulateArgs) -> Result<Settings, CliError> {
             ..MonteCarloSettings::default()
         },
     };
-    let option = |name: &str| format!("--{}", name.replace('_', "-"));
+    let option = |name: &str| match name {
+        "noise_sigma_nt" => "--sigma-nt".to_string(),
+        "duration_s" => "--duration-h".to_string(),
+        "sensor" => "--bias-nt/--d".to_string(),
+        other => format!("--{}", other.replace('_', "-")),
+    };
     let check = |r: Result<(), simulation::SimulationError>| {
         r.map_err(|e| match e {
             simulation::SimulationError::Setting { name, reason } => {

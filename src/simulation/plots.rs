@@ -94,7 +94,7 @@ fn figure(report: &Report, mc: &MonteCarlo, group: &Group) -> String {
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height}" viewBox="0 0 {WIDTH} {height}" font-family="sans-serif" font-size="12">"#
     );
     let title = format!(
-        "{} profile: {} estimates over {} runs (seed {})",
+        "{} profile: {}, estimate per run over {} runs (seed {})",
         match report.profile {
             super::ProfileKind::Orbit => "Orbital",
             super::ProfileKind::Spherical => "Spherical",
@@ -148,15 +148,24 @@ fn figure(report: &Report, mc: &MonteCarlo, group: &Group) -> String {
 }
 
 fn legend(svg: &mut String, report: &Report) {
-    let mut x = LEFT;
     let y = 50.0;
+    let mut x = LEFT;
+    let _ = writeln!(
+        svg,
+        r#"<line x1="{x:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="black" stroke-width="1.5"/>"#,
+        y - 4.0,
+        x + 18.0,
+        y - 4.0
+    );
+    let _ = writeln!(svg, r#"<text x="{:.1}" y="{y:.1}">truth</text>"#, x + 24.0);
+    x += 24.0 + 6.5 * 5.0 + 24.0;
     for (m, summary) in report.methods().iter().enumerate() {
         let usable = !matches!(
             summary.status,
             MethodStatus::Degenerate | MethodStatus::Failed
         );
         let text = if usable {
-            format!("{} (band: predicted ±3σ)", summary.method)
+            summary.method.to_string()
         } else {
             format!(
                 "{}: {}, no estimates",
@@ -182,16 +191,13 @@ fn legend(svg: &mut String, report: &Report) {
             x + 24.0,
             escape(&text)
         );
-        x += 24.0 + 7.0 * text.chars().count() as f64 + 20.0;
+        x += 24.0 + 6.5 * text.chars().count() as f64 + 24.0;
     }
     let _ = writeln!(
         svg,
-        r#"<line x1="{x:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="black" stroke-width="1.5"/>"#,
-        y - 4.0,
-        x + 18.0,
-        y - 4.0
+        r##"<text x="{LEFT:.1}" y="{:.1}" font-size="11" fill="#555555">dots: the estimate of each run; shaded band with dashed edges: truth ± the method's mean predicted 3σ</text>"##,
+        y + 17.0
     );
-    let _ = writeln!(svg, r#"<text x="{:.1}" y="{y:.1}">truth</text>"#, x + 24.0);
 }
 
 fn panel(
