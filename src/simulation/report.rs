@@ -480,6 +480,21 @@ impl Report {
             self.runs,
             nees.join(", ")
         );
+        let fixed: Vec<&str> = crate::calibration::PARAMETER_NAMES
+            .iter()
+            .zip(self.truth())
+            .skip(self.parameter_names().len())
+            .filter(|(_, t)| *t != 0.0)
+            .map(|(n, _)| *n)
+            .collect();
+        if !fixed.is_empty() {
+            let _ = writeln!(
+                out,
+                "Note: the {} fit holds {} at zero while the simulated sensor has them non-zero: the model is misspecified, so the estimates are biased and the NEES is not expected to be {n}.\n",
+                self.settings.estimation.fit,
+                fixed.join(", ")
+            );
+        }
         for m in self.methods() {
             let _ = write!(
                 out,
