@@ -16,6 +16,7 @@
 //! | [`server`] | the service assembled: store + workers + HTTP, clean shutdown |
 //! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
 //! | [`reference`] | ephemeris + field model → the reference field R_k (ECEF, NED, \|R_k\|) per instant |
+//! | [`simulation`] | the paper's Monte Carlo experiment: orbit and spherical profiles, reports, plots |
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`timescale`] | TAI, TT and GPS time and the leap-second table ([`timescale::TaiInstant`]) |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
@@ -30,6 +31,7 @@ pub mod jobs;
 pub mod orbit;
 pub mod reference;
 pub mod server;
+pub mod simulation;
 pub mod store;
 pub mod tabular;
 pub mod telemetry;

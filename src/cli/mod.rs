@@ -13,6 +13,7 @@ pub mod calibrate;
 pub mod field;
 pub mod reference;
 pub mod serve;
+pub mod simulate;
 
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
@@ -34,6 +35,9 @@ pub enum Command {
     Reference(reference::Args),
     /// Run the HTTP service (SQLite store, calibration workers).
     Serve(serve::Args),
+    /// The paper's Monte Carlo experiment (orbital and spherical profiles), or a simulated data
+    /// set with --write-dataset.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -65,6 +69,7 @@ pub fn main() -> ExitCode {
         Command::Field(args) => field::run(&args),
         Command::Reference(args) => reference::run(&args),
         Command::Serve(args) => serve::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
