@@ -19,7 +19,7 @@ use rand_distr::{Distribution, StandardNormal};
 use tokio::net::TcpListener;
 use tokio::sync::oneshot;
 
-const MU_KM3_S2: f64 = 398_600.4418;
+const MU_KM3_S2: f64 = 398_600.441_8;
 
 /// A simulated pass: an EME2000 OEM of a 500 km, 97.4° circular orbit and magnetometer
 /// telemetry of a randomly tumbling spacecraft, with the truth.
