@@ -1,0 +1,271 @@
+//! Telemetry ingest over HTTP: formats, duplicates, all-or-nothing on a late malformed line,
+//! and the error statuses (404, 413, 415) with JSON bodies; plus read-back by window.
+
+mod support;
+
+use serde_json::json;
+use support::TestServer;
+
+fn csv_lines(n: usize, offset_s: usize) -> String {
+    let mut s = String::from("time,bx_nt,by_nt,bz_nt\n");
+    for k in 0..n {
+        let t = magcal::time::Epoch::from_unix_ns(
+            1_780_000_000_000_000_000 + (k + offset_s) as i64 * 1_000_000_000,
+        );
+        s.push_str(&format!(
+            "{t},{},{},{}\n",
+            20000.0 + k as f64,
+            -5000.5,
+            41000.25
+        ));
+    }
+    s
+}
+
+async fn count(server: &TestServer, sat: &str, sensor: &str) -> usize {
+    let (s, v) = server
+        .get(&format!("/satellites/{sat}/sensors/{sensor}/telemetry"))
+        .await;
+    assert_eq!(s, 200, "{v}");
+    v.as_array().unwrap().len()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn formats_duplicates_and_read_back() {
+    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+    server.create_sensor("sat", "mag", None).await;
+    let path = "/satellites/sat/sensors/mag/telemetry";
+
+    let (s, r) = server.post_body(path, "text/csv", csv_lines(100, 0)).await;
+    assert_eq!(
+        (s, r["stored"].as_u64(), r["duplicates"].as_u64()),
+        (200, Some(100), Some(0)),
+        "{r}"
+    );
+    // The same 100 again plus 50 new: the repeats are counted, not stored.
+    let (s, r) = server
+        .post_body(path, "text/csv; charset=utf-8", csv_lines(150, 0))
+        .await;
+    assert_eq!(
+        (s, r["stored"].as_u64(), r["duplicates"].as_u64()),
+        (200, Some(50), Some(100)),
+        "{r}"
+    );
+    assert_eq!(count(&server, "sat", "mag").await, 150);
+
+    let json_body = json!([{"time": "2030-01-01T00:00:00Z", "b_nt": [1.0, 2.0, 3.0]}, {"time": "2030-01-01T00:00:01Z", "b_nt": [4, 5, 6]}]);
+    let (s, r) = server
+        .post_body(path, "application/json", json_body.to_string())
+        .await;
+    assert_eq!((s, r["stored"].as_u64()), (200, Some(2)), "{r}");
+    let nd = "{\"time\":\"2030-01-01T00:00:02Z\",\"b_nt\":[7,8,9]}\n\n{\"time\":\"2030-01-01T00:00:01Z\",\"b_nt\":[4,5,6]}\n";
+    let (s, r) = server.post_body(path, "application/x-ndjson", nd).await;
+    assert_eq!(
+        (s, r["stored"].as_u64(), r["duplicates"].as_u64()),
+        (200, Some(1), Some(1)),
+        "{r}"
+    );
+
+    // Read-back by window, JSON and CSV.
+    let (s, v) = server
+        .get(&format!(
+            "{path}?start=2030-01-01T00:00:01Z&end=2030-01-01T00:00:02Z"
+        ))
+        .await;
+    assert_eq!(s, 200);
+    assert_eq!(
+        v,
+        json!([{"time": "2030-01-01T00:00:01Z", "b_nt": [4.0, 5.0, 6.0]}])
+    );
+    let csv = server
+        .client
+        .get(format!(
+            "{}{path}?format=csv&start=2030-01-01T00:00:00Z",
+            server.api
+        ))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(csv.headers()["content-type"], "text/csv; charset=utf-8");
+    let text = csv.text().await.unwrap();
+    assert_eq!(
+        text,
+        "time,bx_nt,by_nt,bz_nt\n2030-01-01T00:00:00Z,1,2,3\n2030-01-01T00:00:01Z,4,5,6\n2030-01-01T00:00:02Z,7,8,9\n"
+    );
+    let (s, e) = server.get(&format!("{path}?start=tomorrow")).await;
+    assert_eq!((s, e["error"]["code"].as_str()), (400, Some("bad_request")));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_malformed_line_stores_nothing_and_is_named() {
+    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+    server.create_sensor("sat", "mag", None).await;
+    let path = "/satellites/sat/sensors/mag/telemetry";
+    let mut lines: Vec<String> = csv_lines(60_000, 0).lines().map(str::to_string).collect();
+    lines[49_999] = "2026-13-40T00:00:00Z,1,2,3".into(); // line 50,000 of the body (the header is line 1)
+    let (s, e) = server.post_body(path, "text/csv", lines.join("\n")).await;
+    assert_eq!(s, 400, "{e}");
+    let message = e["error"]["message"].as_str().unwrap();
+    assert!(
+        message.starts_with("line 50000, column \"time\""),
+        "{message}"
+    );
+    assert_eq!(count(&server, "sat", "mag").await, 0);
+
+    lines[49_999] = "2026-06-01T00:00:00Z,1,abc,3".into();
+    let (s, e) = server.post_body(path, "text/csv", lines.join("\n")).await;
+    assert_eq!(s, 400);
+    assert!(
+        e["error"]["message"]
+            .as_str()
+            .unwrap()
+            .starts_with("line 50000, column \"by_nt\""),
+        "{e}"
+    );
+    let nd = "{\"time\":\"2030-01-01T00:00:02Z\",\"b_nt\":[7,8,9]}\n{\"time\":\"2030-01-01T00:00:03Z\",\"b_nt\":[7,8]}\n";
+    let (s, e) = server.post_body(path, "application/x-ndjson", nd).await;
+    assert_eq!(s, 400);
+    assert!(
+        e["error"]["message"]
+            .as_str()
+            .unwrap()
+            .starts_with("line 2:"),
+        "{e}"
+    );
+    let (s, e) = server
+        .post_body(path, "application/json", "[{\"time\": 5}]")
+        .await;
+    assert_eq!(s, 400, "{e}");
+    let (s, e) = server
+        .post_body(path, "text/csv", "time,bx_nt,by_nt,bz_nt\n")
+        .await;
+    assert_eq!(
+        (s, e["error"]["code"].as_str()),
+        (422, Some("unprocessable")),
+        "{e}"
+    );
+    let (s, _) = server.post_body(path, "text/csv", "").await;
+    assert_eq!(s, 400);
+    assert_eq!(count(&server, "sat", "mag").await, 0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn error_statuses_are_json() {
+    let server = TestServer::start(1, 1024 * 1024).await;
+    server.create_sensor("sat", "mag", None).await;
+    let path = "/satellites/sat/sensors/mag/telemetry";
+
+    let (s, e) = server.post_body(path, "text/plain", "x").await;
+    assert_eq!(
+        (s, e["error"]["code"].as_str()),
+        (415, Some("unsupported_media_type")),
+        "{e}"
+    );
+    // Over the limit: answered before the body is read, and the connection is closed (a fresh
+    // client, so that no later request reuses it).
+    let fresh = reqwest::Client::new();
+    let r = fresh
+        .post(format!("{}{path}", server.api))
+        .header("content-type", "text/csv")
+        .body(csv_lines(30_000, 0))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 413);
+    let e: serde_json::Value = r.json().await.unwrap();
+    assert_eq!(e["error"]["code"], "payload_too_large", "{e}");
+    let (s, e) = server
+        .post_body(
+            "/satellites/nope/sensors/mag/telemetry",
+            "text/csv",
+            csv_lines(3, 0),
+        )
+        .await;
+    assert_eq!(
+        (s, e["error"]["code"].as_str()),
+        (404, Some("not_found")),
+        "{e}"
+    );
+    assert!(
+        e["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("satellite \"nope\""),
+        "{e}"
+    );
+    let (s, e) = server
+        .post_body(
+            "/satellites/sat/sensors/nope/telemetry",
+            "text/csv",
+            csv_lines(3, 0),
+        )
+        .await;
+    assert_eq!(s, 404, "{e}");
+    assert_eq!(count(&server, "sat", "mag").await, 0);
+
+    let (s, e) = server.get("/no/such/route").await;
+    assert_eq!((s, e["error"]["code"].as_str()), (404, Some("not_found")));
+    let r = server
+        .client
+        .delete(format!("{}/satellites", server.api))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 405);
+    let e: serde_json::Value = r.json().await.unwrap();
+    assert_eq!(e["error"]["code"], "method_not_allowed");
+    let (s, e) = server
+        .post_body("/satellites", "application/json", "{not json")
+        .await;
+    assert_eq!(
+        (s, e["error"]["code"].as_str()),
+        (400, Some("bad_request")),
+        "{e}"
+    );
+    let (s, _) = server.post_body("/satellites", "text/plain", "{}").await;
+    assert_eq!(s, 415);
+    let (s, e) = server.post_json("/satellites", json!({"id": "sat"})).await;
+    assert_eq!(
+        (s, e["error"]["code"].as_str()),
+        (409, Some("conflict")),
+        "{e}"
+    );
+    let (s, _) = server
+        .post_json("/satellites", json!({"id": "bad id!"}))
+        .await;
+    assert_eq!(s, 422);
+    let (s, _) = server
+        .post_json(
+            "/satellites/sat/sensors",
+            json!({"id": "m2", "noise_sigma_nt": -1.0}),
+        )
+        .await;
+    assert_eq!(s, 422);
+    let (s, e) = server
+        .get("/field?time=2026-06-15T00:00:00Z&lat=91&lon=0&alt_km=0")
+        .await;
+    assert_eq!(s, 422, "{e}");
+    let (s, _) = server
+        .get("/field?time=2026-06-15T00:00:00Z&lat=x&lon=0&alt_km=0")
+        .await;
+    assert_eq!(s, 400);
+    let (s, f) = server
+        .get("/field?time=2026-06-15T00:00:00Z&lat=90&lon=0&alt_km=0")
+        .await;
+    assert_eq!(s, 200);
+    assert!(
+        (f["down_nt"].as_f64().unwrap() - 56884.296147).abs() < 1e-3,
+        "{f}"
+    );
+    let r = server
+        .client
+        .get(format!("{}/healthz", server.root))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    assert!(r.headers().contains_key("x-request-id"));
+    server.stop().await;
+}
