@@ -264,3 +264,72 @@ fn bad_input_exits_with_code_2_and_names_line_and_column() {
     let out = magcal(&["calibrate", "--input", "/nonexistent/x.csv"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn compare_against_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = data_path("../../data/examples/sphere.csv");
+    let out = magcal(&[
+        "calibrate",
+        "--input",
+        &input.display().to_string(),
+        "--sigma-nt",
+        "50",
+        "--format",
+        "json",
+    ]);
+    assert!(out.status.success());
+    let cal = dir.path().join("cal.json");
+    std::fs::write(&cal, &out.stdout).unwrap();
+    let truth = dir.path().join("truth.json");
+    let d = [
+        [0.05, 0.01, -0.02],
+        [0.01, -0.03, 0.015],
+        [-0.02, 0.015, 0.04],
+    ];
+    std::fs::write(
+        &truth,
+        serde_json::json!({"b_nt": [800.0, -1200.0, 500.0], "d": d}).to_string(),
+    )
+    .unwrap();
+    let out = magcal(&[
+        "compare",
+        "--calibration",
+        &cal.display().to_string(),
+        "--truth",
+        &truth.display().to_string(),
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("every estimated parameter within 3 sigma"),
+        "{text}"
+    );
+    // A wrong truth is flagged.
+    std::fs::write(
+        &truth,
+        serde_json::json!({"b_nt": [900.0, -1200.0, 500.0], "d": d}).to_string(),
+    )
+    .unwrap();
+    let out = magcal(&[
+        "compare",
+        "--calibration",
+        &cal.display().to_string(),
+        "--truth",
+        &truth.display().to_string(),
+    ]);
+    assert!(
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .contains("MORE THAN 3 SIGMA")
+    );
+    std::fs::write(&truth, "{\"b_nt\": [1, 2]}").unwrap();
+    let out = magcal(&[
+        "compare",
+        "--calibration",
+        &cal.display().to_string(),
+        "--truth",
+        &truth.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -31,10 +31,9 @@ fn spawn(db: &std::path::Path) -> (Child, String) {
     std::thread::spawn(move || {
         let mut tx = Some(tx);
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(rest) = line.strip_prefix("magcal: listening on ") {
-                if let Some(tx) = tx.take() {
-                    let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
-                }
+            if let (Some(rest), Some(tx)) = (line.strip_prefix("magcal: listening on "), tx.take())
+            {
+                let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
             }
         }
     });

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod calibrate;
+pub mod compare;
 pub mod field;
 pub mod reference;
 pub mod serve;
@@ -29,6 +30,8 @@ pub struct Cli {
 pub enum Command {
     /// Calibrate from a CSV of sensor vectors and reference magnitudes.
     Calibrate(calibrate::Args),
+    /// Compare a calibration JSON with a reference (truth) parameter set.
+    Compare(compare::Args),
     /// The IGRF-14 field at the points of a CSV file (time, WGS84 geodetic position).
     Field(field::FieldArgs),
     /// The IGRF-14 reference field along an orbit (OEM, TLE or state-vector CSV) at given times.
@@ -66,6 +69,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome: Result<(), CliError> = match cli.command {
         Command::Calibrate(args) => calibrate::run(&args),
+        Command::Compare(args) => compare::run(&args),
         Command::Field(args) => field::run(&args),
         Command::Reference(args) => reference::run(&args),
         Command::Serve(args) => serve::run(&args),
