@@ -58,7 +58,7 @@ fn parameters(v: &Value, what: &str) -> Result<[f64; 9], CliError> {
     ])
 }
 
-fn read_json(path: &PathBuf) -> Result<Value, CliError> {
+fn read_json(path: &std::path::Path) -> Result<Value, CliError> {
     let text = read_input(path)?;
     serde_json::from_str(&text).map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))
 }
