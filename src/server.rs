@@ -1,11 +1,12 @@
 //! The service assembled: store, job workers and the HTTP API, with a clean shutdown.
 //!
-//! Start-up: open the database (migrations applied), queue again the jobs a dead process left
-//! running, start the workers, serve HTTP. Shutdown (SIGINT, SIGTERM or the caller's future):
+//! Start-up: open the database (migrations applied), create and print an admin token if there is
+//! none, queue again the jobs a dead process left running, start the workers, serve HTTP. Shutdown (SIGINT, SIGTERM or the caller's future):
 //! stop accepting connections and finish in-flight requests, stop the workers (a running job is
 //! released to the queue at its next stage boundary), close the database.
 
 use std::future::Future;
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -14,7 +15,7 @@ use tokio::net::TcpListener;
 
 use crate::http::{self, AppState, HttpConfig};
 use crate::jobs::{JobQueue, WorkerConfig, WorkerPool};
-use crate::store::{Store, StoreError};
+use crate::store::{Role, Store, StoreError};
 
 /// Everything the service needs to start.
 #[derive(Debug, Clone)]
@@ -40,13 +41,16 @@ pub enum ServiceError {
     Io(#[from] std::io::Error),
 }
 
-/// Runs the service on `listener` until `shutdown` completes.
+/// Runs the service on `listener` until `shutdown` completes; `on_ready` is called with the
+/// address once the database is open and the workers run, just before requests are served.
 pub async fn run(
     config: ServiceConfig,
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
+    on_ready: impl FnOnce(SocketAddr) + Send,
 ) -> Result<(), ServiceError> {
     let store = Store::open(&config.database).await?;
+    bootstrap_admin_token(&store).await?;
     let requeued = store.requeue_running_jobs().await?;
     if requeued > 0 {
         tracing::warn!(
@@ -61,7 +65,9 @@ pub async fn run(
         jobs: queue,
         config: Arc::new(config.http.clone()),
     };
-    tracing::info!(address = %listener.local_addr()?, database = %config.database.display(), "serving");
+    let address = listener.local_addr()?;
+    tracing::info!(%address, database = %config.database.display(), "serving");
+    on_ready(address);
     let served = axum::serve(listener, http::router(state))
         .with_graceful_shutdown(shutdown)
         .await;
@@ -69,6 +75,33 @@ pub async fn run(
     pool.shutdown(config.shutdown_grace).await;
     store.close().await;
     served?;
+    Ok(())
+}
+
+/// On the first start (no live token in the database), creates an admin token and prints it
+/// once on stderr: without it nobody could create the others.
+async fn bootstrap_admin_token(store: &Store) -> Result<(), ServiceError> {
+    if store.live_token_count().await? > 0 {
+        return Ok(());
+    }
+    for n in 1.. {
+        let name = if n == 1 {
+            "admin".to_string()
+        } else {
+            format!("admin-{n}")
+        };
+        match store.create_token(&name, Role::Admin).await {
+            Ok((_, secret)) => {
+                eprintln!(
+                    "magcal: created the first API token {name:?} with role admin (shown once, keep it): {secret}"
+                );
+                tracing::warn!(%name, "no API token existed: created an admin token");
+                return Ok(());
+            }
+            Err(StoreError::Conflict(_)) => continue,
+            Err(e) => return Err(e.into()),
+        }
+    }
     Ok(())
 }
 

@@ -92,14 +92,24 @@ async fn ingest_calibrate_approve_uplink() {
 
     // Lifecycle: approve, then an invalid transition, then a second version compared with it.
     let (s, a) = server
-        .post_json(
-            "/satellites/sat-1/sensors/mag-1/calibrations/1/approve",
-            json!({"actor": "alice", "note": "looks good"}),
-        )
+        .post_json("/tokens", json!({"name": "alice", "role": "approver"}))
         .await;
-    assert_eq!(s, 200, "{a}");
+    assert_eq!(s, 201, "{a}");
+    let alice = support::client_with(a["token"].as_str().unwrap());
+    let r = alice
+        .post(format!(
+            "{}/satellites/sat-1/sensors/mag-1/calibrations/1/approve",
+            server.api
+        ))
+        .json(&json!({"note": "looks good"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    let a: serde_json::Value = r.json().await.unwrap();
     assert_eq!(a["status"], "approved");
     assert_eq!(a["history"][1]["actor"], "alice");
+    assert_eq!(a["history"][1]["note"], "looks good");
     let (s, e) = server
         .post_json(
             "/satellites/sat-1/sensors/mag-1/calibrations/1/approve",
@@ -147,11 +157,20 @@ async fn ingest_calibrate_approve_uplink() {
     let (s, u) = server
         .post_json(
             "/satellites/sat-1/sensors/mag-1/calibrations/1/uplinked",
-            json!({"actor": "bob"}),
+            json!({"note": "loaded in pass 42"}),
         )
         .await;
     assert_eq!(s, 200, "{u}");
     assert_eq!(u["status"], "uplinked");
+    let last = u["history"].as_array().unwrap().last().unwrap().clone();
+    assert_eq!(
+        (last["actor"].as_str(), last["to"].as_str()),
+        (Some("tests-admin"), Some("uplinked"))
+    );
+    assert!(
+        last["at"].as_str().unwrap().starts_with("20"),
+        "who and when: {last}"
+    );
     let (s, _) = server
         .post_json(
             "/satellites/sat-1/sensors/mag-1/calibrations/2/uplinked",

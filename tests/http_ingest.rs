@@ -165,7 +165,7 @@ async fn error_statuses_are_json() {
     );
     // Over the limit: answered before the body is read, and the connection is closed (a fresh
     // client, so that no later request reuses it).
-    let fresh = reqwest::Client::new();
+    let fresh = support::client_with(&server.admin_token);
     let r = fresh
         .post(format!("{}{path}", server.api))
         .header("content-type", "text/csv")
@@ -278,24 +278,45 @@ async fn ephemeris_uploads_of_every_kind() {
     let tle = "ISS (ZARYA)\n1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927\n2 25544  51.6416 247.4627 0006703 130.5360 325.0288 15.72125391563537\n";
     let (s, e) = server.post_body(path, "text/plain", tle).await;
     assert_eq!(s, 201, "{e}");
-    assert_eq!((e["kind"].as_str(), e["start"].is_null(), e["end"].is_null()), (Some("tle"), true, true), "{e}");
-    let sample = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/ephemeris/sample_oem.txt")).unwrap();
+    assert_eq!(
+        (e["kind"].as_str(), e["start"].is_null(), e["end"].is_null()),
+        (Some("tle"), true, true),
+        "{e}"
+    );
+    let sample = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/ephemeris/sample_oem.txt"
+    ))
+    .unwrap();
     let (s, e) = server.post_body(path, "text/plain", sample.clone()).await;
     assert_eq!(s, 201, "{e}");
-    assert_eq!((e["kind"].as_str(), e["start"].as_str()), (Some("oem"), Some("2026-01-01T00:00:00Z")));
-    assert!(!e["notes"].as_array().unwrap().is_empty(), "degree 7 with 3 states is noted: {e}");
+    assert_eq!(
+        (e["kind"].as_str(), e["start"].as_str()),
+        (Some("oem"), Some("2026-01-01T00:00:00Z"))
+    );
+    assert!(
+        !e["notes"].as_array().unwrap().is_empty(),
+        "degree 7 with 3 states is noted: {e}"
+    );
     let csv = "time,x_km,y_km,z_km\n2026-01-01T00:00:00Z,6778,0,0\n2026-01-01T00:01:00Z,6770,300,350\n2026-01-01T00:02:00Z,6740,600,690\n";
     let (s, e) = server.post_body(path, "text/csv", csv).await;
     assert_eq!(s, 400, "a CSV needs its frame: {e}");
-    let (s, e) = server.post_body(&format!("{path}?frame=GCRF"), "text/csv", csv).await;
+    let (s, e) = server
+        .post_body(&format!("{path}?frame=GCRF"), "text/csv", csv)
+        .await;
     assert_eq!((s, e["frame"].as_str()), (201, Some("GCRF")), "{e}");
-    let (s, e) = server.post_body(&format!("{path}?frame=B1950"), "text/csv", csv).await;
+    let (s, e) = server
+        .post_body(&format!("{path}?frame=B1950"), "text/csv", csv)
+        .await;
     assert_eq!(s, 400, "{e}");
     let broken = sample.replace("REF_FRAME = EME2000", "REF_FRAME = MARS_FIXED");
     let (s, e) = server.post_body(path, "text/plain", broken).await;
     assert_eq!(s, 400);
     let message = e["error"]["message"].as_str().unwrap();
-    assert!(message.contains("line 9") && message.contains("REF_FRAME"), "{message}");
+    assert!(
+        message.contains("line 9") && message.contains("REF_FRAME"),
+        "{message}"
+    );
     let (s, _) = server.post_body(path, "text/plain", "hello").await;
     assert_eq!(s, 400);
     let (s, _) = server.post_body(path, "application/xml", "<oem/>").await;

@@ -10,8 +10,9 @@ use std::time::{Duration, Instant};
 use serde_json::{Value, json};
 use support::dataset;
 
-/// Starts `magcal serve` on a free port; returns the child and the API base URL.
-fn spawn(db: &std::path::Path) -> (Child, String) {
+/// Starts `magcal serve` on a free port; returns the child, the API base URL and the admin
+/// token it printed (on the first start only).
+fn spawn(db: &std::path::Path) -> (Child, String, Option<String>) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_magcal"))
         .args([
             "serve",
@@ -29,18 +30,22 @@ fn spawn(db: &std::path::Path) -> (Child, String) {
     let stderr = child.stderr.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
-        let mut tx = Some(tx);
+        // Keep reading to the end so the server never blocks on a full pipe.
+        let mut token = None;
         for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let (Some(rest), Some(tx)) = (line.strip_prefix("magcal: listening on "), tx.take())
-            {
-                let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
+            if line.starts_with("magcal: created the first API token") {
+                token = line.rsplit(' ').next().map(str::to_string);
+            }
+            if let Some(rest) = line.strip_prefix("magcal: listening on ") {
+                let base = rest.split_whitespace().next().unwrap_or("").to_string();
+                let _ = tx.send((base, token.take()));
             }
         }
     });
-    let base = rx
+    let (base, token) = rx
         .recv_timeout(Duration::from_secs(30))
         .expect("server address");
-    (child, format!("{base}/api/v1"))
+    (child, format!("{base}/api/v1"), token)
 }
 
 async fn get(client: &reqwest::Client, url: String) -> Value {
@@ -51,8 +56,9 @@ async fn get(client: &reqwest::Client, url: String) -> Value {
 async fn a_killed_job_completes_after_restart_with_one_version() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("magcal.db");
-    let client = reqwest::Client::new();
-    let (mut child, api) = spawn(&db);
+    let (mut child, api, token) = spawn(&db);
+    let token = token.expect("the first start prints an admin token");
+    let client = support::client_with(&token);
 
     let data = dataset(1_000_000, 0.05, 31);
     for (path, body) in [
@@ -111,7 +117,11 @@ async fn a_killed_job_completes_after_restart_with_one_version() {
     child.kill().unwrap();
     child.wait().unwrap();
 
-    let (mut child, api) = spawn(&db);
+    let (mut child, api, again) = spawn(&db);
+    assert!(
+        again.is_none(),
+        "a token is printed only on the first start"
+    );
     let deadline = Instant::now() + Duration::from_secs(120);
     let done = loop {
         let j = get(&client, format!("{api}/jobs/{id}")).await;

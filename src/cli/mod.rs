@@ -15,6 +15,7 @@ pub mod field;
 pub mod reference;
 pub mod serve;
 pub mod simulate;
+pub mod token;
 
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
@@ -41,6 +42,8 @@ pub enum Command {
     /// The paper's Monte Carlo experiment (orbital and spherical profiles), or a simulated data
     /// set with --write-dataset.
     Simulate(simulate::SimulateArgs),
+    /// Create, list and revoke API tokens.
+    Token(token::Args),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -74,6 +77,7 @@ pub fn main() -> ExitCode {
         Command::Reference(args) => reference::run(&args),
         Command::Serve(args) => serve::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Token(args) => token::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

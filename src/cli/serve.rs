@@ -70,14 +70,10 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
             .map_err(|e| CliError::BadInput(format!("--listen {}: {e}", args.listen)))?;
-        let address = listener
-            .local_addr()
-            .map_err(|e| CliError::Failed(e.to_string()))?;
-        eprintln!(
-            "magcal: listening on http://{address} (database {})",
-            args.database.display()
-        );
-        server::run(config, listener, server::shutdown_signal())
+        let database = args.database.display().to_string();
+        let ready =
+            move |address| eprintln!("magcal: listening on http://{address} (database {database})");
+        server::run(config, listener, server::shutdown_signal(), ready)
             .await
             .map_err(|e| CliError::Failed(e.to_string()))
     })

@@ -5,9 +5,10 @@
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::routing::{get, post};
-use axum::{Json, Router};
+use axum::{Extension, Json, Router};
 use serde::{Deserialize, Serialize};
 
+use super::auth::Caller;
 use super::{ApiError, AppState};
 use crate::store::{CalibrationEvent, CalibrationRecord, CalibrationStatus, Sensor};
 
@@ -92,18 +93,17 @@ async fn get_one(
     Ok(Json(view(&sensor, record, Some(history))))
 }
 
-/// Optional body of a lifecycle transition.
+/// Optional body of a lifecycle transition; the actor recorded is the caller's token name.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Transition {
-    /// Who makes the change (until authentication names the caller).
-    pub actor: Option<String>,
     /// A comment for the audit trail.
     pub note: Option<String>,
 }
 
 async fn transition(
     state: AppState,
+    caller: Caller,
     (sat, sensor, version): (String, String, i64),
     body: Bytes,
     to: CalibrationStatus,
@@ -115,7 +115,7 @@ async fn transition(
             .map_err(|e| ApiError::BadRequest(format!("transition body: {e}")))?
     };
     let sensor = state.store.sensor(&sat, &sensor).await?;
-    let actor = request.actor.unwrap_or_else(|| "anonymous".into());
+    let actor = caller.name;
     let record = state
         .store
         .transition_calibration(sensor.key, version, to, &actor, request.note.as_deref())
@@ -127,24 +127,27 @@ async fn transition(
 
 async fn approve(
     State(s): State<AppState>,
+    Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
     body: Bytes,
 ) -> Result<Json<CalibrationView>, ApiError> {
-    transition(s, p, body, CalibrationStatus::Approved).await
+    transition(s, caller, p, body, CalibrationStatus::Approved).await
 }
 
 async fn reject(
     State(s): State<AppState>,
+    Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
     body: Bytes,
 ) -> Result<Json<CalibrationView>, ApiError> {
-    transition(s, p, body, CalibrationStatus::Rejected).await
+    transition(s, caller, p, body, CalibrationStatus::Rejected).await
 }
 
 async fn uplinked(
     State(s): State<AppState>,
+    Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
     body: Bytes,
 ) -> Result<Json<CalibrationView>, ApiError> {
-    transition(s, p, body, CalibrationStatus::Uplinked).await
+    transition(s, caller, p, body, CalibrationStatus::Uplinked).await
 }

@@ -3,10 +3,12 @@
 //! Contract: DESIGN.md §5, prefix `/api/v1`, JSON unless stated; errors are
 //! `{"error": {"code", "message"}}` ([`error`]). Cross-cutting layers: a request id
 //! (`x-request-id`, generated when absent and echoed back), a tracing span per request that
-//! carries it, a request timeout, a body limit, and the JSON rewriting of layer errors.
+//! carries it, a request timeout, a body limit, the JSON rewriting of layer errors, and the
+//! bearer-token check of [`auth`] on every route but `/healthz`.
 //! Handlers do I/O through the [`Store`](crate::store::Store) and hand CPU work (parsing
 //! ephemerides, the field model) to blocking threads.
 
+pub mod auth;
 pub mod calibrations;
 pub mod ephemerides;
 pub mod error;
@@ -15,6 +17,7 @@ pub mod jobs;
 pub mod ops;
 pub mod satellites;
 pub mod telemetry;
+pub mod tokens;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -73,6 +76,7 @@ pub fn router(state: AppState) -> Router {
         .merge(field::router())
         .merge(jobs::router())
         .merge(calibrations::router())
+        .merge(tokens::router())
         .merge(ops::router());
     let request_id = HeaderName::from_static("x-request-id");
     let body_limit = usize::try_from(state.config.max_body_bytes).unwrap_or(usize::MAX);
@@ -89,6 +93,10 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .nest("/api/v1", api)
         .merge(ops::router())
+        .route_layer(middleware::from_fn_with_state(
+            state.clone(),
+            auth::authorize,
+        ))
         .fallback(|| async { ApiError::NotFound("no such route".into()) })
         .layer(layers)
         .with_state(state)

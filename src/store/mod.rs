@@ -1,5 +1,5 @@
-//! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs and calibration
-//! versions with their audit trail.
+//! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs, calibration versions
+//! with their audit trail, and API tokens.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
 //! macros, so no database is needed to build). Migrations under `migrations/` are embedded with
@@ -13,6 +13,7 @@ mod ephemerides;
 mod jobs;
 mod satellites;
 mod telemetry;
+mod tokens;
 
 use std::path::Path;
 use std::str::FromStr;
@@ -27,6 +28,7 @@ pub use ephemerides::{EphemerisRecord, NewEphemeris};
 pub use jobs::{Job, JobStatus, NewJob};
 pub use satellites::{Satellite, Sensor};
 pub use telemetry::IngestCounts;
+pub use tokens::{Role, Token};
 
 use crate::time::Epoch;
 
@@ -96,11 +98,18 @@ impl Store {
 }
 
 /// The schema migrations, embedded from `migrations/` (numbered, applied in order, each once).
-const MIGRATIONS: &[(i64, &str, &str)] = &[(
-    1,
-    "initial",
-    include_str!("../../migrations/0001_initial.sql"),
-)];
+const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (
+        1,
+        "initial",
+        include_str!("../../migrations/0001_initial.sql"),
+    ),
+    (
+        3,
+        "tokens",
+        include_str!("../../migrations/0003_tokens.sql"),
+    ),
+];
 
 fn migrator() -> Migrator {
     Migrator::with_migrations(

@@ -180,8 +180,10 @@ pub struct TestServer {
     pub api: String,
     /// `http://127.0.0.1:PORT`.
     pub root: String,
-    /// The HTTP client.
+    /// The HTTP client, sending the admin token.
     pub client: reqwest::Client,
+    /// The admin token the client sends.
+    pub admin_token: String,
     stop: Option<oneshot::Sender<()>>,
     handle: Option<tokio::task::JoinHandle<Result<(), server::ServiceError>>>,
     /// Keeps the database directory alive.
@@ -197,10 +199,12 @@ impl TestServer {
 
     /// Starts a server on the database in `dir`.
     pub async fn start_in(dir: tempfile::TempDir, workers: usize, max_body_bytes: u64) -> Self {
+        let database = dir.path().join("magcal.db");
+        let admin_token = admin_token(&database).await;
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
         let config = ServiceConfig {
-            database: dir.path().join("magcal.db"),
+            database,
             http: HttpConfig {
                 max_body_bytes,
                 request_timeout: Duration::from_secs(120),
@@ -213,14 +217,16 @@ impl TestServer {
             shutdown_grace: Duration::from_secs(20),
         };
         let (tx, rx) = oneshot::channel::<()>();
-        let handle = tokio::spawn(server::run(config, listener, async {
+        let shutdown = async {
             let _ = rx.await;
-        }));
+        };
+        let handle = tokio::spawn(server::run(config, listener, shutdown, |_| {}));
         let root = format!("http://{addr}");
         Self {
             api: format!("{root}/api/v1"),
             root,
-            client: reqwest::Client::new(),
+            client: client_with(&admin_token),
+            admin_token,
             stop: Some(tx),
             handle: Some(handle),
             dir,
@@ -316,6 +322,39 @@ impl TestServer {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
     }
+}
+
+/// A token named `tests-admin` with role admin in the database (created on first use).
+async fn admin_token(database: &std::path::Path) -> String {
+    use std::sync::Mutex;
+    static TOKENS: Mutex<Vec<(std::path::PathBuf, String)>> = Mutex::new(Vec::new());
+    if let Some((_, t)) = TOKENS.lock().unwrap().iter().find(|(p, _)| p == database) {
+        return t.clone();
+    }
+    let store = magcal::store::Store::open(database).await.unwrap();
+    let (_, secret) = store
+        .create_token("tests-admin", magcal::store::Role::Admin)
+        .await
+        .unwrap();
+    store.close().await;
+    TOKENS
+        .lock()
+        .unwrap()
+        .push((database.to_path_buf(), secret.clone()));
+    secret
+}
+
+/// An HTTP client that sends `token` as a bearer token.
+pub fn client_with(token: &str) -> reqwest::Client {
+    let mut headers = reqwest::header::HeaderMap::new();
+    headers.insert(
+        reqwest::header::AUTHORIZATION,
+        format!("Bearer {token}").parse().unwrap(),
+    );
+    reqwest::Client::builder()
+        .default_headers(headers)
+        .build()
+        .unwrap()
 }
 
 /// The nine parameters of a version body.

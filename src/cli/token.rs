@@ -1,0 +1,101 @@
+//! `magcal token`: create, list and revoke API tokens in the database.
+
+use std::path::PathBuf;
+
+use super::CliError;
+use crate::store::{Role, Store, StoreError};
+
+/// Arguments of `magcal token`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// What to do.
+    #[command(subcommand)]
+    pub action: Action,
+    /// The SQLite database file of the service.
+    #[arg(
+        long,
+        env = "MAGCAL_DATABASE",
+        default_value = "magcal.db",
+        global = true
+    )]
+    pub database: PathBuf,
+}
+
+/// Token actions.
+#[derive(Debug, clap::Subcommand)]
+pub enum Action {
+    /// Create a token and print it (once; only its hash is stored).
+    Create {
+        /// Unique name of the holder.
+        #[arg(long)]
+        name: String,
+        /// viewer, operator, approver or admin.
+        #[arg(long)]
+        role: String,
+    },
+    /// List the tokens (names, roles, state; never the secrets).
+    List,
+    /// Revoke a token by name.
+    Revoke {
+        /// The token's name.
+        #[arg(long)]
+        name: String,
+    },
+}
+
+fn store_error(e: StoreError) -> CliError {
+    match e {
+        StoreError::NotFound(_) | StoreError::Conflict(_) => CliError::BadInput(e.to_string()),
+        other => CliError::Failed(other.to_string()),
+    }
+}
+
+/// Runs `magcal token`.
+pub fn run(args: &Args) -> Result<(), CliError> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::Failed(format!("cannot start the runtime: {e}")))?;
+    runtime.block_on(async {
+        let store = Store::open(&args.database)
+            .await
+            .map_err(|e| CliError::Failed(format!("{}: {e}", args.database.display())))?;
+        let result = match &args.action {
+            Action::Create { name, role } => {
+                let role: Role = role.parse().map_err(CliError::BadInput)?;
+                crate::http::check_id("token", name)
+                    .map_err(|e| CliError::BadInput(e.to_string()))?;
+                let (token, secret) = store.create_token(name, role).await.map_err(store_error)?;
+                eprintln!(
+                    "magcal: token {:?} with role {} created; it is shown once:",
+                    token.name, token.role
+                );
+                println!("{secret}");
+                Ok(())
+            }
+            Action::List => {
+                println!("{:<24} {:<9} {:<32} revoked", "name", "role", "created");
+                for t in store.tokens().await.map_err(store_error)? {
+                    let revoked = t
+                        .revoked
+                        .map(|e| e.to_rfc3339())
+                        .unwrap_or_else(|| "-".into());
+                    println!(
+                        "{:<24} {:<9} {:<32} {revoked}",
+                        t.name,
+                        t.role,
+                        t.created.to_rfc3339()
+                    );
+                }
+                Ok(())
+            }
+            Action::Revoke { name } => {
+                let t = store.revoke_token(name).await.map_err(store_error)?;
+                eprintln!("magcal: token {:?} revoked", t.name);
+                Ok(())
+            }
+        };
+        store.close().await;
+        result
+    })
+}
