@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 
 pub mod calibrate;
 pub mod field;
+pub mod import;
 pub mod reference;
 
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
@@ -31,6 +32,8 @@ pub enum Command {
     Field(field::FieldArgs),
     /// The IGRF-14 reference field along an orbit (OEM, TLE or state-vector CSV) at given times.
     Reference(reference::Args),
+    /// Import recorded telemetry (MCAP) into the database.
+    Import(import::Args),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -61,6 +64,7 @@ pub fn main() -> ExitCode {
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Field(args) => field::run(&args),
         Command::Reference(args) => reference::run(&args),
+        Command::Import(args) => import::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -11,6 +11,7 @@
 mod calibrations;
 mod ephemerides;
 mod jobs;
+mod mcap;
 mod satellites;
 mod telemetry;
 

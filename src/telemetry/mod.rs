@@ -1,13 +1,15 @@
-//! Magnetometer telemetry: the sample type and the readers of the text formats the service
-//! accepts (CSV, JSON, NDJSON).
+//! Magnetometer telemetry: the sample type and the readers of the formats the service accepts
+//! (CSV, JSON, NDJSON, and MCAP recordings with ROS 2 CDR or JSON channels: [`mcap`]).
 //!
 //! Readers are incremental where the format allows it: [`LineSplitter`] turns a byte stream
 //! (an HTTP body arriving in chunks) into numbered lines, and [`csv::CsvTelemetry`] and
 //! [`json::NdjsonTelemetry`] turn lines into samples, so an upload is never held as text. Every
 //! error names the line (and column or field) of the problem. Pure: no I/O.
 
+pub mod cdr;
 pub mod csv;
 pub mod json;
+pub mod mcap;
 
 use crate::tabular::CsvError;
 use crate::time::Epoch;
