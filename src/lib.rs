@@ -9,7 +9,7 @@
 //! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
 //! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
-//! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON readers |
+//! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON / MCAP (ROS 2 CDR, JSON) readers |
 //! | [`store`] | the SQLite store (service layer: async, sqlx) |
 //! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
 //! | [`reference`] | ephemeris + field model → the reference field R_k (ECEF, NED, \|R_k\|) per instant |

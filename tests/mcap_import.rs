@@ -81,12 +81,8 @@ fn python_ros2_lz4_file_has_the_readme_values() {
             let x_t = f64::from_bits(x_bits[i]);
             assert_eq!(s.b_nt, [x_t * 1e9, y_t * 1e9, z_t * 1e9]);
             let nominal = [20000.0 + i as f64, -10000.0, 45000.0];
-            for k in 0..3 {
-                assert!(
-                    (s.b_nt[k] - nominal[k]).abs() < 1e-6,
-                    "{i} {k}: {:?}",
-                    s.b_nt
-                );
+            for (got, want) in s.b_nt.iter().zip(nominal) {
+                assert!((got - want).abs() < 1e-6, "{i}: {:?}", s.b_nt);
             }
         }
     }

@@ -76,7 +76,7 @@ impl FromStr for TopicMapping {
     /// Parses `TOPIC=SENSOR` (split at the last `=`), or `TOPIC` alone for the default sensor.
     fn from_str(text: &str) -> Result<Self, String> {
         let (topic, sensor) = match text.rsplit_once('=') {
-            Some((_, s)) if s.is_empty() => return Err(format!("{text:?}: empty sensor id")),
+            Some((_, "")) => return Err(format!("{text:?}: empty sensor id")),
             Some((t, s)) => (t, Some(s.to_string())),
             None => (text, None),
         };

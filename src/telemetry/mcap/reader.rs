@@ -297,10 +297,11 @@ impl<'o> State<'o> {
                 reason: format!("channel id {}: {reason}", record.id),
             });
         }
-        if matches!(self.options.topics, TopicSelection::Map(_)) && !mapped {
-            if !matches!(kind, Kind::Skipped(_)) {
-                kind = Kind::Skipped("topic not in the topic mapping".into());
-            }
+        if matches!(self.options.topics, TopicSelection::Map(_))
+            && !mapped
+            && !matches!(kind, Kind::Skipped(_))
+        {
+            kind = Kind::Skipped("topic not in the topic mapping".into());
         }
         if self.by_id.len() <= id {
             self.by_id.resize(id + 1, usize::MAX);
