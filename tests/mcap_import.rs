@@ -553,4 +553,10 @@ fn topic_mapping_syntax() {
     assert_eq!((m.topic.as_str(), m.sensor), ("/mag", None));
     assert!("=mag-1".parse::<TopicMapping>().is_err());
     assert!("/mag=".parse::<TopicMapping>().is_err());
+    let t: TimeSource = serde_json::from_str("\"log\"").unwrap();
+    assert_eq!(t, TimeSource::LogTime);
+    assert_eq!(
+        serde_json::to_string(&TimeSource::HeaderStamp).unwrap(),
+        "\"header\""
+    );
 }

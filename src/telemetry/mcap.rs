@@ -37,8 +37,8 @@ use serde::Serialize;
 
 use super::TelemetrySample;
 
-/// Which instant a sample gets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+/// Which instant a sample gets; `header` or `log` in JSON and query strings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 pub enum TimeSource {
     /// The time the message carries: the ROS `header.stamp`, or the JSON `t_ns` / `time` /
     /// `header.stamp` member (required in every message).
