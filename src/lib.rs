@@ -9,7 +9,7 @@
 //! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
 //! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
-//! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON readers |
+//! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON / MCAP (ROS 2 CDR, JSON) readers |
 //! | [`store`] | service layer: the SQLite store (sqlx) |
 //! | [`jobs`] | service layer: the calibration job pipeline and its worker pool |
 //! | [`http`] | service layer: the HTTP API (axum), one module per resource |

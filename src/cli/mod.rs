@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 pub mod calibrate;
 pub mod compare;
 pub mod field;
+pub mod import;
 pub mod reference;
 pub mod serve;
 pub mod simulate;
@@ -44,6 +45,8 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Create, list and revoke API tokens.
     Token(token::Args),
+    /// Import recorded telemetry (MCAP) into the database.
+    Import(import::Args),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -78,6 +81,7 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Token(args) => token::run(&args),
+        Command::Import(args) => import::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
