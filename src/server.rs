@@ -1,9 +1,10 @@
 //! The service assembled: store, job workers and the HTTP API, with a clean shutdown.
 //!
 //! Start-up: open the database (migrations applied), queue again the jobs a dead process left
-//! running, start the workers, serve HTTP. Shutdown (SIGINT, SIGTERM or the caller's future):
-//! stop accepting connections and finish in-flight requests, stop the workers (a running job is
-//! released to the queue at its next stage boundary), close the database.
+//! running, start the workers and the schedule scheduler, serve HTTP. Shutdown (SIGINT,
+//! SIGTERM or the caller's future): stop accepting connections and finish in-flight requests,
+//! stop the scheduler and the workers (a running job is released to the queue at its next
+//! stage boundary), close the database.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -13,7 +14,9 @@ use std::time::Duration;
 use tokio::net::TcpListener;
 
 use crate::http::{self, AppState, HttpConfig};
-use crate::jobs::{JobQueue, WorkerConfig, WorkerPool};
+use crate::jobs::{
+    JobQueue, Scheduler, SchedulerConfig, SchedulerWake, SystemClock, WorkerConfig, WorkerPool,
+};
 use crate::store::{Store, StoreError};
 
 /// Everything the service needs to start.
@@ -56,16 +59,27 @@ pub async fn run(
     }
     let queue = JobQueue::new();
     let pool = WorkerPool::start(store.clone(), queue.clone(), config.workers.clone());
+    let wake = SchedulerWake::new();
+    let scheduler = Scheduler::new(
+        store.clone(),
+        queue.clone(),
+        SystemClock,
+        wake.clone(),
+        SchedulerConfig::default(),
+    )
+    .start();
     let state = AppState {
         store: store.clone(),
         jobs: queue,
+        schedules: wake,
         config: Arc::new(config.http.clone()),
     };
     tracing::info!(address = %listener.local_addr()?, database = %config.database.display(), "serving");
     let served = axum::serve(listener, http::router(state))
         .with_graceful_shutdown(shutdown)
         .await;
-    tracing::info!("shutting down: stopping the workers");
+    tracing::info!("shutting down: stopping the scheduler and the workers");
+    scheduler.shutdown(config.shutdown_grace).await;
     pool.shutdown(config.shutdown_grace).await;
     store.close().await;
     served?;

@@ -14,6 +14,7 @@ pub mod field;
 pub mod jobs;
 pub mod ops;
 pub mod satellites;
+pub mod schedules;
 pub mod telemetry;
 
 use std::sync::Arc;
@@ -31,7 +32,7 @@ use tower_http::trace::TraceLayer;
 
 pub use error::ApiError;
 
-use crate::jobs::JobQueue;
+use crate::jobs::{JobQueue, SchedulerWake};
 use crate::store::Store;
 use crate::time::Epoch;
 
@@ -60,6 +61,8 @@ pub struct AppState {
     pub store: Store,
     /// The job queue (to wake the workers).
     pub jobs: JobQueue,
+    /// Wakes the scheduler when schedules change.
+    pub schedules: SchedulerWake,
     /// Settings.
     pub config: Arc<HttpConfig>,
 }
@@ -73,6 +76,7 @@ pub fn router(state: AppState) -> Router {
         .merge(field::router())
         .merge(jobs::router())
         .merge(calibrations::router())
+        .merge(schedules::router())
         .merge(ops::router());
     let request_id = HeaderName::from_static("x-request-id");
     let body_limit = usize::try_from(state.config.max_body_bytes).unwrap_or(usize::MAX);

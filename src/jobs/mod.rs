@@ -1,4 +1,6 @@
-//! Calibration jobs: the queue handle, the worker pool and the pipeline each job runs.
+//! Calibration jobs: the queue handle, the worker pool, the pipeline each job runs, and the
+//! [`scheduler`] that queues the jobs of recalibration schedules ([`cron`] due times, read
+//! from a [`clock`]).
 //!
 //! Jobs live in the database ([`crate::store::Job`]); a worker claims the oldest queued job
 //! atomically, runs [`pipeline`] (CPU work on blocking threads, off the async runtime),
@@ -7,7 +9,10 @@
 //! released to the queue; a job whose worker died with the process is queued again at the
 //! next start-up ([`crate::store::Store::requeue_running_jobs`]).
 
+pub mod clock;
+pub mod cron;
 pub mod pipeline;
+pub mod scheduler;
 mod version;
 
 use std::sync::Arc;
@@ -17,6 +22,9 @@ use std::time::Duration;
 use tokio::sync::Notify;
 use tokio::task::JoinHandle;
 use tracing::Instrument;
+
+pub use clock::{Clock, ManualClock, SystemClock};
+pub use scheduler::{PassReport, Scheduler, SchedulerConfig, SchedulerHandle, SchedulerWake};
 
 use crate::orbit::EarthOrientation;
 use crate::store::Store;

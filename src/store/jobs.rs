@@ -145,22 +145,33 @@ fn job_from(row: &SqliteRow) -> Result<Job, StoreError> {
     })
 }
 
+/// Inserts a queued job created at `created` (on a pool or inside a transaction); returns its
+/// new id.
+pub(super) async fn insert_job_row<'e>(
+    executor: impl sqlx::SqliteExecutor<'e>,
+    job: &NewJob,
+    created: Epoch,
+) -> Result<String, StoreError> {
+    let id = uuid::Uuid::new_v4().to_string();
+    sqlx::query(
+        "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
+    )
+    .bind(&id)
+    .bind(job.sensor_key)
+    .bind(job.start.unix_ns())
+    .bind(job.end.unix_ns())
+    .bind(&job.method)
+    .bind(&job.fit)
+    .bind(created.unix_ns())
+    .execute(executor)
+    .await?;
+    Ok(id)
+}
+
 impl Store {
     /// Queues a job.
     pub async fn insert_job(&self, job: &NewJob) -> Result<Job, StoreError> {
-        let id = uuid::Uuid::new_v4().to_string();
-        sqlx::query(
-            "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
-        )
-        .bind(&id)
-        .bind(job.sensor_key)
-        .bind(job.start.unix_ns())
-        .bind(job.end.unix_ns())
-        .bind(&job.method)
-        .bind(&job.fit)
-        .bind(now().unix_ns())
-        .execute(self.pool())
-        .await?;
+        let id = insert_job_row(self.pool(), job, now()).await?;
         self.job(&id).await
     }
 

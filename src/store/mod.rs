@@ -1,5 +1,5 @@
-//! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs and calibration
-//! versions with their audit trail.
+//! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs, calibration
+//! versions with their audit trail, and recalibration schedules with their runs.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
 //! macros, so no database is needed to build). Migrations under `migrations/` are embedded with
@@ -12,6 +12,7 @@ mod calibrations;
 mod ephemerides;
 mod jobs;
 mod satellites;
+mod schedules;
 mod telemetry;
 
 use std::path::Path;
@@ -26,6 +27,7 @@ pub use calibrations::{CalibrationEvent, CalibrationRecord, CalibrationStatus, N
 pub use ephemerides::{EphemerisRecord, NewEphemeris};
 pub use jobs::{Job, JobStatus, NewJob};
 pub use satellites::{Satellite, Sensor};
+pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
 
 use crate::time::Epoch;
@@ -96,11 +98,18 @@ impl Store {
 }
 
 /// The schema migrations, embedded from `migrations/` (numbered, applied in order, each once).
-const MIGRATIONS: &[(i64, &str, &str)] = &[(
-    1,
-    "initial",
-    include_str!("../../migrations/0001_initial.sql"),
-)];
+const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (
+        1,
+        "initial",
+        include_str!("../../migrations/0001_initial.sql"),
+    ),
+    (
+        2,
+        "schedules",
+        include_str!("../../migrations/0002_schedules.sql"),
+    ),
+];
 
 fn migrator() -> Migrator {
     Migrator::with_migrations(

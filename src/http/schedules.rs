@@ -1,0 +1,234 @@
+//! Recalibration schedules: `POST /schedules` (201), `GET /schedules`, `GET /schedules/{id}`,
+//! `DELETE /schedules/{id}` (204).
+//!
+//! A schedule queues a calibration job of a sensor at every due time of a five-field cron
+//! expression in UTC, for the window of `window_s` seconds that ends at the due time. The
+//! scheduler ([`crate::jobs::scheduler`]) records each due time once, as `enqueued` (with the
+//! job) or `skipped` (with the reason: no or too few samples, or missed while the service was
+//! down).
+
+use axum::extract::{Path, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use serde::{Deserialize, Serialize};
+
+use super::{ApiError, ApiJson, AppState};
+use crate::calibration::{Fit, Method};
+use crate::jobs::cron::{CronError, CronSchedule};
+use crate::store::{self, JobStatus, NewSchedule, RunStatus, Schedule, ScheduleRun};
+use crate::time::Epoch;
+
+/// The longest window, seconds (366 days).
+pub const MAX_WINDOW_S: i64 = 366 * 86_400;
+
+/// Runs shown per schedule in `GET /schedules` (newest first).
+const RUNS_IN_LIST: i64 = 5;
+/// Runs shown in `GET /schedules/{id}` (newest first).
+const RUNS_IN_ONE: i64 = 100;
+
+/// The routes of this resource.
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/schedules", get(list).post(create))
+        .route("/schedules/{id}", get(get_one).delete(delete))
+}
+
+/// Request body of `POST /schedules`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CreateSchedule {
+    /// Satellite id.
+    pub satellite: String,
+    /// Sensor id.
+    pub sensor: String,
+    /// Five-field cron expression (minute hour day-of-month month day-of-week), UTC.
+    pub cron: String,
+    /// Window length, seconds (1 to [`MAX_WINDOW_S`]): a run at due time `d` calibrates the
+    /// samples with `d − window_s <= time < d`.
+    pub window_s: i64,
+    /// `consistent` (default), `twostep` or `centered`.
+    pub method: Option<String>,
+    /// `symmetric` (default), `diagonal` or `bias`.
+    pub fit: Option<String>,
+    /// The fewest samples in the window for a job to be queued (default 1); fewer records a
+    /// skipped run.
+    pub min_samples: Option<i64>,
+}
+
+/// One due time of a schedule as returned by the API.
+#[derive(Debug, Serialize)]
+pub struct RunView {
+    /// The due time, RFC 3339 (the window's end, exclusive).
+    pub due: String,
+    /// The window's start, RFC 3339 (inclusive).
+    pub start: Option<String>,
+    /// `enqueued` or `skipped`.
+    pub status: RunStatus,
+    /// The queued job.
+    pub job_id: Option<String>,
+    /// That job's current status.
+    pub job_status: Option<JobStatus>,
+    /// Why it was skipped.
+    pub reason: Option<String>,
+    /// When the scheduler recorded it.
+    pub recorded: String,
+}
+
+/// A schedule as returned by the API.
+#[derive(Debug, Serialize)]
+pub struct ScheduleView {
+    /// UUID.
+    pub id: String,
+    /// Satellite id.
+    pub satellite: String,
+    /// Sensor id.
+    pub sensor: String,
+    /// Five-field cron expression, UTC.
+    pub cron: String,
+    /// Window length, seconds.
+    pub window_s: i64,
+    /// Estimator.
+    pub method: String,
+    /// Fit kind.
+    pub fit: String,
+    /// The fewest samples for a job (`null`: 1).
+    pub min_samples: Option<i64>,
+    /// The next due time after now, RFC 3339 (`null` if the expression matches no later
+    /// instant).
+    pub next_due: Option<String>,
+    /// The latest due time that has a run.
+    pub last_due: Option<String>,
+    /// Creation instant.
+    pub created: String,
+    /// The latest runs, newest first.
+    pub runs: Vec<RunView>,
+}
+
+fn run_view(schedule: &Schedule, r: ScheduleRun) -> RunView {
+    RunView {
+        due: r.due.to_rfc3339(),
+        start: schedule.window(r.due).map(|(s, _)| s.to_rfc3339()),
+        status: r.status,
+        job_id: r.job_id,
+        job_status: r.job_status,
+        reason: r.reason,
+        recorded: r.at.to_rfc3339(),
+    }
+}
+
+fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView {
+    let after = schedule.last_due.map_or(now, |d| d.max(now));
+    let next_due = schedule
+        .cron
+        .parse::<CronSchedule>()
+        .and_then(|c| c.next_after(after))
+        .ok()
+        .map(Epoch::to_rfc3339);
+    let runs = runs.into_iter().map(|r| run_view(&schedule, r)).collect();
+    ScheduleView {
+        next_due,
+        last_due: schedule.last_due.map(Epoch::to_rfc3339),
+        created: schedule.created.to_rfc3339(),
+        runs,
+        id: schedule.id,
+        satellite: schedule.satellite_id,
+        sensor: schedule.sensor_id,
+        cron: schedule.cron,
+        window_s: schedule.window_s,
+        method: schedule.method,
+        fit: schedule.fit,
+        min_samples: schedule.min_samples,
+    }
+}
+
+async fn create(
+    State(state): State<AppState>,
+    ApiJson(body): ApiJson<CreateSchedule>,
+) -> Result<Response, ApiError> {
+    let now = store::now();
+    let cron: CronSchedule = body
+        .cron
+        .parse()
+        .map_err(|e: CronError| ApiError::Unprocessable(e.to_string()))?;
+    cron.next_after(now)
+        .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
+    if !(1..=MAX_WINDOW_S).contains(&body.window_s) {
+        return Err(ApiError::Unprocessable(format!(
+            "window_s must be from 1 to {MAX_WINDOW_S} seconds, not {}",
+            body.window_s
+        )));
+    }
+    if let Some(m) = body.min_samples.filter(|m| *m < 1) {
+        return Err(ApiError::Unprocessable(format!(
+            "min_samples must be at least 1, not {m}"
+        )));
+    }
+    let method: Method = body
+        .method
+        .as_deref()
+        .unwrap_or("consistent")
+        .parse()
+        .map_err(ApiError::Unprocessable)?;
+    let fit: Fit = body
+        .fit
+        .as_deref()
+        .unwrap_or("symmetric")
+        .parse()
+        .map_err(ApiError::Unprocessable)?;
+    let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
+    let schedule = state
+        .store
+        .insert_schedule(
+            &NewSchedule {
+                sensor_key: sensor.key,
+                cron: cron.expression().to_string(),
+                window_s: body.window_s,
+                method: method.as_str().into(),
+                fit: fit.as_str().into(),
+                min_samples: body.min_samples,
+            },
+            now,
+        )
+        .await?;
+    state.schedules.wake();
+    let location = format!("/api/v1/schedules/{}", schedule.id);
+    Ok((
+        StatusCode::CREATED,
+        [(header::LOCATION, location)],
+        Json(view(schedule, Vec::new(), now)),
+    )
+        .into_response())
+}
+
+async fn list(State(state): State<AppState>) -> Result<Json<Vec<ScheduleView>>, ApiError> {
+    let now = store::now();
+    let mut out = Vec::new();
+    for schedule in state.store.schedules().await? {
+        let runs = state
+            .store
+            .schedule_runs(&schedule.id, RUNS_IN_LIST)
+            .await?;
+        out.push(view(schedule, runs, now));
+    }
+    Ok(Json(out))
+}
+
+async fn get_one(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<ScheduleView>, ApiError> {
+    let schedule = state.store.schedule(&id).await?;
+    let runs = state.store.schedule_runs(&id, RUNS_IN_ONE).await?;
+    Ok(Json(view(schedule, runs, store::now())))
+}
+
+async fn delete(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    state.store.delete_schedule(&id, store::now()).await?;
+    state.schedules.wake();
+    Ok(StatusCode::NO_CONTENT)
+}
