@@ -1,6 +1,6 @@
 //! Schedules over real HTTP: create (201 with the next due time), list and get with their
-//! runs, delete (204, then 404), and the rejections (bad cron 422, unknown sensor 404, bad
-//! window or minimum 422, unknown field 400).
+//! runs, delete (204, then 404), the roles (viewer reads, operator writes), and the rejections
+//! (bad cron 422, unknown sensor 404, bad window or minimum 422, unknown field 400).
 
 mod support;
 
@@ -70,7 +70,34 @@ async fn create_list_delete_and_rejections() {
     assert_eq!(one["cron"], "0 3 * * *");
     assert!(one["runs"].as_array().unwrap().is_empty());
 
+    // A viewer reads schedules but cannot create or delete them; no token is 401.
+    let (s, viewer) = server
+        .post_json("/tokens", json!({"name": "watcher", "role": "viewer"}))
+        .await;
+    assert_eq!(s, 201, "{viewer}");
+    let viewer = support::client_with(viewer["token"].as_str().unwrap());
     let url = format!("{}/schedules/{id}", server.api);
+    assert_eq!(
+        viewer.get(&url).send().await.unwrap().status().as_u16(),
+        200
+    );
+    let r = viewer.delete(&url).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 403);
+    let r = viewer
+        .post(format!("{}/schedules", server.api))
+        .json(
+            &json!({"satellite": "sat-1", "sensor": "mag-1", "cron": "0 3 * * *", "window_s": 60}),
+        )
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 403);
+    let anonymous = reqwest::Client::new();
+    assert_eq!(
+        anonymous.get(&url).send().await.unwrap().status().as_u16(),
+        401
+    );
+
     let r = server.client.delete(&url).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 204);
     let r = server.client.delete(&url).send().await.unwrap();

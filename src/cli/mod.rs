@@ -10,10 +10,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod calibrate;
+pub mod compare;
 pub mod field;
 pub mod reference;
 pub mod serve;
 pub mod simulate;
+pub mod token;
 
 /// magcal: magnetometer calibration against the IGRF-14 reference field.
 #[derive(Debug, Parser)]
@@ -29,6 +31,8 @@ pub struct Cli {
 pub enum Command {
     /// Calibrate from a CSV of sensor vectors and reference magnitudes.
     Calibrate(calibrate::Args),
+    /// Compare a calibration JSON with a reference (truth) parameter set.
+    Compare(compare::Args),
     /// The IGRF-14 field at the points of a CSV file (time, WGS84 geodetic position).
     Field(field::FieldArgs),
     /// The IGRF-14 reference field along an orbit (OEM, TLE or state-vector CSV) at given times.
@@ -38,6 +42,8 @@ pub enum Command {
     /// The paper's Monte Carlo experiment (orbital and spherical profiles), or a simulated data
     /// set with --write-dataset.
     Simulate(simulate::SimulateArgs),
+    /// Create, list and revoke API tokens.
+    Token(token::Args),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -66,10 +72,12 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome: Result<(), CliError> = match cli.command {
         Command::Calibrate(args) => calibrate::run(&args),
+        Command::Compare(args) => compare::run(&args),
         Command::Field(args) => field::run(&args),
         Command::Reference(args) => reference::run(&args),
         Command::Serve(args) => serve::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Token(args) => token::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

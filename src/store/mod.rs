@@ -1,5 +1,5 @@
-//! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs, calibration
-//! versions with their audit trail, and recalibration schedules with their runs.
+//! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs, calibration versions
+//! with their audit trail, recalibration schedules with their runs, and API tokens.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
 //! macros, so no database is needed to build). Migrations under `migrations/` are embedded with
@@ -14,6 +14,7 @@ mod jobs;
 mod satellites;
 mod schedules;
 mod telemetry;
+mod tokens;
 
 use std::path::Path;
 use std::str::FromStr;
@@ -29,6 +30,7 @@ pub use jobs::{Job, JobStatus, NewJob};
 pub use satellites::{Satellite, Sensor};
 pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
+pub use tokens::{Role, Token};
 
 use crate::time::Epoch;
 
@@ -108,6 +110,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         2,
         "schedules",
         include_str!("../../migrations/0002_schedules.sql"),
+    ),
+    (
+        3,
+        "tokens",
+        include_str!("../../migrations/0003_tokens.sql"),
     ),
 ];
 
