@@ -16,6 +16,7 @@ pub mod field;
 pub mod jobs;
 pub mod ops;
 pub mod satellites;
+pub mod schedules;
 pub mod telemetry;
 pub mod tokens;
 
@@ -34,7 +35,7 @@ use tower_http::trace::TraceLayer;
 
 pub use error::ApiError;
 
-use crate::jobs::JobQueue;
+use crate::jobs::{JobQueue, SchedulerWake};
 use crate::store::Store;
 use crate::time::Epoch;
 
@@ -63,6 +64,8 @@ pub struct AppState {
     pub store: Store,
     /// The job queue (to wake the workers).
     pub jobs: JobQueue,
+    /// Wakes the scheduler when schedules change.
+    pub schedules: SchedulerWake,
     /// Settings.
     pub config: Arc<HttpConfig>,
 }
@@ -76,6 +79,7 @@ pub fn router(state: AppState) -> Router {
         .merge(field::router())
         .merge(jobs::router())
         .merge(calibrations::router())
+        .merge(schedules::router())
         .merge(tokens::router())
         .merge(ops::router());
     let request_id = HeaderName::from_static("x-request-id");

@@ -1,5 +1,5 @@
 //! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs, calibration versions
-//! with their audit trail, and API tokens.
+//! with their audit trail, recalibration schedules with their runs, and API tokens.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
 //! macros, so no database is needed to build). Migrations under `migrations/` are embedded with
@@ -13,6 +13,7 @@ mod ephemerides;
 mod jobs;
 mod mcap;
 mod satellites;
+mod schedules;
 mod telemetry;
 mod tokens;
 
@@ -28,6 +29,7 @@ pub use calibrations::{CalibrationEvent, CalibrationRecord, CalibrationStatus, N
 pub use ephemerides::{EphemerisRecord, NewEphemeris};
 pub use jobs::{Job, JobStatus, NewJob};
 pub use satellites::{Satellite, Sensor};
+pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
 pub use tokens::{Role, Token};
 
@@ -104,6 +106,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         1,
         "initial",
         include_str!("../../migrations/0001_initial.sql"),
+    ),
+    (
+        2,
+        "schedules",
+        include_str!("../../migrations/0002_schedules.sql"),
     ),
     (
         3,
