@@ -20,6 +20,7 @@
 //! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
 //! | [`timescale`] | TAI, TT and GPS time and the leap-second table ([`timescale::TaiInstant`]) |
 //! | [`tabular`] | the strict CSV table reader shared by every CSV input |
+//! | [`uplink`] | export of an approved calibration version: canonical JSON, CSV, binary table with CRC-32, C header |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
 
 pub mod calibration;
@@ -37,3 +38,4 @@ pub mod tabular;
 pub mod telemetry;
 pub mod time;
 pub mod timescale;
+pub mod uplink;
