@@ -13,6 +13,7 @@
 //! | [`store`] | service layer: the SQLite store (sqlx) |
 //! | [`jobs`] | service layer: the calibration job pipeline and its worker pool |
 //! | [`http`] | service layer: the HTTP API (axum), one module per resource |
+//! | [`metrics`] | service layer: counters and histograms in the Prometheus text format |
 //! | [`server`] | the service assembled: store + workers + HTTP, clean shutdown |
 //! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
 //! | [`reference`] | ephemeris + field model → the reference field R_k (ECEF, NED, \|R_k\|) per instant |
@@ -29,6 +30,7 @@ pub mod geodesy;
 pub mod geomag;
 pub mod http;
 pub mod jobs;
+pub mod metrics;
 pub mod orbit;
 pub mod reference;
 pub mod server;

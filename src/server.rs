@@ -18,6 +18,7 @@ use crate::http::{self, AppState, HttpConfig};
 use crate::jobs::{
     JobQueue, Scheduler, SchedulerConfig, SchedulerWake, SystemClock, WorkerConfig, WorkerPool,
 };
+use crate::metrics::Metrics;
 use crate::store::{Role, Store, StoreError};
 
 /// Everything the service needs to start.
@@ -62,7 +63,13 @@ pub async fn run(
         );
     }
     let queue = JobQueue::new();
-    let pool = WorkerPool::start(store.clone(), queue.clone(), config.workers.clone());
+    let metrics = Arc::new(Metrics::new());
+    let pool = WorkerPool::start(
+        store.clone(),
+        queue.clone(),
+        config.workers.clone(),
+        metrics.clone(),
+    );
     let wake = SchedulerWake::new();
     let scheduler = Scheduler::new(
         store.clone(),
@@ -76,6 +83,7 @@ pub async fn run(
         store: store.clone(),
         jobs: queue,
         schedules: wake,
+        metrics,
         config: Arc::new(config.http.clone()),
     };
     let address = listener.local_addr()?;

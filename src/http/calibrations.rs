@@ -1,9 +1,12 @@
 //! Calibration versions of a sensor: list (newest first), one version with its audit trail,
-//! and the lifecycle transitions approve, reject and uplinked, under
+//! the lifecycle transitions approve, reject and uplinked, and the uplink export of approved
+//! versions (`GET .../{version}/uplink?format=json|csv|bin|h`), under
 //! `/satellites/{sat}/sensors/{sensor}/calibrations`.
 
 use axum::body::Bytes;
-use axum::extract::{Path, State};
+use axum::extract::{Path, Query, State};
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Extension, Json, Router};
 use serde::{Deserialize, Serialize};
@@ -11,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::auth::Caller;
 use super::{ApiError, AppState};
 use crate::store::{CalibrationEvent, CalibrationRecord, CalibrationStatus, Sensor};
+use crate::uplink::{UplinkError, UplinkFormat, UplinkTable};
 
 /// The routes of this resource.
 pub fn router() -> Router<AppState> {
@@ -21,6 +25,7 @@ pub fn router() -> Router<AppState> {
         .route(&format!("{base}/{{version}}/approve"), post(approve))
         .route(&format!("{base}/{{version}}/reject"), post(reject))
         .route(&format!("{base}/{{version}}/uplinked"), post(uplinked))
+        .route(&format!("{base}/{{version}}/uplink"), get(uplink))
 }
 
 /// A version as returned by the API: its record fields and the stored parameter set.
@@ -150,4 +155,45 @@ async fn uplinked(
     body: Bytes,
 ) -> Result<Json<CalibrationView>, ApiError> {
     transition(s, caller, p, body, CalibrationStatus::Uplinked).await
+}
+
+/// Query of the uplink export.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UplinkQuery {
+    /// `json` (default), `csv`, `bin` or `h`.
+    pub format: Option<String>,
+}
+
+async fn uplink(
+    State(state): State<AppState>,
+    Path((sat, sensor, version)): Path<(String, String, i64)>,
+    Query(q): Query<UplinkQuery>,
+) -> Result<Response, ApiError> {
+    let format: UplinkFormat = match q.format.as_deref() {
+        Some(f) => f
+            .parse()
+            .map_err(|e: UplinkError| ApiError::BadRequest(e.to_string()))?,
+        None => UplinkFormat::default(),
+    };
+    let sensor = state.store.sensor(&sat, &sensor).await?;
+    let record = state.store.calibration(sensor.key, version).await?;
+    let table = UplinkTable::from_version(
+        &sat,
+        &sensor.id,
+        version,
+        record.status.as_str(),
+        &record.body,
+    )
+    .map_err(|e| match e {
+        UplinkError::NotExportable { .. } => ApiError::Conflict(e.to_string()),
+        UplinkError::Field { .. } => ApiError::Unprocessable(e.to_string()),
+        other => ApiError::Internal(other.to_string()),
+    })?;
+    let disposition = format!("attachment; filename=\"{}\"", format.file_name(&table));
+    let headers = [
+        (header::CONTENT_TYPE, format.media_type().to_string()),
+        (header::CONTENT_DISPOSITION, disposition),
+    ];
+    Ok((headers, format.encode(&table)).into_response())
 }

@@ -14,6 +14,7 @@ pub mod ephemerides;
 pub mod error;
 pub mod field;
 pub mod jobs;
+pub mod mcap;
 pub mod ops;
 pub mod satellites;
 pub mod schedules;
@@ -36,6 +37,7 @@ use tower_http::trace::TraceLayer;
 pub use error::ApiError;
 
 use crate::jobs::{JobQueue, SchedulerWake};
+use crate::metrics::Metrics;
 use crate::store::Store;
 use crate::time::Epoch;
 
@@ -66,6 +68,8 @@ pub struct AppState {
     pub jobs: JobQueue,
     /// Wakes the scheduler when schedules change.
     pub schedules: SchedulerWake,
+    /// Counters and histograms for `/metrics`.
+    pub metrics: Arc<Metrics>,
     /// Settings.
     pub config: Arc<HttpConfig>,
 }
@@ -75,6 +79,7 @@ pub fn router(state: AppState) -> Router {
     let api = Router::new()
         .merge(satellites::router())
         .merge(telemetry::router())
+        .merge(mcap::router())
         .merge(ephemerides::router())
         .merge(field::router())
         .merge(jobs::router())
@@ -100,6 +105,10 @@ pub fn router(state: AppState) -> Router {
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::authorize,
+        ))
+        .route_layer(middleware::from_fn_with_state(
+            state.clone(),
+            ops::count_requests,
         ))
         .fallback(|| async { ApiError::NotFound("no such route".into()) })
         .layer(layers)

@@ -90,6 +90,7 @@ async fn ingest(
         ));
     };
     let counts = state.store.insert_telemetry(sensor.key, &samples).await?;
+    state.metrics.add_samples(counts.stored as u64);
     tracing::info!(sensor = %sensor.id, stored = counts.stored, duplicates = counts.duplicates, "telemetry ingested");
     Ok(Json(IngestResponse {
         received: counts.received,

@@ -26,6 +26,7 @@ use tracing::Instrument;
 pub use clock::{Clock, ManualClock, SystemClock};
 pub use scheduler::{PassReport, Scheduler, SchedulerConfig, SchedulerHandle, SchedulerWake};
 
+use crate::metrics::Metrics;
 use crate::orbit::EarthOrientation;
 use crate::store::Store;
 
@@ -91,7 +92,12 @@ pub struct WorkerPool {
 
 impl WorkerPool {
     /// Starts `config.workers` workers on the current runtime.
-    pub fn start(store: Store, queue: JobQueue, config: WorkerConfig) -> Self {
+    pub fn start(
+        store: Store,
+        queue: JobQueue,
+        config: WorkerConfig,
+        metrics: Arc<Metrics>,
+    ) -> Self {
         let shutdown = Arc::new(Shutdown::default());
         let config = Arc::new(config);
         let handles = (0..config.workers.max(1))
@@ -102,7 +108,10 @@ impl WorkerPool {
                     shutdown.clone(),
                     config.clone(),
                 );
-                tokio::spawn(async move { worker(n, store, queue, shutdown, config).await })
+                let metrics = metrics.clone();
+                tokio::spawn(
+                    async move { worker(n, store, queue, shutdown, config, metrics).await },
+                )
             })
             .collect();
         Self { handles, shutdown }
@@ -128,13 +137,15 @@ async fn worker(
     queue: JobQueue,
     shutdown: Arc<Shutdown>,
     config: Arc<WorkerConfig>,
+
+    metrics: Arc<Metrics>,
 ) {
     tracing::debug!(worker = n, "worker started");
     while !shutdown.requested() {
         match store.claim_job().await {
             Ok(Some(job)) => {
                 let span = tracing::info_span!("job", id = %job.id, worker = n);
-                pipeline::run_and_record(&store, &job, &shutdown, &config)
+                pipeline::run_and_record(&store, &job, &shutdown, &config, &metrics)
                     .instrument(span)
                     .await;
             }

@@ -8,6 +8,7 @@
 
 use crate::calibration::{self, Fit, Method, Noise, Options, Sample};
 use crate::geomag::igrf::Igrf14;
+use crate::metrics::Metrics;
 use crate::orbit::{Ephemeris, EphemerisKind, Frame};
 use crate::reference::reference_field;
 use crate::store::{EphemerisRecord, Job, NewCalibration, Store, StoreError};
@@ -42,9 +43,17 @@ pub(crate) async fn run_and_record(
     job: &Job,
     shutdown: &Shutdown,
     config: &WorkerConfig,
+    metrics: &Metrics,
 ) {
     let started = std::time::Instant::now();
     let outcome = run(store, job, shutdown, config).await;
+    let label = match &outcome {
+        Ok(_) => "succeeded",
+        Err(Stop::Failed(_) | Stop::Store(_)) => "failed",
+        Err(Stop::Cancelled) => "cancelled",
+        Err(Stop::Shutdown) => "released",
+    };
+    metrics.observe_job(label, started.elapsed().as_secs_f64());
     let recorded = match outcome {
         Ok(version) => {
             tracing::info!(

@@ -311,3 +311,15 @@ impl Store {
         Ok(version)
     }
 }
+
+impl Store {
+    /// The number of jobs in each status (statuses without jobs are absent).
+    pub async fn job_counts(&self) -> Result<Vec<(String, i64)>, StoreError> {
+        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
+            .fetch_all(self.pool())
+            .await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get("status")?, r.try_get("n")?)))
+            .collect()
+    }
+}
