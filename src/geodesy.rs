@@ -157,7 +157,8 @@ pub fn prime_vertical_radius_km(sin_lat: f64) -> f64 {
 /// Geodetic coordinates of an ECEF (WGS84 axes) position in km.
 ///
 /// Bowring's parametric-latitude iteration, repeated until the latitude stops changing (two or
-/// three rounds for any point above −1000 km), so the result is exact to rounding. The height
+/// three rounds for any point above −1000 km), so the result is exact to rounding; the angles
+/// are carried as (sin, cos) pairs, so the iteration needs no trigonometric call. The height
 /// uses the form h = ρ cos φ + z sin φ − a √(1 − e² sin²φ), which is well conditioned at every
 /// latitude. On the polar axis (ρ = 0) the latitude is ±90° and the longitude 0. Meant for
 /// points outside the ellipsoid's evolute (more than about 50 km from the centre of the Earth).
@@ -176,22 +177,27 @@ pub fn ecef_to_geodetic(position_ecef_km: [f64; 3]) -> Result<Geodetic, GeodesyE
         });
     }
     let lon = y.atan2(x);
-    let mut beta = z.atan2((1.0 - WGS84_F) * rho);
-    let mut lat = beta;
+    // Angles are carried as normalised (sin, cos) pairs, so an iteration costs two square roots
+    // and no trigonometric call; one atan2 gives the latitude at the end.
+    let unit = |s: f64, c: f64| {
+        let n = s.hypot(c);
+        (s / n, c / n)
+    };
+    let (mut sb, mut cb) = unit(z, (1.0 - WGS84_F) * rho);
+    let (mut num, mut den) = (z, rho);
     for _ in 0..16 {
-        let (sb, cb) = beta.sin_cos();
-        lat = (z + WGS84_EP2 * WGS84_B_KM * sb * sb * sb)
-            .atan2(rho - WGS84_E2 * WGS84_A_KM * cb * cb * cb);
-        let (sl, cl) = lat.sin_cos();
-        let next = ((1.0 - WGS84_F) * sl).atan2(cl);
-        let converged = (next - beta).abs() <= 1e-15;
-        beta = next;
+        num = z + WGS84_EP2 * WGS84_B_KM * sb * sb * sb;
+        den = rho - WGS84_E2 * WGS84_A_KM * cb * cb * cb;
+        let (sl, cl) = unit(num, den.max(0.0));
+        let (nsb, ncb) = unit((1.0 - WGS84_F) * sl, cl);
+        let converged = (nsb * cb - ncb * sb).abs() <= 1e-15;
+        (sb, cb) = (nsb, ncb);
         if converged {
             break;
         }
     }
-    let lat = lat.clamp(-FRAC_PI_2, FRAC_PI_2);
-    let (sl, cl) = lat.sin_cos();
+    let lat = num.atan2(den.max(0.0)).clamp(-FRAC_PI_2, FRAC_PI_2);
+    let (sl, cl) = unit(num, den.max(0.0));
     let alt_km = rho * cl + z * sl - WGS84_A_KM * (1.0 - WGS84_E2 * sl * sl).sqrt();
     Ok(Geodetic {
         lat_deg: lat.to_degrees(),
