@@ -6,79 +6,8 @@ mod support;
 use std::time::Duration;
 
 use magcal::uplink::from_binary;
-use reqwest::Method;
 use serde_json::{Value, json};
-use support::{TestServer, client_with, dataset, version_parameters};
-
-/// Every route of the API with the role it needs (`None`: public) and a body for its method.
-fn routes() -> Vec<(Method, &'static str, Option<&'static str>)> {
-    use Method as M;
-    let s = "/api/v1/satellites/sat/sensors/mag";
-    let leak = |p: String| -> &'static str { Box::leak(p.into_boxed_str()) };
-    vec![
-        (M::GET, "/healthz", None),
-        (M::GET, "/api/v1/healthz", None),
-        (M::GET, "/metrics", Some("viewer")),
-        (M::GET, "/api/v1/metrics", Some("viewer")),
-        (M::GET, "/api/v1/satellites", Some("viewer")),
-        (M::POST, "/api/v1/satellites", Some("operator")),
-        (M::GET, "/api/v1/satellites/sat", Some("viewer")),
-        (M::GET, "/api/v1/satellites/sat/sensors", Some("viewer")),
-        (M::POST, "/api/v1/satellites/sat/sensors", Some("operator")),
-        (M::GET, leak(s.to_string()), Some("viewer")),
-        (M::GET, leak(format!("{s}/telemetry")), Some("viewer")),
-        (M::POST, leak(format!("{s}/telemetry")), Some("operator")),
-        (
-            M::POST,
-            leak(format!("{s}/telemetry/mcap")),
-            Some("operator"),
-        ),
-        (M::GET, "/api/v1/satellites/sat/ephemerides", Some("viewer")),
-        (
-            M::POST,
-            "/api/v1/satellites/sat/ephemerides",
-            Some("operator"),
-        ),
-        (
-            M::GET,
-            "/api/v1/field?time=2026-01-01T00:00:00Z&lat=0&lon=0&alt_km=0",
-            Some("viewer"),
-        ),
-        (M::GET, "/api/v1/jobs", Some("viewer")),
-        (M::POST, "/api/v1/jobs", Some("operator")),
-        (M::GET, "/api/v1/jobs/none", Some("viewer")),
-        (M::POST, "/api/v1/jobs/none/cancel", Some("operator")),
-        (M::GET, leak(format!("{s}/calibrations")), Some("viewer")),
-        (M::GET, leak(format!("{s}/calibrations/9")), Some("viewer")),
-        (
-            M::POST,
-            leak(format!("{s}/calibrations/9/approve")),
-            Some("approver"),
-        ),
-        (
-            M::POST,
-            leak(format!("{s}/calibrations/9/reject")),
-            Some("approver"),
-        ),
-        (
-            M::POST,
-            leak(format!("{s}/calibrations/9/uplinked")),
-            Some("approver"),
-        ),
-        (
-            M::GET,
-            leak(format!("{s}/calibrations/9/uplink")),
-            Some("approver"),
-        ),
-        (M::GET, "/api/v1/schedules", Some("viewer")),
-        (M::POST, "/api/v1/schedules", Some("operator")),
-        (M::GET, "/api/v1/schedules/none", Some("viewer")),
-        (M::DELETE, "/api/v1/schedules/none", Some("operator")),
-        (M::GET, "/api/v1/tokens", Some("admin")),
-        (M::POST, "/api/v1/tokens", Some("admin")),
-        (M::DELETE, "/api/v1/tokens/nobody", Some("admin")),
-    ]
-}
+use support::{TestServer, client_with, dataset, routes, version_parameters};
 
 const ROLES: [&str; 4] = ["viewer", "operator", "approver", "admin"];
 

@@ -13,6 +13,7 @@ pub mod calibrate;
 pub mod compare;
 pub mod field;
 pub mod import;
+pub mod openapi;
 pub mod reference;
 pub mod serve;
 pub mod simulate;
@@ -47,6 +48,8 @@ pub enum Command {
     Token(token::Args),
     /// Import recorded telemetry (MCAP) into the database.
     Import(import::Args),
+    /// Print the OpenAPI 3.1 document of the HTTP API (openapi/openapi.json).
+    Openapi(openapi::Args),
 }
 
 /// Why a subcommand failed; decides the exit code.
@@ -82,6 +85,7 @@ pub fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Token(args) => token::run(&args),
         Command::Import(args) => import::run(&args),
+        Command::Openapi(args) => openapi::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,29 +7,46 @@ use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
-use axum::{Extension, Json, Router};
+use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 use super::auth::Caller;
+use super::error::ErrorBody;
 use super::{ApiError, AppState};
 use crate::store::{CalibrationEvent, CalibrationRecord, CalibrationStatus, Sensor};
 use crate::uplink::{UplinkError, UplinkFormat, UplinkTable};
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    let base = "/satellites/{sat}/sensors/{sensor}/calibrations";
-    Router::new()
-        .route(base, get(list))
-        .route(&format!("{base}/{{version}}"), get(get_one))
-        .route(&format!("{base}/{{version}}/approve"), post(approve))
-        .route(&format!("{base}/{{version}}/reject"), post(reject))
-        .route(&format!("{base}/{{version}}/uplinked"), post(uplinked))
-        .route(&format!("{base}/{{version}}/uplink"), get(uplink))
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(routes!(list_calibrations))
+        .routes(routes!(get_calibration))
+        .routes(routes!(approve_calibration))
+        .routes(routes!(reject_calibration))
+        .routes(routes!(mark_uplinked))
+        .routes(routes!(export_uplink))
 }
 
-/// A version as returned by the API: its record fields and the stored parameter set.
-#[derive(Debug, Serialize)]
+/// A version as returned by the API: its record fields and, at the same level, the stored
+/// parameter set with its diagnostics and provenance.
+///
+/// The stored members (parameter order p = [b1, b2, b3, D11, D22, D33, D12, D13, D23]):
+/// `estimated` (names of the estimated parameters), `bias` ([3], nT), `d` (symmetric D, 3×3,
+/// dimensionless), `correction` (I + D, 3×3; calibrated = (I + D)·B − b), `covariance` (9×9
+/// over p; nT² for b×b, nT for b×D, 1 for D×D; zeros where not estimated), `sigma3` ([9], 3σ
+/// of p), `iterations`, `eta_history`, `converged`, `condition_number`, `noise` (`{sigma,
+/// estimated}`, nT), `residual_rms` (`{before, after}`, nT), `chi_square` (`{value, dof, ...}`
+/// or null), `samples` (`{total, used, rejected}`), `rejected_indices` (when any),
+/// `centered_step` (`ok`, `ill_conditioned` or `degenerate`), `direction_spread_deg`,
+/// `warnings`; provenance: `window` (`{start, end, first_sample, last_sample, samples}`),
+/// `field_model`, `ephemeris` (`{id, kind, frame, object_name, sha256}`), `software_version`,
+/// `input_sha256`, and `difference_to_approved` (per parameter `{delta, sigma_units}` against
+/// the version in force when it was computed, with `version` and `max_abs_sigma_units`; null
+/// when there was none).
+#[derive(Debug, Serialize, ToSchema)]
 pub struct CalibrationView {
     /// Version number.
     pub version: i64,
@@ -41,14 +58,15 @@ pub struct CalibrationView {
     pub sensor: String,
     /// The job that produced it.
     pub job_id: Option<String>,
-    /// Estimator.
+    /// Estimator: `consistent`, `twostep` or `centered`.
     pub method: String,
-    /// Fit kind.
+    /// Fit kind: `symmetric`, `diagonal` or `bias`.
     pub fit: String,
-    /// Computation instant.
+    /// Computation instant, RFC 3339.
     pub created: String,
-    /// Parameters, covariance, diagnostics and provenance.
+    /// Parameters, covariance, diagnostics and provenance (the members listed above).
     #[serde(flatten)]
+    #[schema(value_type = Object)]
     pub body: serde_json::Value,
     /// The lifecycle changes, oldest first (single-version responses only).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -74,7 +92,21 @@ fn view(
     }
 }
 
-async fn list(
+/// Lists the calibration versions of a sensor, newest first (without their history).
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/sensors/{sensor}/calibrations",
+    tag = "calibrations",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+    ),
+    responses(
+        (status = 200, description = "The versions, newest first.", body = Vec<CalibrationView>),
+        (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+    )
+)]
+async fn list_calibrations(
     State(state): State<AppState>,
     Path((sat, sensor)): Path<(String, String)>,
 ) -> Result<Json<Vec<CalibrationView>>, ApiError> {
@@ -88,7 +120,23 @@ async fn list(
     ))
 }
 
-async fn get_one(
+/// One calibration version with its lifecycle history.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}",
+    tag = "calibrations",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+    ),
+    responses(
+        (status = 200, description = "The version, with `history`.", body = CalibrationView),
+        (status = 400, description = "`version` is not an integer.", body = ErrorBody),
+        (status = 404, description = "No such satellite, sensor or version.", body = ErrorBody),
+    )
+)]
+async fn get_calibration(
     State(state): State<AppState>,
     Path((sat, sensor, version)): Path<(String, String, i64)>,
 ) -> Result<Json<CalibrationView>, ApiError> {
@@ -99,7 +147,7 @@ async fn get_one(
 }
 
 /// Optional body of a lifecycle transition; the actor recorded is the caller's token name.
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Default, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Transition {
     /// A comment for the audit trail.
@@ -130,7 +178,29 @@ async fn transition(
     Ok(Json(view(&sensor, record, Some(history))))
 }
 
-async fn approve(
+/// Approves a version for uplink; the sensor's other approved version becomes `superseded`.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/approve",
+    tag = "calibrations",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+    ),
+    request_body(
+        description = "Optional (an empty body is no note); any content type.",
+        content = Transition,
+    ),
+    responses(
+        (status = 200, description = "Done: the version with its history.", body = CalibrationView),
+        (status = 400, description = "The body is not a valid `Transition`, or `version` is not an integer.", body = ErrorBody),
+        (status = 404, description = "No such satellite, sensor or version.", body = ErrorBody),
+        (status = 409, description = "The version's state cannot become `approved` (only a `candidate` can).", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+    )
+)]
+async fn approve_calibration(
     State(s): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
@@ -139,7 +209,29 @@ async fn approve(
     transition(s, caller, p, body, CalibrationStatus::Approved).await
 }
 
-async fn reject(
+/// Rejects a version.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/reject",
+    tag = "calibrations",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+    ),
+    request_body(
+        description = "Optional (an empty body is no note); any content type.",
+        content = Transition,
+    ),
+    responses(
+        (status = 200, description = "Done: the version with its history.", body = CalibrationView),
+        (status = 400, description = "The body is not a valid `Transition`, or `version` is not an integer.", body = ErrorBody),
+        (status = 404, description = "No such satellite, sensor or version.", body = ErrorBody),
+        (status = 409, description = "The version's state cannot become `rejected`.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+    )
+)]
+async fn reject_calibration(
     State(s): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
@@ -148,7 +240,29 @@ async fn reject(
     transition(s, caller, p, body, CalibrationStatus::Rejected).await
 }
 
-async fn uplinked(
+/// Records that a version is loaded on board; the sensor's other uplinked version becomes `superseded`.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/uplinked",
+    tag = "calibrations",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+    ),
+    request_body(
+        description = "Optional (an empty body is no note); any content type.",
+        content = Transition,
+    ),
+    responses(
+        (status = 200, description = "Done: the version with its history.", body = CalibrationView),
+        (status = 400, description = "The body is not a valid `Transition`, or `version` is not an integer.", body = ErrorBody),
+        (status = 404, description = "No such satellite, sensor or version.", body = ErrorBody),
+        (status = 409, description = "The version's state cannot become `uplinked` (only an `approved` version can).", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+    )
+)]
+async fn mark_uplinked(
     State(s): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
@@ -157,15 +271,82 @@ async fn uplinked(
     transition(s, caller, p, body, CalibrationStatus::Uplinked).await
 }
 
+/// The `json` uplink table: canonical JSON (RFC 8785 form: members sorted,
+/// no whitespace) `{bias_nt: [3] (nT), correction: [[3×3]] (C = I + D), fit, format:
+/// "magcal-uplink", format_version: 1, input_sha256, method, satellite, sensor, sha256,
+/// valid_from (RFC 3339), valid_to (RFC 3339 or null: open-ended), version}`; `sha256` is the
+/// SHA-256 of the same canonical object without the `sha256` member.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = Object)]
+pub struct UplinkJson(pub serde_json::Value);
+
+/// The `csv` uplink table: a header line and one record, each ended by
+/// `\n`: `satellite,sensor,version,method,fit,valid_from,valid_to,correction_11,…,correction_33,
+/// bias_1_nt,bias_2_nt,bias_3_nt,input_sha256` (`valid_to` empty when open-ended).
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String)]
+pub struct UplinkCsv(pub String);
+
+/// The `bin` uplink table: 292 bytes, little-endian, format version 1:
+/// magic `MAGC`, version, length, method, fit, calibration version, sensor and satellite ids
+/// (64 bytes each, NUL-padded), valid from/to (i64 ns since the Unix epoch; `i64::MAX`:
+/// open-ended), C = I + D (9 × f64, row-major), b (3 × f64, nT), SHA-256 of the input samples,
+/// and a CRC-32 (ISO-HDLC) of bytes 0..288.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String, format = Binary)]
+pub struct UplinkBinary(pub Vec<u8>);
+
+/// The `h` uplink table: a C header with the table's constants and the
+/// `bin` table as a byte array.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String)]
+pub struct UplinkCHeader(pub String);
+
 /// Query of the uplink export.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 #[serde(deny_unknown_fields)]
 pub struct UplinkQuery {
     /// `json` (default), `csv`, `bin` or `h`.
+    #[param(pattern = "^(json|csv|bin|h)$")]
     pub format: Option<String>,
 }
 
-async fn uplink(
+/// Exports an approved or uplinked version as a flight table.
+///
+/// The table holds the correction matrix C = I + D, the bias b (nT), the validity window (from
+/// the end of the data window, open-ended) and the provenance (method, fit, SHA-256 of the
+/// input samples). On board a raw sample B is calibrated as C·B − b.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/uplink",
+    tag = "calibrations",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+        UplinkQuery,
+    ),
+    responses(
+        (status = 200, description = "The table in the requested format, as an attachment.", content(
+            (UplinkJson = "application/json"),
+            (UplinkCsv = "text/csv"),
+            (UplinkBinary = "application/octet-stream"),
+            (UplinkCHeader = "text/x-c"),
+        ), headers(
+            ("Content-Disposition" = String, description = "`attachment; filename=\"...\"`."),
+        )),
+        (status = 400, description = "An unknown `format`, or `version` is not an integer.", body = ErrorBody),
+        (status = 404, description = "No such satellite, sensor or version.", body = ErrorBody),
+        (status = 409, description = "The version is not `approved` or `uplinked`.", body = ErrorBody),
+        (status = 422, description = "The stored version lacks a field the table needs.", body = ErrorBody),
+    )
+)]
+async fn export_uplink(
     State(state): State<AppState>,
     Path((sat, sensor, version)): Path<(String, String, i64)>,
     Query(q): Query<UplinkQuery>,

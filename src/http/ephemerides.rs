@@ -6,52 +6,74 @@
 
 use std::collections::HashMap;
 
+use axum::Json;
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode};
-use axum::routing::get;
-use axum::{Json, Router};
 use futures_util::StreamExt;
 use serde::Serialize;
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, AppState, blocking, check_content_length, media_type};
 use crate::orbit::{Ephemeris, EphemerisKind, Frame, Span};
 use crate::store::{EphemerisRecord, NewEphemeris};
 use crate::time::Epoch;
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new().route("/satellites/{sat}/ephemerides", get(list).post(upload))
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default().routes(routes!(list_ephemerides, upload_ephemeris))
 }
 
+/// An ephemeris as `text/plain`: a CCSDS OEM in KVN form (recognised by
+/// `CCSDS_OEM_VERS`; `REF_FRAME` and `TIME_SYSTEM` are taken from its metadata) or a TLE (two
+/// lines, optionally after a title line; propagated with SGP4 in TEME).
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String)]
+pub struct EphemerisText(pub String);
+
+/// State vectors as `text/csv`: a header naming `time` (RFC 3339),
+/// `x_km`, `y_km`, `z_km` and optionally all of `vx_km_s`, `vy_km_s`, `vz_km_s`, then one
+/// state per line, times strictly increasing, in the frame given by `?frame=`.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String, example = "time,x_km,y_km,z_km,vx_km_s,vy_km_s,vz_km_s\n2026-06-01T00:00:00Z,6878.137,0,0,0,1.0,7.5\n")]
+pub struct StateVectorCsv(pub String);
+
 /// An ephemeris as returned by the API.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct EphemerisView {
     /// Store id.
     pub id: i64,
     /// `oem`, `tle` or `csv`.
+    #[schema(example = "oem")]
     pub kind: String,
-    /// The frame given for a CSV upload.
+    /// The frame given for a CSV upload (`EME2000`, `GCRF`, `ICRF`, `ITRF` or `TEME`); null
+    /// for OEM (its `REF_FRAME` applies) and TLE (TEME).
     pub frame: Option<String>,
     /// OBJECT_NAME or TLE title.
     pub object_name: Option<String>,
-    /// First usable instant (null for TLE: SGP4 answers for any instant).
+    /// First usable instant, RFC 3339 (null for TLE: SGP4 answers for any instant).
     pub start: Option<String>,
-    /// Last usable instant (null for TLE).
+    /// Last usable instant, RFC 3339 (null for TLE).
     pub end: Option<String>,
-    /// SHA-256 of the uploaded text.
+    /// SHA-256 (lower-case hex) of the uploaded text.
     pub sha256: String,
-    /// Upload instant.
+    /// Upload instant, RFC 3339.
     pub created: String,
 }
 
 /// The answer to an upload: the stored ephemeris plus what parsing found.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct UploadView {
     /// The stored ephemeris.
     #[serde(flatten)]
     pub ephemeris: EphemerisView,
-    /// Gaps between segments, `[start, end]` pairs.
+    /// Gaps between segments, `[start, end]` pairs of RFC 3339 instants.
+    #[schema(value_type = Vec<Vec<String>>)]
     pub gaps: Vec<[String; 2]>,
     /// Notes of the reader (for example a declared degree larger than a segment supports).
     pub notes: Vec<String>,
@@ -79,7 +101,18 @@ impl From<EphemerisRecord> for EphemerisView {
     }
 }
 
-async fn list(
+/// Lists the ephemerides of a satellite, newest first.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/ephemerides",
+    tag = "ephemerides",
+    params(("sat" = String, Path, description = "Satellite id.")),
+    responses(
+        (status = 200, description = "The ephemerides, newest first.", body = Vec<EphemerisView>),
+        (status = 404, description = "No such satellite.", body = ErrorBody),
+    )
+)]
+async fn list_ephemerides(
     State(state): State<AppState>,
     Path(sat): Path<String>,
 ) -> Result<Json<Vec<EphemerisView>>, ApiError> {
@@ -94,7 +127,35 @@ async fn list(
     ))
 }
 
-async fn upload(
+/// Uploads an ephemeris of a satellite.
+///
+/// The text is parsed in full before it is stored, so a stored ephemeris is usable; its span is
+/// what jobs search when they look for an ephemeris covering their window.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/ephemerides",
+    tag = "ephemerides",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("frame" = Option<String>, Query, pattern = "^(EME2000|GCRF|ICRF|ITRF|TEME)$", description = "The frame of `text/csv` state vectors (required for them, refused otherwise): `EME2000`, `GCRF`, `ICRF`, `ITRF` or `TEME`."),
+    ),
+    request_body(
+        description = "UTF-8 text: a CCSDS OEM or a TLE as `text/plain` (detected), or state vectors as `text/csv`.",
+        content(
+            (EphemerisText = "text/plain"),
+            (StateVectorCsv = "text/csv"),
+        ),
+    ),
+    responses(
+        (status = 201, description = "Stored: the ephemeris, its usable span, gaps and reader notes.", body = UploadView),
+        (status = 400, description = "The text does not parse (the message names the line and field), is not UTF-8, is neither OEM nor TLE, or `frame` is missing, unknown or given for OEM/TLE.", body = ErrorBody),
+        (status = 404, description = "No such satellite.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `text/plain` or `text/csv`.", body = ErrorBody),
+        (status = 422, description = "The ephemeris holds no usable states.", body = ErrorBody),
+    )
+)]
+async fn upload_ephemeris(
     State(state): State<AppState>,
     Path(sat): Path<String>,
     Query(query): Query<HashMap<String, String>>,

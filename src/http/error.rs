@@ -92,9 +92,35 @@ pub fn code_for(status: StatusCode) -> &'static str {
     }
 }
 
+/// The JSON body of every error response: `{"error": {"code", "message"}}`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct ErrorBody {
+    /// What went wrong.
+    pub error: ErrorDetail,
+}
+
+/// The content of an `ErrorBody`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct ErrorDetail {
+    /// Machine-readable code, one per status: `bad_request` (400), `unauthorized` (401),
+    /// `forbidden` (403), `not_found` (404), `method_not_allowed` (405), `request_timeout` (408),
+    /// `conflict` (409), `payload_too_large` (413), `unsupported_media_type` (415),
+    /// `unprocessable` (422), `internal` (500), `unavailable` (503).
+    #[schema(example = "not_found")]
+    pub code: String,
+    /// Human-readable explanation naming the offending field, line or resource.
+    #[schema(example = "satellite \"sat-1\" not found")]
+    pub message: String,
+}
+
 /// The JSON error body.
-pub fn error_body(code: &str, message: &str) -> serde_json::Value {
-    serde_json::json!({ "error": { "code": code, "message": message } })
+pub fn error_body(code: &str, message: &str) -> ErrorBody {
+    ErrorBody {
+        error: ErrorDetail {
+            code: code.to_string(),
+            message: message.to_string(),
+        },
+    }
 }
 
 impl IntoResponse for ApiError {
@@ -145,7 +171,8 @@ pub async fn json_errors(request: Request, next: Next) -> Response {
     }
     let (mut parts, _) = response.into_parts();
     let message = status.canonical_reason().unwrap_or("error").to_lowercase();
-    let body = error_body(code_for(status), &message).to_string();
+    let body = serde_json::to_string(&error_body(code_for(status), &message))
+        .unwrap_or_else(|_| String::from("{}"));
     parts.headers.insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/json"),

@@ -2,24 +2,27 @@
 
 use std::collections::HashMap;
 
+use axum::Json;
 use axum::extract::Query;
-use axum::routing::get;
-use axum::{Json, Router};
 use serde::Serialize;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, AppState, parse_time};
 use crate::geodesy::Geodetic;
 use crate::geomag::igrf::Igrf14;
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new().route("/field", get(field))
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default().routes(routes!(get_field))
 }
 
 /// The field at a point.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct FieldView {
     /// Model name.
+    #[schema(example = "IGRF-14")]
     pub model: &'static str,
     /// Instant, RFC 3339.
     pub time: String,
@@ -43,7 +46,8 @@ pub struct FieldView {
     pub declination_deg: f64,
     /// Inclination I, deg.
     pub inclination_deg: f64,
-    /// The field in ECEF axes, nT.
+    /// The field in ECEF axes `[x, y, z]`, nT.
+    #[schema(min_items = 3, max_items = 3)]
     pub ecef_nt: [f64; 3],
 }
 
@@ -63,7 +67,24 @@ fn number(q: &HashMap<String, String>, name: &str) -> Result<f64, ApiError> {
     Ok(v)
 }
 
-async fn field(Query(q): Query<HashMap<String, String>>) -> Result<Json<FieldView>, ApiError> {
+/// The IGRF-14 main field at one point (WGS84 geodetic position, UTC instant).
+#[utoipa::path(
+    get,
+    path = "/field",
+    tag = "field",
+    params(
+        ("time" = String, Query, description = "Instant, RFC 3339.", example = "2026-01-01T00:00:00Z"),
+        ("lat" = f64, Query, description = "Geodetic latitude, deg (−90 to 90)."),
+        ("lon" = f64, Query, description = "Longitude, deg (east positive)."),
+        ("alt_km" = f64, Query, description = "Height above the WGS84 ellipsoid, km."),
+    ),
+    responses(
+        (status = 200, description = "The field components and angles.", body = FieldView),
+        (status = 400, description = "A parameter is missing, not a number or not finite, or `time` is not RFC 3339.", body = ErrorBody),
+        (status = 422, description = "The latitude is outside −90 to 90 deg, or the instant is outside the validity of IGRF-14.", body = ErrorBody),
+    )
+)]
+async fn get_field(Query(q): Query<HashMap<String, String>>) -> Result<Json<FieldView>, ApiError> {
     let time = parse_time(
         "time",
         q.get("time")

@@ -3,29 +3,57 @@
 
 use std::collections::HashMap;
 
+use axum::Json;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
-use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, ApiJson, AppState, parse_time};
 use crate::calibration::{Fit, Method};
 use crate::store::{Job, JobStatus, NewJob};
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new()
-        .route("/jobs", get(list).post(submit))
-        .route("/jobs/{id}", get(get_one))
-        .route("/jobs/{id}/cancel", post(cancel))
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(routes!(list_jobs, submit_job))
+        .routes(routes!(get_job))
+        .routes(routes!(cancel_job))
 }
 
-/// Request body of `POST /jobs`.
-#[derive(Debug, Deserialize)]
+/// Request body of `POST /jobs`: calibrate the samples of a sensor with
+/// `start <= time < end`, using an ephemeris of the satellite that covers the window.
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SubmitJob {
+    /// Satellite id.
+    pub satellite: String,
+    /// Sensor id.
+    pub sensor: String,
+    /// Window start, RFC 3339 (inclusive).
+    #[schema(example = "2026-06-01T00:00:00Z")]
+    pub start: String,
+    /// Window end, RFC 3339 (exclusive; after `start`).
+    #[schema(example = "2026-06-02T00:00:00Z")]
+    pub end: String,
+    /// `consistent` (default), `twostep` or `centered`.
+    #[schema(example = "consistent")]
+    pub method: Option<String>,
+    /// `symmetric` (default: bias and symmetric D), `diagonal` (bias and diagonal D) or `bias`
+    /// (bias only).
+    #[schema(example = "symmetric")]
+    pub fit: Option<String>,
+}
+
+/// A job as returned by the API.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct JobView {
+    /// UUID.
+    pub id: String,
     /// Satellite id.
     pub satellite: String,
     /// Sensor id.
@@ -34,46 +62,27 @@ pub struct SubmitJob {
     pub start: String,
     /// Window end, RFC 3339 (exclusive).
     pub end: String,
-    /// `consistent` (default), `twostep` or `centered`.
-    pub method: Option<String>,
-    /// `symmetric` (default), `diagonal` or `bias`.
-    pub fit: Option<String>,
-}
-
-/// A job as returned by the API.
-#[derive(Debug, Serialize)]
-pub struct JobView {
-    /// UUID.
-    pub id: String,
-    /// Satellite id.
-    pub satellite: String,
-    /// Sensor id.
-    pub sensor: String,
-    /// Window start.
-    pub start: String,
-    /// Window end.
-    pub end: String,
-    /// Estimator.
+    /// Estimator: `consistent`, `twostep` or `centered`.
     pub method: String,
-    /// Fit kind.
+    /// Fit kind: `symmetric`, `diagonal` or `bias`.
     pub fit: String,
     /// `queued`, `running`, `succeeded`, `failed` or `cancelled`.
     pub status: JobStatus,
-    /// 0 to 1.
+    /// Fraction done, 0 to 1.
     pub progress: f64,
     /// What the worker is doing.
     pub stage: Option<String>,
     /// Why it failed.
     pub error: Option<String>,
-    /// The calibration version it produced.
+    /// The calibration version it produced (when `succeeded`).
     pub calibration_version: Option<i64>,
     /// How many times a worker started it.
     pub attempts: i64,
-    /// Submission instant.
+    /// Submission instant, RFC 3339.
     pub created: String,
-    /// When a worker last started it.
+    /// When a worker last started it, RFC 3339.
     pub started: Option<String>,
-    /// When it finished.
+    /// When it finished, RFC 3339.
     pub finished: Option<String>,
 }
 
@@ -100,7 +109,24 @@ impl From<Job> for JobView {
     }
 }
 
-async fn submit(
+/// Queues a calibration job; a worker runs it (poll `GET /api/v1/jobs/{id}`).
+#[utoipa::path(
+    post,
+    path = "/jobs",
+    tag = "jobs",
+    request_body = SubmitJob,
+    responses(
+        (status = 202, description = "Queued.", body = JobView, headers(
+            ("Location" = String, description = "The job's URL, `/api/v1/jobs/{id}`."),
+        )),
+        (status = 400, description = "Malformed JSON, an unknown or mistyped field, or `start`/`end` not RFC 3339.", body = ErrorBody),
+        (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
+        (status = 422, description = "`end` is not after `start`, or an unknown `method` or `fit`.", body = ErrorBody),
+    )
+)]
+async fn submit_job(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<SubmitJob>,
 ) -> Result<Response, ApiError> {
@@ -144,7 +170,21 @@ async fn submit(
         .into_response())
 }
 
-async fn list(
+/// Lists jobs, newest first.
+#[utoipa::path(
+    get,
+    path = "/jobs",
+    tag = "jobs",
+    params(
+        ("status" = Option<JobStatus>, Query, description = "Only jobs in this state."),
+        ("limit" = Option<i64>, Query, minimum = 1, maximum = 10000, description = "At most this many (default 100)."),
+    ),
+    responses(
+        (status = 200, description = "The jobs, newest first.", body = Vec<JobView>),
+        (status = 400, description = "An unknown `status`, or `limit` not an integer from 1 to 10000.", body = ErrorBody),
+    )
+)]
+async fn list_jobs(
     State(state): State<AppState>,
     Query(q): Query<HashMap<String, String>>,
 ) -> Result<Json<Vec<JobView>>, ApiError> {
@@ -175,14 +215,39 @@ async fn list(
     ))
 }
 
-async fn get_one(
+/// One job: status, progress, error and the version it produced.
+#[utoipa::path(
+    get,
+    path = "/jobs/{id}",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id (UUID).")),
+    responses(
+        (status = 200, description = "The job.", body = JobView),
+        (status = 404, description = "No such job.", body = ErrorBody),
+    )
+)]
+async fn get_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, ApiError> {
     Ok(Json(state.store.job(&id).await?.into()))
 }
 
-async fn cancel(
+/// Cancels a queued or running job.
+///
+/// A running job's worker stops at its next check; the job is `cancelled` at once.
+#[utoipa::path(
+    post,
+    path = "/jobs/{id}/cancel",
+    tag = "jobs",
+    params(("id" = String, Path, description = "Job id (UUID).")),
+    responses(
+        (status = 200, description = "Cancelled.", body = JobView),
+        (status = 404, description = "No such job.", body = ErrorBody),
+        (status = 409, description = "The job has finished (succeeded, failed or cancelled).", body = ErrorBody),
+    )
+)]
+async fn cancel_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, ApiError> {

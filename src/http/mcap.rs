@@ -5,25 +5,31 @@
 //! `topic=/mag=mag-1` (repeatable) to map several topics to sensors; without it the file's one
 //! magnetometer topic goes to the sensor of the path.
 
+use axum::Json;
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::HeaderMap;
-use axum::routing::post;
-use axum::{Json, Router};
 use futures_util::StreamExt;
 use tokio::io::AsyncWriteExt;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, AppState, blocking, check_content_length, media_type};
 use crate::telemetry::mcap::{
     McapImportReport, McapOptions, TimeSource, TopicMapping, TopicSelection, read_mcap,
 };
 
+/// The body of an MCAP import: the bytes of an MCAP file, chunked or not,
+/// lz4-, zstd- or un-compressed, with or without a summary section.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(utoipa::ToSchema)]
+#[schema(value_type = String, format = Binary)]
+pub struct McapFile(pub Vec<u8>);
+
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new().route(
-        "/satellites/{sat}/sensors/{sensor}/telemetry/mcap",
-        post(import),
-    )
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default().routes(routes!(import_mcap))
 }
 
 fn options(query: &[(String, String)]) -> Result<McapOptions, ApiError> {
@@ -60,7 +66,34 @@ fn options(query: &[(String, String)]) -> Result<McapOptions, ApiError> {
     Ok(options)
 }
 
-async fn import(
+/// Imports the magnetometer channels of an MCAP recording, all or nothing.
+///
+/// Recognised channels: CDR `sensor_msgs/msg/MagneticField` (ROS 2; tesla converted to nT)
+/// and JSON messages carrying a time and a field; every other channel is reported as skipped
+/// with the reason. All samples of all channels are stored in one transaction.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/sensors/{sensor}/telemetry/mcap",
+    tag = "telemetry",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id: where the file's one magnetometer topic goes when no `topic` is given."),
+        ("time_source" = Option<String>, Query, pattern = "^(header|log)$", description = "`header` (default): the time each message carries (ROS `header.stamp`, JSON time); `log`: the MCAP log time."),
+        ("topic" = Option<Vec<String>>, Query, explode, description = "Repeatable `TOPIC=SENSOR` mapping, e.g. `/mag=mag-1`: import these topics into these sensors of the satellite (all must exist)."),
+    ),
+    request_body(
+        description = "An MCAP file (chunked or not; lz4, zstd or uncompressed); `application/x-mcap` is accepted too.",
+        content((McapFile = "application/octet-stream")),
+    ),
+    responses(
+        (status = 200, description = "Imported: per channel, messages, samples stored and duplicates, or why it was skipped.", body = McapImportReport),
+        (status = 400, description = "A malformed MCAP file, a bad CRC, a magnetometer message that does not decode, no magnetometer channel, or a bad query parameter (the message starts with `MCAP:` for file errors).", body = ErrorBody),
+        (status = 404, description = "No such satellite or sensor (the path's, or one named by `topic`).", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `application/octet-stream` (or `application/x-mcap`).", body = ErrorBody),
+    )
+)]
+async fn import_mcap(
     State(state): State<AppState>,
     Path((sat, sensor)): Path<(String, String)>,
     Query(query): Query<Vec<(String, String)>>,

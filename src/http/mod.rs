@@ -5,6 +5,11 @@
 //! (`x-request-id`, generated when absent and echoed back), a tracing span per request that
 //! carries it, a request timeout, a body limit, the JSON rewriting of layer errors, and the
 //! bearer-token check of [`auth`] on every route but `/healthz`.
+//!
+//! Each resource's `router()` is a [`utoipa_axum::router::OpenApiRouter`] whose routes are
+//! annotated handlers, so [`router`] (what serves) and [`openapi()`] (the OpenAPI 3.1 document,
+//! see [`openapi`](mod@openapi)) come from one route table.
+//!
 //! Handlers do I/O through the [`Store`](crate::store::Store) and hand CPU work (parsing
 //! ephemerides, the field model) to blocking threads.
 
@@ -15,6 +20,7 @@ pub mod error;
 pub mod field;
 pub mod jobs;
 pub mod mcap;
+pub mod openapi;
 pub mod ops;
 pub mod satellites;
 pub mod schedules;
@@ -33,6 +39,8 @@ use tower::ServiceBuilder;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
+use utoipa::OpenApi as _;
+use utoipa_axum::router::OpenApiRouter;
 
 pub use error::ApiError;
 
@@ -74,9 +82,10 @@ pub struct AppState {
     pub config: Arc<HttpConfig>,
 }
 
-/// The whole application: API routes under `/api/v1`, operations routes also at the root.
-pub fn router(state: AppState) -> Router {
-    let api = Router::new()
+/// The route table with its documentation: API routes under `/api/v1`, the operations routes
+/// (`/healthz`, `/metrics`, `/openapi.json`) also at the root.
+fn routes() -> OpenApiRouter<AppState> {
+    let api = OpenApiRouter::default()
         .merge(satellites::router())
         .merge(telemetry::router())
         .merge(mcap::router())
@@ -86,7 +95,25 @@ pub fn router(state: AppState) -> Router {
         .merge(calibrations::router())
         .merge(schedules::router())
         .merge(tokens::router())
-        .merge(ops::router());
+        .merge(ops::api_router())
+        .merge(openapi::api_router());
+    OpenApiRouter::with_openapi(openapi::ApiDoc::openapi())
+        .nest("/api/v1", api)
+        .merge(ops::router())
+        .merge(openapi::router())
+}
+
+/// The OpenAPI 3.1 document of the API, from the same route table as [`router`], with the
+/// access of every operation documented from [`auth::required_role`]. Needs no running server.
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    let mut doc = routes().into_openapi();
+    openapi::document_access(&mut doc);
+    doc
+}
+
+/// The whole application: API routes under `/api/v1`, operations routes also at the root.
+pub fn router(state: AppState) -> Router {
+    let (routes, _) = routes().split_for_parts();
     let request_id = HeaderName::from_static("x-request-id");
     let body_limit = usize::try_from(state.config.max_body_bytes).unwrap_or(usize::MAX);
     let layers = ServiceBuilder::new()
@@ -99,9 +126,7 @@ pub fn router(state: AppState) -> Router {
         .layer(PropagateRequestIdLayer::new(request_id))
         .layer(TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, state.config.request_timeout))
         .layer(DefaultBodyLimit::max(body_limit));
-    Router::new()
-        .nest("/api/v1", api)
-        .merge(ops::router())
+    routes
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
             auth::authorize,

@@ -1,34 +1,87 @@
 //! Operations routes: `GET /healthz` (public; checks the database) and `GET /metrics`
-//! (Prometheus text format), mounted at the root and under `/api/v1`; and the middleware that
-//! counts requests for the metrics.
+//! (Prometheus text format), mounted at the root ([`router`]) and under `/api/v1`
+//! ([`api_router`]); and the middleware that counts requests for the metrics.
 
+use axum::Json;
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::header;
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
-use axum::{Json, Router};
+use serde::Serialize;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
+use super::openapi::with_operation_id_suffix;
 use super::{ApiError, AppState};
 
-/// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new()
-        .route("/healthz", get(healthz))
-        .route("/metrics", get(metrics))
+/// The routes of this resource, at the root.
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(routes!(healthz))
+        .routes(routes!(metrics))
 }
 
-async fn healthz(State(state): State<AppState>) -> Result<Json<serde_json::Value>, ApiError> {
+/// The same routes for mounting under `/api/v1` (operation ids `healthz_api`, `metrics_api`).
+pub fn api_router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(with_operation_id_suffix(routes!(healthz), "_api"))
+        .routes(with_operation_id_suffix(routes!(metrics), "_api"))
+}
+
+/// The answer of a health check.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Health {
+    /// Always `ok` (a failing check is a 503 error instead).
+    #[schema(example = "ok")]
+    pub status: &'static str,
+    /// The service version (Cargo package version).
+    pub version: &'static str,
+}
+
+/// The metrics in the Prometheus text exposition format 0.0.4: counters
+/// `magcal_http_requests_total{route,method,status}` and `magcal_samples_ingested_total`, the
+/// gauge `magcal_jobs{status}`, the histogram `magcal_job_duration_seconds{outcome}`.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(utoipa::ToSchema)]
+#[schema(value_type = String)]
+pub struct MetricsText(pub String);
+
+/// Health check: the service runs and its database answers.
+#[utoipa::path(
+    get,
+    path = "/healthz",
+    tag = "operations",
+    responses(
+        (status = 200, description = "Healthy.", body = Health),
+        (status = 503, description = "The database does not answer.", body = ErrorBody),
+    )
+)]
+async fn healthz(State(state): State<AppState>) -> Result<Json<Health>, ApiError> {
     state
         .store
         .ping()
         .await
         .map_err(|e| ApiError::Unavailable(format!("database: {e}")))?;
-    Ok(Json(
-        serde_json::json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }),
-    ))
+    Ok(Json(Health {
+        status: "ok",
+        version: env!("CARGO_PKG_VERSION"),
+    }))
 }
 
+/// Prometheus metrics.
+///
+/// HTTP requests by route, method and status, samples ingested, jobs by status and job
+/// durations.
+#[utoipa::path(
+    get,
+    path = "/metrics",
+    tag = "operations",
+    responses(
+        (status = 200, description = "The metrics.", body = MetricsText,
+            content_type = "text/plain; version=0.0.4"),
+    )
+)]
 async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
     let jobs = state.store.job_counts().await?;
     let text = state.metrics.render(&jobs);

@@ -1,39 +1,41 @@
 //! Satellites and their magnetometers: `/satellites`, `/satellites/{sat}`,
 //! `/satellites/{sat}/sensors`, `/satellites/{sat}/sensors/{sensor}`.
 
+use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
-use axum::routing::get;
-use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, ApiJson, AppState, check_id};
 use crate::store::{Satellite, Sensor};
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new()
-        .route("/satellites", get(list_satellites).post(create_satellite))
-        .route("/satellites/{sat}", get(get_satellite))
-        .route(
-            "/satellites/{sat}/sensors",
-            get(list_sensors).post(create_sensor),
-        )
-        .route("/satellites/{sat}/sensors/{sensor}", get(get_sensor))
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(routes!(list_satellites, create_satellite))
+        .routes(routes!(get_satellite))
+        .routes(routes!(list_sensors, create_sensor))
+        .routes(routes!(get_sensor))
 }
 
 /// Request body of `POST /satellites`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewSatellite {
-    /// Client-chosen slug.
+    /// Client-chosen slug: 1 to 64 letters, digits, `.`, `_` or `-`, starting with a letter or
+    /// digit.
+    #[schema(example = "sat-1")]
     pub id: String,
     /// Human-readable name (defaults to the id).
     pub name: Option<String>,
 }
 
 /// A satellite as returned by the API.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct SatelliteView {
     /// Slug.
     pub id: String,
@@ -54,17 +56,18 @@ impl From<Satellite> for SatelliteView {
 }
 
 /// Request body of `POST /satellites/{sat}/sensors`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewSensor {
-    /// Client-chosen slug, unique per satellite.
+    /// Client-chosen slug, unique per satellite (same rules as a satellite id).
+    #[schema(example = "mag-1")]
     pub id: String,
     /// Isotropic noise sigma, nT (optional; estimated from the data when absent).
     pub noise_sigma_nt: Option<f64>,
 }
 
 /// A sensor as returned by the API.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct SensorView {
     /// Slug.
     pub id: String,
@@ -87,6 +90,21 @@ impl From<Sensor> for SensorView {
     }
 }
 
+/// Creates a satellite.
+#[utoipa::path(
+    post,
+    path = "/satellites",
+    tag = "satellites",
+    request_body = NewSatellite,
+    responses(
+        (status = 201, description = "Created.", body = SatelliteView),
+        (status = 400, description = "Malformed JSON, or an unknown or mistyped field.", body = ErrorBody),
+        (status = 409, description = "A satellite with this id exists.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
+        (status = 422, description = "The id is not a valid slug.", body = ErrorBody),
+    )
+)]
 async fn create_satellite(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewSatellite>,
@@ -97,6 +115,15 @@ async fn create_satellite(
     Ok((StatusCode::CREATED, Json(sat.into())))
 }
 
+/// Lists the satellites.
+#[utoipa::path(
+    get,
+    path = "/satellites",
+    tag = "satellites",
+    responses(
+        (status = 200, description = "All satellites.", body = Vec<SatelliteView>),
+    )
+)]
 async fn list_satellites(
     State(state): State<AppState>,
 ) -> Result<Json<Vec<SatelliteView>>, ApiError> {
@@ -111,6 +138,17 @@ async fn list_satellites(
     ))
 }
 
+/// One satellite.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}",
+    tag = "satellites",
+    params(("sat" = String, Path, description = "Satellite id.")),
+    responses(
+        (status = 200, description = "The satellite.", body = SatelliteView),
+        (status = 404, description = "No such satellite.", body = ErrorBody),
+    )
+)]
 async fn get_satellite(
     State(state): State<AppState>,
     Path(sat): Path<String>,
@@ -118,6 +156,23 @@ async fn get_satellite(
     Ok(Json(state.store.satellite(&sat).await?.into()))
 }
 
+/// Adds a magnetometer to a satellite.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/sensors",
+    tag = "satellites",
+    params(("sat" = String, Path, description = "Satellite id.")),
+    request_body = NewSensor,
+    responses(
+        (status = 201, description = "Created.", body = SensorView),
+        (status = 400, description = "Malformed JSON, or an unknown or mistyped field.", body = ErrorBody),
+        (status = 404, description = "No such satellite.", body = ErrorBody),
+        (status = 409, description = "The satellite has a sensor with this id.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
+        (status = 422, description = "The id is not a valid slug, or `noise_sigma_nt` is not positive.", body = ErrorBody),
+    )
+)]
 async fn create_sensor(
     State(state): State<AppState>,
     Path(sat): Path<String>,
@@ -136,6 +191,17 @@ async fn create_sensor(
     Ok((StatusCode::CREATED, Json(sensor.into())))
 }
 
+/// Lists the sensors of a satellite, newest first.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/sensors",
+    tag = "satellites",
+    params(("sat" = String, Path, description = "Satellite id.")),
+    responses(
+        (status = 200, description = "The sensors, newest first.", body = Vec<SensorView>),
+        (status = 404, description = "No such satellite.", body = ErrorBody),
+    )
+)]
 async fn list_sensors(
     State(state): State<AppState>,
     Path(sat): Path<String>,
@@ -151,6 +217,17 @@ async fn list_sensors(
     ))
 }
 
+/// One sensor.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/sensors/{sensor}",
+    tag = "satellites",
+    params(("sat" = String, Path, description = "Satellite id."), ("sensor" = String, Path, description = "Sensor id (unique within the satellite).")),
+    responses(
+        (status = 200, description = "The sensor.", body = SensorView),
+        (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+    )
+)]
 async fn get_sensor(
     State(state): State<AppState>,
     Path((sat, sensor)): Path<(String, String)>,

@@ -7,13 +7,16 @@
 //! job) or `skipped` (with the reason: no or too few samples, or missed while the service was
 //! down).
 
+use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
-use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, ApiJson, AppState};
 use crate::calibration::{Fit, Method};
 use crate::jobs::cron::{CronError, CronSchedule};
@@ -29,14 +32,14 @@ const RUNS_IN_LIST: i64 = 5;
 const RUNS_IN_ONE: i64 = 100;
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new()
-        .route("/schedules", get(list).post(create))
-        .route("/schedules/{id}", get(get_one).delete(delete))
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(routes!(list_schedules, create_schedule))
+        .routes(routes!(get_schedule, delete_schedule))
 }
 
 /// Request body of `POST /schedules`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateSchedule {
     /// Satellite id.
@@ -44,9 +47,11 @@ pub struct CreateSchedule {
     /// Sensor id.
     pub sensor: String,
     /// Five-field cron expression (minute hour day-of-month month day-of-week), UTC.
+    #[schema(example = "0 3 * * *")]
     pub cron: String,
-    /// Window length, seconds (1 to [`MAX_WINDOW_S`]): a run at due time `d` calibrates the
-    /// samples with `d − window_s <= time < d`.
+    /// Window length, seconds (1 to 31 622 400, i.e. 366 days): a run at due time `d`
+    /// calibrates the samples with `d − window_s <= time < d`.
+    #[schema(minimum = 1, maximum = 31_622_400, example = 86_400)]
     pub window_s: i64,
     /// `consistent` (default), `twostep` or `centered`.
     pub method: Option<String>,
@@ -54,11 +59,12 @@ pub struct CreateSchedule {
     pub fit: Option<String>,
     /// The fewest samples in the window for a job to be queued (default 1); fewer records a
     /// skipped run.
+    #[schema(minimum = 1)]
     pub min_samples: Option<i64>,
 }
 
 /// One due time of a schedule as returned by the API.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct RunView {
     /// The due time, RFC 3339 (the window's end, exclusive).
     pub due: String,
@@ -77,7 +83,7 @@ pub struct RunView {
 }
 
 /// A schedule as returned by the API.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct ScheduleView {
     /// UUID.
     pub id: String,
@@ -89,18 +95,18 @@ pub struct ScheduleView {
     pub cron: String,
     /// Window length, seconds.
     pub window_s: i64,
-    /// Estimator.
+    /// Estimator: `consistent`, `twostep` or `centered`.
     pub method: String,
-    /// Fit kind.
+    /// Fit kind: `symmetric`, `diagonal` or `bias`.
     pub fit: String,
     /// The fewest samples for a job (`null`: 1).
     pub min_samples: Option<i64>,
     /// The next due time after now, RFC 3339 (`null` if the expression matches no later
     /// instant).
     pub next_due: Option<String>,
-    /// The latest due time that has a run.
+    /// The latest due time that has a run, RFC 3339.
     pub last_due: Option<String>,
-    /// Creation instant.
+    /// Creation instant, RFC 3339.
     pub created: String,
     /// The latest runs, newest first.
     pub runs: Vec<RunView>,
@@ -143,7 +149,24 @@ fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView 
     }
 }
 
-async fn create(
+/// Creates a recalibration schedule; due times are counted from now.
+#[utoipa::path(
+    post,
+    path = "/schedules",
+    tag = "schedules",
+    request_body = CreateSchedule,
+    responses(
+        (status = 201, description = "Created.", body = ScheduleView, headers(
+            ("Location" = String, description = "The schedule's URL, `/api/v1/schedules/{id}`."),
+        )),
+        (status = 400, description = "Malformed JSON, or an unknown or mistyped field.", body = ErrorBody),
+        (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
+        (status = 422, description = "An invalid cron expression or one that never fires again, `window_s` out of range, `min_samples` below 1, or an unknown `method` or `fit`.", body = ErrorBody),
+    )
+)]
+async fn create_schedule(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<CreateSchedule>,
 ) -> Result<Response, ApiError> {
@@ -202,7 +225,18 @@ async fn create(
         .into_response())
 }
 
-async fn list(State(state): State<AppState>) -> Result<Json<Vec<ScheduleView>>, ApiError> {
+/// Lists the schedules, each with its latest five runs.
+#[utoipa::path(
+    get,
+    path = "/schedules",
+    tag = "schedules",
+    responses(
+        (status = 200, description = "The schedules.", body = Vec<ScheduleView>),
+    )
+)]
+async fn list_schedules(
+    State(state): State<AppState>,
+) -> Result<Json<Vec<ScheduleView>>, ApiError> {
     let now = store::now();
     let mut out = Vec::new();
     for schedule in state.store.schedules().await? {
@@ -215,7 +249,18 @@ async fn list(State(state): State<AppState>) -> Result<Json<Vec<ScheduleView>>, 
     Ok(Json(out))
 }
 
-async fn get_one(
+/// One schedule with its latest 100 runs.
+#[utoipa::path(
+    get,
+    path = "/schedules/{id}",
+    tag = "schedules",
+    params(("id" = String, Path, description = "Schedule id (UUID).")),
+    responses(
+        (status = 200, description = "The schedule.", body = ScheduleView),
+        (status = 404, description = "No such schedule (or it was deleted).", body = ErrorBody),
+    )
+)]
+async fn get_schedule(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<ScheduleView>, ApiError> {
@@ -224,7 +269,18 @@ async fn get_one(
     Ok(Json(view(schedule, runs, store::now())))
 }
 
-async fn delete(
+/// Deletes a schedule: no further runs; jobs it queued are kept.
+#[utoipa::path(
+    delete,
+    path = "/schedules/{id}",
+    tag = "schedules",
+    params(("id" = String, Path, description = "Schedule id (UUID).")),
+    responses(
+        (status = 204, description = "Deleted."),
+        (status = 404, description = "No such schedule (or it was already deleted).", body = ErrorBody),
+    )
+)]
+async fn delete_schedule(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {

@@ -7,15 +7,18 @@
 
 use std::fmt::Write as _;
 
+use axum::Json;
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, header};
 use axum::response::{IntoResponse, Response};
-use axum::routing::post;
-use axum::{Json, Router};
 use futures_util::StreamExt;
 use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, AppState, blocking, check_content_length, media_type, parse_time};
 use crate::telemetry::csv::CsvTelemetry;
 use crate::telemetry::json::{NdjsonTelemetry, parse_array};
@@ -23,15 +26,26 @@ use crate::telemetry::{LineSplitter, TelemetryError, TelemetrySample};
 use crate::time::Epoch;
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new().route(
-        "/satellites/{sat}/sensors/{sensor}/telemetry",
-        post(ingest).get(read_back),
-    )
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default().routes(routes!(ingest_telemetry, read_telemetry))
 }
 
+/// Telemetry as CSV: a header line naming `time`, `bx_nt`, `by_nt`,
+/// `bz_nt`, then one sample per line; `time` is RFC 3339, the field in nT.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String, example = "time,bx_nt,by_nt,bz_nt\n2026-06-01T00:00:00Z,21000.5,-3200.25,40100\n")]
+pub struct TelemetryCsv(pub String);
+
+/// Telemetry as NDJSON: one `SampleView` object per line,
+/// `{"time": RFC 3339, "b_nt": [x, y, z]}` with the field in nT; blank lines are skipped.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String, example = "{\"time\": \"2026-06-01T00:00:00Z\", \"b_nt\": [21000.5, -3200.25, 40100.0]}\n")]
+pub struct TelemetryNdjson(pub String);
+
 /// The answer to an ingest.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct IngestResponse {
     /// Samples in the request.
     pub received: usize,
@@ -39,9 +53,9 @@ pub struct IngestResponse {
     pub stored: usize,
     /// Samples already present (same sensor and instant), not stored again.
     pub duplicates: usize,
-    /// Earliest instant in the request.
+    /// Earliest instant in the request, RFC 3339.
     pub first: String,
-    /// Latest instant in the request.
+    /// Latest instant in the request, RFC 3339.
     pub last: String,
 }
 
@@ -52,7 +66,37 @@ enum Format {
     Ndjson,
 }
 
-async fn ingest(
+/// Ingests magnetometer samples of a sensor, all or nothing.
+///
+/// The whole body is parsed before anything is stored; one bad line or element rejects the
+/// request (400, naming the line and field) and stores nothing. A sample at an instant the
+/// sensor already has is counted in `duplicates` and not stored again.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/sensors/{sensor}/telemetry",
+    tag = "telemetry",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+    ),
+    request_body(
+        description = "Samples, raw field in nT in the sensor frame, instants in RFC 3339 (UTC).",
+        content(
+            (TelemetryCsv = "text/csv"),
+            (Vec<SampleView> = "application/json"),
+            (TelemetryNdjson = "application/x-ndjson"),
+        ),
+    ),
+    responses(
+        (status = 200, description = "Stored: the counts and the time span of the request.", body = IngestResponse),
+        (status = 400, description = "Malformed CSV, JSON or NDJSON (the message names the line, element or field).", body = ErrorBody),
+        (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `text/csv`, `application/json` or `application/x-ndjson`.", body = ErrorBody),
+        (status = 422, description = "The body holds no samples.", body = ErrorBody),
+    )
+)]
+async fn ingest_telemetry(
     State(state): State<AppState>,
     Path((sat, sensor)): Path<(String, String)>,
     headers: HeaderMap,
@@ -163,26 +207,49 @@ async fn collect(body: Body, limit: u64) -> Result<Vec<u8>, ApiError> {
 }
 
 /// Query of the read-back.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct WindowQuery {
     /// Window start, RFC 3339 (inclusive; default: the beginning).
     pub start: Option<String>,
     /// Window end, RFC 3339 (exclusive; default: the end of time).
     pub end: Option<String>,
-    /// `json` (default) or `csv`; `Accept: text/csv` also selects CSV.
+    /// `json` (default) or `csv`; without it, `Accept: text/csv` selects CSV.
+    #[param(pattern = "^(json|csv)$")]
     pub format: Option<String>,
 }
 
-/// One sample in JSON.
-#[derive(Debug, Serialize)]
+/// One sample in JSON (the element of a JSON ingest and of the JSON read-back).
+#[derive(Debug, Serialize, ToSchema)]
 pub struct SampleView {
-    /// RFC 3339 instant.
+    /// RFC 3339 instant (UTC).
+    #[schema(example = "2026-06-01T00:00:00Z")]
     pub time: String,
-    /// Raw field, nT.
+    /// Raw field `[x, y, z]` in the sensor frame, nT.
+    #[schema(min_items = 3, max_items = 3, example = json!([21000.5, -3200.25, 40100.0]))]
     pub b_nt: [f64; 3],
 }
 
-async fn read_back(
+/// Reads back the stored samples of a sensor in a time window, in time order.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/sensors/{sensor}/telemetry",
+    tag = "telemetry",
+    params(
+        ("sat" = String, Path, description = "Satellite id."),
+        ("sensor" = String, Path, description = "Sensor id."),
+        WindowQuery,
+    ),
+    responses(
+        (status = 200, description = "The samples with `start <= time < end`, in time order.", content(
+            (Vec<SampleView> = "application/json"),
+            (TelemetryCsv = "text/csv"),
+        )),
+        (status = 400, description = "`start` or `end` is not RFC 3339, or `format` is not `json` or `csv`.", body = ErrorBody),
+        (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+    )
+)]
+async fn read_telemetry(
     State(state): State<AppState>,
     Path((sat, sensor)): Path<(String, String)>,
     Query(q): Query<WindowQuery>,

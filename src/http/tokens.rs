@@ -1,42 +1,48 @@
 //! API tokens (admin only): `GET /tokens`, `POST /tokens` `{name, role}` (the token is in the
 //! answer, once), `DELETE /tokens/{name}` (revokes).
 
+use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
-use axum::routing::{delete, get};
-use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
+use super::error::ErrorBody;
 use super::{ApiError, ApiJson, AppState, check_id};
 use crate::store::{Role, Token};
 
 /// The routes of this resource.
-pub fn router() -> Router<AppState> {
-    Router::new()
-        .route("/tokens", get(list).post(create))
-        .route("/tokens/{name}", delete(revoke))
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(routes!(list_tokens, create_token))
+        .routes(routes!(revoke_token))
 }
 
 /// Request body of `POST /tokens`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewToken {
-    /// Unique name of the holder.
+    /// Unique name of the holder (a slug: 1 to 64 letters, digits, `.`, `_` or `-`, starting
+    /// with a letter or digit); recorded as the actor of lifecycle changes.
+    #[schema(example = "alice")]
     pub name: String,
     /// `viewer`, `operator`, `approver` or `admin`.
+    #[schema(example = "operator")]
     pub role: String,
 }
 
 /// A token as listed (never the secret).
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct TokenView {
     /// Holder name.
     pub name: String,
     /// Role.
     pub role: Role,
-    /// Creation instant.
+    /// Creation instant, RFC 3339.
     pub created: String,
-    /// Revocation instant, if revoked.
+    /// Revocation instant, RFC 3339, if revoked.
     pub revoked: Option<String>,
 }
 
@@ -52,7 +58,7 @@ impl From<Token> for TokenView {
 }
 
 /// The answer to a creation: the record and the secret, shown once.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
 pub struct CreatedToken {
     /// The record.
     #[serde(flatten)]
@@ -61,7 +67,16 @@ pub struct CreatedToken {
     pub token: String,
 }
 
-async fn list(State(state): State<AppState>) -> Result<Json<Vec<TokenView>>, ApiError> {
+/// Lists the tokens, revoked ones included (never their secrets).
+#[utoipa::path(
+    get,
+    path = "/tokens",
+    tag = "tokens",
+    responses(
+        (status = 200, description = "The tokens.", body = Vec<TokenView>),
+    )
+)]
+async fn list_tokens(State(state): State<AppState>) -> Result<Json<Vec<TokenView>>, ApiError> {
     Ok(Json(
         state
             .store
@@ -73,7 +88,22 @@ async fn list(State(state): State<AppState>) -> Result<Json<Vec<TokenView>>, Api
     ))
 }
 
-async fn create(
+/// Creates a token; the secret is in the answer, once (only its SHA-256 is stored).
+#[utoipa::path(
+    post,
+    path = "/tokens",
+    tag = "tokens",
+    request_body = NewToken,
+    responses(
+        (status = 201, description = "Created: the record and the secret.", body = CreatedToken),
+        (status = 400, description = "Malformed JSON, or an unknown or mistyped field.", body = ErrorBody),
+        (status = 409, description = "A token with this name exists.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
+        (status = 422, description = "The name is not a valid slug, or an unknown role.", body = ErrorBody),
+    )
+)]
+async fn create_token(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewToken>,
 ) -> Result<(StatusCode, Json<CreatedToken>), ApiError> {
@@ -89,7 +119,19 @@ async fn create(
     ))
 }
 
-async fn revoke(
+/// Revokes a token: it is refused from now on (401).
+#[utoipa::path(
+    delete,
+    path = "/tokens/{name}",
+    tag = "tokens",
+    params(("name" = String, Path, description = "Token name.")),
+    responses(
+        (status = 200, description = "Revoked: the record with `revoked` set.", body = TokenView),
+        (status = 404, description = "No such token.", body = ErrorBody),
+        (status = 409, description = "The token is already revoked.", body = ErrorBody),
+    )
+)]
+async fn revoke_token(
     State(state): State<AppState>,
     Path(name): Path<String>,
 ) -> Result<Json<TokenView>, ApiError> {

@@ -12,7 +12,9 @@ use super::{Store, StoreError, decode, now};
 use crate::time::Epoch;
 
 /// Lifecycle state of a calibration version.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum CalibrationStatus {
     /// Computed, awaiting review.
@@ -119,7 +121,7 @@ pub struct CalibrationRecord {
 }
 
 /// One lifecycle change.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct CalibrationEvent {
     /// State before (none for creation).
     pub from: Option<CalibrationStatus>,

@@ -38,7 +38,9 @@ use serde::Serialize;
 use super::TelemetrySample;
 
 /// Which instant a sample gets; `header` or `log` in JSON and query strings.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
 pub enum TimeSource {
     /// The time the message carries: the ROS `header.stamp`, or the JSON `t_ns` / `time` /
     /// `header.stamp` member (required in every message).
@@ -176,7 +178,7 @@ impl ChannelReport {
 }
 
 /// An attachment record (its bytes are not kept).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 pub struct AttachmentInfo {
     /// Attachment name.
     pub name: String,
@@ -187,7 +189,7 @@ pub struct AttachmentInfo {
 }
 
 /// A metadata record.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 pub struct MetadataInfo {
     /// Record name.
     pub name: String,
@@ -253,7 +255,7 @@ impl McapContents {
 }
 
 /// What an MCAP import did (the JSON answer of the CLI and of the HTTP endpoint).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 pub struct McapImportReport {
     /// The instant the samples got: `header` or `log`.
     pub time_source: TimeSource,
@@ -270,7 +272,7 @@ pub struct McapImportReport {
 }
 
 /// The outcome for one channel.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 pub struct ChannelCounts {
     /// The topic.
     pub topic: String,
