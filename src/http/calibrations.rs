@@ -63,6 +63,7 @@ pub struct CalibrationView {
     /// Fit kind: `symmetric`, `diagonal` or `bias`.
     pub fit: String,
     /// Computation instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub created: String,
     /// Parameters, covariance, diagnostics and provenance (the members listed above).
     #[serde(flatten)]
@@ -73,11 +74,31 @@ pub struct CalibrationView {
     pub history: Option<Vec<CalibrationEvent>>,
 }
 
+/// The members of a [`CalibrationView`] set from the record. The stored body carries some of
+/// them too (`method`, `fit`); those are dropped from the body so that no member repeats.
+const RECORD_MEMBERS: [&str; 9] = [
+    "version",
+    "status",
+    "satellite",
+    "sensor",
+    "job_id",
+    "method",
+    "fit",
+    "created",
+    "history",
+];
+
 fn view(
     sensor: &Sensor,
     r: CalibrationRecord,
     history: Option<Vec<CalibrationEvent>>,
 ) -> CalibrationView {
+    let mut body = r.body;
+    if let Some(members) = body.as_object_mut() {
+        for name in RECORD_MEMBERS {
+            members.remove(name);
+        }
+    }
     CalibrationView {
         version: r.version,
         status: r.status,
@@ -87,7 +108,7 @@ fn view(
         method: r.method,
         fit: r.fit,
         created: r.created.to_rfc3339(),
-        body: r.body,
+        body,
         history,
     }
 }
@@ -146,7 +167,8 @@ async fn get_calibration(
     Ok(Json(view(&sensor, record, Some(history))))
 }
 
-/// Optional body of a lifecycle transition; the actor recorded is the caller's token name.
+/// Optional body of a lifecycle transition (empty, `null` or this object); the actor recorded
+/// is the caller's token name.
 #[derive(Debug, Default, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Transition {
@@ -164,8 +186,9 @@ async fn transition(
     let request: Transition = if body.iter().all(u8::is_ascii_whitespace) {
         Transition::default()
     } else {
-        serde_json::from_slice(&body)
+        serde_json::from_slice::<Option<Transition>>(&body)
             .map_err(|e| ApiError::BadRequest(format!("transition body: {e}")))?
+            .unwrap_or_default()
     };
     let sensor = state.store.sensor(&sat, &sensor).await?;
     let actor = caller.name;
@@ -189,8 +212,8 @@ async fn transition(
         ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
     ),
     request_body(
-        description = "Optional (an empty body is no note); any content type.",
-        content = Transition,
+        description = "Optional: an empty body or `null` records no note; the content type is not checked.",
+        content = Option<Transition>,
     ),
     responses(
         (status = 200, description = "Done: the version with its history.", body = CalibrationView),
@@ -220,14 +243,14 @@ async fn approve_calibration(
         ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
     ),
     request_body(
-        description = "Optional (an empty body is no note); any content type.",
-        content = Transition,
+        description = "Optional: an empty body or `null` records no note; the content type is not checked.",
+        content = Option<Transition>,
     ),
     responses(
         (status = 200, description = "Done: the version with its history.", body = CalibrationView),
         (status = 400, description = "The body is not a valid `Transition`, or `version` is not an integer.", body = ErrorBody),
         (status = 404, description = "No such satellite, sensor or version.", body = ErrorBody),
-        (status = 409, description = "The version's state cannot become `rejected`.", body = ErrorBody),
+        (status = 409, description = "The version's state cannot become `rejected` (only a `candidate` or an `approved` version can).", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
     )
 )]
@@ -251,8 +274,8 @@ async fn reject_calibration(
         ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
     ),
     request_body(
-        description = "Optional (an empty body is no note); any content type.",
-        content = Transition,
+        description = "Optional: an empty body or `null` records no note; the content type is not checked.",
+        content = Option<Transition>,
     ),
     responses(
         (status = 200, description = "Done: the version with its history.", body = CalibrationView),
@@ -377,4 +400,42 @@ async fn export_uplink(
         (header::CONTENT_DISPOSITION, disposition),
     ];
     Ok((headers, format.encode(&table)).into_response())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::time::Epoch;
+
+    #[test]
+    fn a_view_repeats_no_member_of_the_stored_body() {
+        let sensor = Sensor {
+            key: 1,
+            satellite_id: "sat".into(),
+            id: "mag".into(),
+            noise_sigma_nt: None,
+            created: Epoch::from_unix_ns(0),
+        };
+        let record = CalibrationRecord {
+            sensor_key: 1,
+            version: 3,
+            status: CalibrationStatus::Candidate,
+            job_id: None,
+            method: "twostep".into(),
+            fit: "bias".into(),
+            start: Epoch::from_unix_ns(0),
+            end: Epoch::from_unix_ns(1),
+            input_sha256: String::new(),
+            body: serde_json::json!({"method": "twostep", "fit": "bias", "version": 9, "bias": [1.0, 2.0, 3.0]}),
+            created: Epoch::from_unix_ns(0),
+        };
+        let text = serde_json::to_string(&view(&sensor, record, None)).unwrap();
+        for member in ["\"method\"", "\"fit\"", "\"version\""] {
+            assert_eq!(text.matches(member).count(), 1, "{member} in {text}");
+        }
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v["version"], 3, "the record's version wins: {text}");
+        assert_eq!(v["bias"], serde_json::json!([1.0, 2.0, 3.0]));
+        assert_eq!(v["method"], "twostep");
+    }
 }

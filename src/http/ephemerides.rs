@@ -57,12 +57,15 @@ pub struct EphemerisView {
     /// OBJECT_NAME or TLE title.
     pub object_name: Option<String>,
     /// First usable instant, RFC 3339 (null for TLE: SGP4 answers for any instant).
+    #[schema(format = DateTime)]
     pub start: Option<String>,
     /// Last usable instant, RFC 3339 (null for TLE).
+    #[schema(format = DateTime)]
     pub end: Option<String>,
     /// SHA-256 (lower-case hex) of the uploaded text.
     pub sha256: String,
     /// Upload instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub created: String,
 }
 

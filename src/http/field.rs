@@ -25,6 +25,7 @@ pub struct FieldView {
     #[schema(example = "IGRF-14")]
     pub model: &'static str,
     /// Instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub time: String,
     /// Geodetic latitude, deg.
     pub lat_deg: f64,
@@ -73,7 +74,7 @@ fn number(q: &HashMap<String, String>, name: &str) -> Result<f64, ApiError> {
     path = "/field",
     tag = "field",
     params(
-        ("time" = String, Query, description = "Instant, RFC 3339.", example = "2026-01-01T00:00:00Z"),
+        ("time" = String, Query, format = DateTime, description = "Instant, RFC 3339.", example = "2026-01-01T00:00:00Z"),
         ("lat" = f64, Query, description = "Geodetic latitude, deg (−90 to 90)."),
         ("lon" = f64, Query, description = "Longitude, deg (east positive)."),
         ("alt_km" = f64, Query, description = "Height above the WGS84 ellipsoid, km."),

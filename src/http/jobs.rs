@@ -35,10 +35,10 @@ pub struct SubmitJob {
     /// Sensor id.
     pub sensor: String,
     /// Window start, RFC 3339 (inclusive).
-    #[schema(example = "2026-06-01T00:00:00Z")]
+    #[schema(format = DateTime, example = "2026-06-01T00:00:00Z")]
     pub start: String,
     /// Window end, RFC 3339 (exclusive; after `start`).
-    #[schema(example = "2026-06-02T00:00:00Z")]
+    #[schema(format = DateTime, example = "2026-06-02T00:00:00Z")]
     pub end: String,
     /// `consistent` (default), `twostep` or `centered`.
     #[schema(example = "consistent")]
@@ -59,8 +59,10 @@ pub struct JobView {
     /// Sensor id.
     pub sensor: String,
     /// Window start, RFC 3339 (inclusive).
+    #[schema(format = DateTime)]
     pub start: String,
     /// Window end, RFC 3339 (exclusive).
+    #[schema(format = DateTime)]
     pub end: String,
     /// Estimator: `consistent`, `twostep` or `centered`.
     pub method: String,
@@ -79,10 +81,13 @@ pub struct JobView {
     /// How many times a worker started it.
     pub attempts: i64,
     /// Submission instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub created: String,
     /// When a worker last started it, RFC 3339.
+    #[schema(format = DateTime)]
     pub started: Option<String>,
     /// When it finished, RFC 3339.
+    #[schema(format = DateTime)]
     pub finished: Option<String>,
 }
 

@@ -3,7 +3,7 @@
 //! Every handler carries a `#[utoipa::path]` annotation (method, path, parameters, request body,
 //! responses) and every resource module returns a [`utoipa_axum::router::OpenApiRouter`], so the
 //! document is collected from the same route table that serves the requests
-//! ([`super::openapi`]); a route cannot be mounted without being described. This module holds
+//! ([`super::openapi()`]); a route cannot be mounted without being described. This module holds
 //! the document's frame ([`ApiDoc`]: info, servers, tags, the bearer security scheme), the
 //! access pass [`document_access`] that derives each operation's security and its 401/403
 //! responses from [`super::auth::required_role`] (the function that enforces them), the

@@ -42,6 +42,7 @@ pub struct SatelliteView {
     /// Name.
     pub name: String,
     /// Creation instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub created: String,
 }
 
@@ -76,6 +77,7 @@ pub struct SensorView {
     /// Noise sigma, nT, if known.
     pub noise_sigma_nt: Option<f64>,
     /// Creation instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub created: String,
 }
 

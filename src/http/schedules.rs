@@ -67,8 +67,10 @@ pub struct CreateSchedule {
 #[derive(Debug, Serialize, ToSchema)]
 pub struct RunView {
     /// The due time, RFC 3339 (the window's end, exclusive).
+    #[schema(format = DateTime)]
     pub due: String,
     /// The window's start, RFC 3339 (inclusive).
+    #[schema(format = DateTime)]
     pub start: Option<String>,
     /// `enqueued` or `skipped`.
     pub status: RunStatus,
@@ -78,7 +80,8 @@ pub struct RunView {
     pub job_status: Option<JobStatus>,
     /// Why it was skipped.
     pub reason: Option<String>,
-    /// When the scheduler recorded it.
+    /// When the scheduler recorded it, RFC 3339.
+    #[schema(format = DateTime)]
     pub recorded: String,
 }
 
@@ -103,10 +106,13 @@ pub struct ScheduleView {
     pub min_samples: Option<i64>,
     /// The next due time after now, RFC 3339 (`null` if the expression matches no later
     /// instant).
+    #[schema(format = DateTime)]
     pub next_due: Option<String>,
     /// The latest due time that has a run, RFC 3339.
+    #[schema(format = DateTime)]
     pub last_due: Option<String>,
     /// Creation instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub created: String,
     /// The latest runs, newest first.
     pub runs: Vec<RunView>,

@@ -54,8 +54,10 @@ pub struct IngestResponse {
     /// Samples already present (same sensor and instant), not stored again.
     pub duplicates: usize,
     /// Earliest instant in the request, RFC 3339.
+    #[schema(format = DateTime)]
     pub first: String,
     /// Latest instant in the request, RFC 3339.
+    #[schema(format = DateTime)]
     pub last: String,
 }
 
@@ -211,8 +213,10 @@ async fn collect(body: Body, limit: u64) -> Result<Vec<u8>, ApiError> {
 #[into_params(parameter_in = Query)]
 pub struct WindowQuery {
     /// Window start, RFC 3339 (inclusive; default: the beginning).
+    #[param(format = DateTime)]
     pub start: Option<String>,
     /// Window end, RFC 3339 (exclusive; default: the end of time).
+    #[param(format = DateTime)]
     pub end: Option<String>,
     /// `json` (default) or `csv`; without it, `Accept: text/csv` selects CSV.
     #[param(pattern = "^(json|csv)$")]
@@ -223,7 +227,7 @@ pub struct WindowQuery {
 #[derive(Debug, Serialize, ToSchema)]
 pub struct SampleView {
     /// RFC 3339 instant (UTC).
-    #[schema(example = "2026-06-01T00:00:00Z")]
+    #[schema(format = DateTime, example = "2026-06-01T00:00:00Z")]
     pub time: String,
     /// Raw field `[x, y, z]` in the sensor frame, nT.
     #[schema(min_items = 3, max_items = 3, example = json!([21000.5, -3200.25, 40100.0]))]

@@ -41,8 +41,10 @@ pub struct TokenView {
     /// Role.
     pub role: Role,
     /// Creation instant, RFC 3339.
+    #[schema(format = DateTime)]
     pub created: String,
     /// Revocation instant, RFC 3339, if revoked.
+    #[schema(format = DateTime)]
     pub revoked: Option<String>,
 }
 

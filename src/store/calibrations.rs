@@ -11,7 +11,9 @@ use sqlx::{Row, Sqlite, Transaction};
 use super::{Store, StoreError, decode, now};
 use crate::time::Epoch;
 
-/// Lifecycle state of a calibration version.
+/// Lifecycle state of a calibration version: `candidate` (computed, awaiting review),
+/// `approved` (for uplink), `rejected`, `uplinked` (loaded on board) or `superseded` (replaced
+/// by a newer approved or uplinked version).
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
 )]
@@ -132,6 +134,7 @@ pub struct CalibrationEvent {
     /// Optional comment.
     pub note: Option<String>,
     /// When (RFC 3339).
+    #[schema(format = DateTime)]
     pub at: String,
 }
 

@@ -11,7 +11,8 @@ use super::calibrations::{NewCalibration, insert_version};
 use super::{Store, StoreError, decode, now};
 use crate::time::Epoch;
 
-/// Lifecycle of a job.
+/// Lifecycle of a job: `queued` (waiting for a worker), `running`, `succeeded` (with a
+/// calibration version), `failed` (`error` says why) or `cancelled`.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
 )]

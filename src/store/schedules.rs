@@ -76,7 +76,8 @@ impl Schedule {
     }
 }
 
-/// What a run did.
+/// What a run of a schedule did: `enqueued` (a job was queued) or `skipped` (no job; the
+/// run's `reason` says why).
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
 )]

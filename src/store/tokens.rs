@@ -11,7 +11,9 @@ use super::ephemerides::sha256_hex;
 use super::{Store, StoreError, decode, is_unique_violation, now};
 use crate::time::Epoch;
 
-/// What a token may do. Each role includes the ones before it.
+/// What a token may do. Each role includes the ones before it: `viewer` reads; `operator` also
+/// ingests, creates satellites and sensors, runs jobs and manages schedules; `approver` also
+/// approves, rejects, marks uplinked and exports for uplink; `admin` also manages tokens.
 #[derive(
     Debug,
     Clone,
