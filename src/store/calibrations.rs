@@ -11,8 +11,12 @@ use sqlx::{Row, Sqlite, Transaction};
 use super::{Store, StoreError, decode, now};
 use crate::time::Epoch;
 
-/// Lifecycle state of a calibration version.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// Lifecycle state of a calibration version: `candidate` (computed, awaiting review),
+/// `approved` (for uplink), `rejected`, `uplinked` (loaded on board) or `superseded` (replaced
+/// by a newer approved or uplinked version).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum CalibrationStatus {
     /// Computed, awaiting review.
@@ -119,7 +123,7 @@ pub struct CalibrationRecord {
 }
 
 /// One lifecycle change.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct CalibrationEvent {
     /// State before (none for creation).
     pub from: Option<CalibrationStatus>,
@@ -130,6 +134,7 @@ pub struct CalibrationEvent {
     /// Optional comment.
     pub note: Option<String>,
     /// When (RFC 3339).
+    #[schema(format = DateTime)]
     pub at: String,
 }
 

@@ -11,8 +11,11 @@ use super::calibrations::{NewCalibration, insert_version};
 use super::{Store, StoreError, decode, now};
 use crate::time::Epoch;
 
-/// Lifecycle of a job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// Lifecycle of a job: `queued` (waiting for a worker), `running`, `succeeded` (with a
+/// calibration version), `failed` (`error` says why) or `cancelled`.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum JobStatus {
     /// Waiting for a worker.

@@ -76,8 +76,11 @@ impl Schedule {
     }
 }
 
-/// What a run did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// What a run of a schedule did: `enqueued` (a job was queued) or `skipped` (no job; the
+/// run's `reason` says why).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum RunStatus {
     /// A job was queued.
