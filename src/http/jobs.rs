@@ -14,7 +14,6 @@ use utoipa_axum::routes;
 
 use super::error::ErrorBody;
 use super::{ApiError, ApiJson, AppState, parse_time};
-use crate::calibration::{Fit, Method};
 use crate::store::{Job, JobStatus, NewJob};
 
 /// The routes of this resource.
@@ -142,18 +141,7 @@ async fn submit_job(
             "end {end} is not after start {start}"
         )));
     }
-    let method: Method = body
-        .method
-        .as_deref()
-        .unwrap_or("consistent")
-        .parse()
-        .map_err(ApiError::Unprocessable)?;
-    let fit: Fit = body
-        .fit
-        .as_deref()
-        .unwrap_or("symmetric")
-        .parse()
-        .map_err(ApiError::Unprocessable)?;
+    let (method, fit) = super::method_and_fit(body.method.as_deref(), body.fit.as_deref())?;
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
     let job = state
         .store

@@ -44,6 +44,7 @@ use utoipa_axum::router::OpenApiRouter;
 
 pub use error::ApiError;
 
+use crate::calibration::{Fit, Method};
 use crate::jobs::{JobQueue, SchedulerWake};
 use crate::metrics::Metrics;
 use crate::store::Store;
@@ -169,6 +170,20 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
 /// Parses an RFC 3339 query or body field, naming it in the error (400).
 pub fn parse_time(name: &str, value: &str) -> Result<Epoch, ApiError> {
     Epoch::parse_rfc3339(value).map_err(|e| ApiError::BadRequest(format!("{name}: {e}")))
+}
+
+/// The estimator and fit kind of a request: the service defaults (`consistent`, `symmetric`)
+/// when absent, 422 for an unknown name.
+pub fn method_and_fit(method: Option<&str>, fit: Option<&str>) -> Result<(Method, Fit), ApiError> {
+    let method = method
+        .unwrap_or(Method::Consistent.as_str())
+        .parse()
+        .map_err(ApiError::Unprocessable)?;
+    let fit = fit
+        .unwrap_or(Fit::Symmetric.as_str())
+        .parse()
+        .map_err(ApiError::Unprocessable)?;
+    Ok((method, fit))
 }
 
 /// Checks a client-chosen id: 1 to 64 characters of letters, digits, `.`, `_`, `-`, starting with

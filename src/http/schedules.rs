@@ -18,7 +18,6 @@ use utoipa_axum::routes;
 
 use super::error::ErrorBody;
 use super::{ApiError, ApiJson, AppState};
-use crate::calibration::{Fit, Method};
 use crate::jobs::cron::{CronError, CronSchedule};
 use crate::store::{self, JobStatus, NewSchedule, RunStatus, Schedule, ScheduleRun};
 use crate::time::Epoch;
@@ -194,18 +193,7 @@ async fn create_schedule(
             "min_samples must be at least 1, not {m}"
         )));
     }
-    let method: Method = body
-        .method
-        .as_deref()
-        .unwrap_or("consistent")
-        .parse()
-        .map_err(ApiError::Unprocessable)?;
-    let fit: Fit = body
-        .fit
-        .as_deref()
-        .unwrap_or("symmetric")
-        .parse()
-        .map_err(ApiError::Unprocessable)?;
+    let (method, fit) = super::method_and_fit(body.method.as_deref(), body.fit.as_deref())?;
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
     let schedule = state
         .store
