@@ -9,7 +9,7 @@
 use super::gram::{COLS, Gram, SCALAR_A, SCALAR_B};
 use super::linalg::{self, EquilibratedCholesky, Mat};
 use super::model::{Params, l_row};
-use super::problem::Problem;
+use super::problem::{Problem, isotropic_z_moments};
 use super::{CalibrationError, Weighting};
 
 /// Weighted centres and centered normal equations of the linear measurement `y_k = L_k θ' − β`.
@@ -81,15 +81,13 @@ pub(crate) fn accumulate<const N: usize>(
 ) -> CenteredSums<N> {
     match (problem.isotropic_s2(), weighting) {
         (Some(s2), Weighting::ReferenceMagnitude) => {
-            accumulate_with::<N>(problem, included, |_, _, r| {
-                (-3.0 * s2, 4.0 * s2 * r * r + 6.0 * s2 * s2)
-            })
+            accumulate_with::<N>(problem, included, |_, _, r| isotropic_z_moments(s2, r * r))
         }
         (Some(s2), Weighting::ZeroPrior) => accumulate_with::<N>(problem, included, |_, b, _| {
-            (-3.0 * s2, 4.0 * s2 * linalg::dot(b, b) + 6.0 * s2 * s2)
+            isotropic_z_moments(s2, linalg::dot(b, b))
         }),
-        (None, _) => accumulate_with::<N>(problem, included, |k, b, r| {
-            problem.z_moments(k, b, r, prior, weighting)
+        (None, _) => accumulate_with::<N>(problem, included, |k, b, _| {
+            problem.per_sample_z_moments(k, b, prior)
         }),
     }
 }

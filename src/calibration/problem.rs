@@ -7,7 +7,14 @@
 
 use super::linalg::{self, Mat3, Vec3};
 use super::model::Params;
-use super::{CalibrationError, Noise, Sample, Weighting};
+use super::{CalibrationError, Noise, Sample};
+
+/// Mean μ_k = −3s² and variance σ_k² = 4s²·m² + 6s⁴ of the scalar noise for isotropic noise
+/// s², where m² is |R_k|² (reference-magnitude weights) or |B_k|² (zero-prior weights).
+#[inline(always)]
+pub(crate) fn isotropic_z_moments(s2: f64, mag2: f64) -> (f64, f64) {
+    (-3.0 * s2, 4.0 * s2 * mag2 + 6.0 * s2 * s2)
+}
 
 /// Per-sample noise of the scaled problem.
 #[derive(Debug, Clone, Copy)]
@@ -118,37 +125,20 @@ impl<'a> Problem<'a> {
         }
     }
 
-    /// Mean μ_k and variance σ_k² of the scalar noise v_k (§2.2, §2.3) for the centered and
-    /// TWOSTEP weights. `prior` gives a_k = (I+D)B_k − b where the formula needs it.
+    /// Mean μ_k and variance σ_k² of the scalar noise v_k (§2.2, §2.3) of a sample with its
+    /// own covariance Σ_k, with a_k = (I+D)B_k − b taken at `prior`. (Isotropic noise uses
+    /// [`isotropic_z_moments`].)
     #[inline(always)]
-    pub fn z_moments(
-        &self,
-        k: usize,
-        b: &Vec3,
-        r: f64,
-        prior: &Params,
-        weighting: Weighting,
-    ) -> (f64, f64) {
-        match self.noise {
-            ScaledNoise::Isotropic { s2 } => {
-                let mag2 = match weighting {
-                    Weighting::ReferenceMagnitude => r * r,
-                    Weighting::ZeroPrior => linalg::dot(b, b),
-                };
-                (-3.0 * s2, 4.0 * s2 * mag2 + 6.0 * s2 * s2)
-            }
-            ScaledNoise::PerSample { .. } => {
-                let cov = self.covariance(k);
-                let a = prior.apply(b);
-                let trace = cov[0][0] + cov[1][1] + cov[2][2];
-                let cov_a = linalg::mat_vec(&cov, &a);
-                let tr_sq: f64 = (0..3)
-                    .flat_map(|i| (0..3).map(move |j| (i, j)))
-                    .map(|(i, j)| cov[i][j] * cov[j][i])
-                    .sum();
-                (-trace, 4.0 * linalg::dot(&a, &cov_a) + 2.0 * tr_sq)
-            }
-        }
+    pub fn per_sample_z_moments(&self, k: usize, b: &Vec3, prior: &Params) -> (f64, f64) {
+        let cov = self.covariance(k);
+        let a = prior.apply(b);
+        let trace = cov[0][0] + cov[1][1] + cov[2][2];
+        let cov_a = linalg::mat_vec(&cov, &a);
+        let tr_sq: f64 = (0..3)
+            .flat_map(|i| (0..3).map(move |j| (i, j)))
+            .map(|(i, j)| cov[i][j] * cov[j][i])
+            .sum();
+        (-trace, 4.0 * linalg::dot(&a, &cov_a) + 2.0 * tr_sq)
     }
 
     /// Variance of the radial noise `u_kᵀΣ_k u_k` and `tr Σ_k` for a unit direction `u`.

@@ -10,14 +10,13 @@ use axum::Json;
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode};
-use futures_util::StreamExt;
 use serde::Serialize;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::error::ErrorBody;
-use super::{ApiError, AppState, blocking, check_content_length, media_type};
+use super::{ApiError, AppState, blocking, check_content_length, media_type, read_body};
 use crate::orbit::{Ephemeris, EphemerisKind, Frame, Span};
 use crate::store::{EphemerisRecord, NewEphemeris};
 use crate::time::Epoch;
@@ -257,19 +256,7 @@ async fn upload_ephemeris(
 }
 
 async fn read_text(body: Body, limit: u64) -> Result<String, ApiError> {
-    let mut stream = body.into_data_stream();
-    let mut bytes = Vec::new();
-    while let Some(chunk) = stream.next().await {
-        let chunk =
-            chunk.map_err(|e| ApiError::BadRequest(format!("reading the request body: {e}")))?;
-        if (bytes.len() + chunk.len()) as u64 > limit {
-            return Err(ApiError::PayloadTooLarge(format!(
-                "request body exceeds the limit of {limit} bytes"
-            )));
-        }
-        bytes.extend_from_slice(&chunk);
-    }
-    String::from_utf8(bytes).map_err(|e| {
+    String::from_utf8(read_body(body, limit).await?).map_err(|e| {
         ApiError::BadRequest(format!(
             "ephemeris text is not UTF-8 (byte {})",
             e.utf8_error().valid_up_to()

@@ -15,7 +15,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::error::ErrorBody;
-use super::{ApiError, AppState, blocking, check_content_length, media_type};
+use super::{ApiError, AppState, blocking, check_content_length, media_type, too_large};
 use crate::telemetry::mcap::{
     McapImportReport, McapOptions, TimeSource, TopicMapping, TopicSelection, read_mcap,
 };
@@ -126,9 +126,7 @@ async fn import_mcap(
             chunk.map_err(|e| ApiError::BadRequest(format!("reading the request body: {e}")))?;
         received += chunk.len() as u64;
         if received > limit {
-            return Err(ApiError::PayloadTooLarge(format!(
-                "request body exceeds the limit of {limit} bytes"
-            )));
+            return Err(too_large(limit));
         }
         writer
             .write_all(&chunk)

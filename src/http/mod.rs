@@ -232,6 +232,27 @@ pub fn check_content_length(headers: &axum::http::HeaderMap, limit: u64) -> Resu
     }
 }
 
+/// The 413 error of a body over `limit` bytes.
+pub fn too_large(limit: u64) -> ApiError {
+    ApiError::PayloadTooLarge(format!("request body exceeds the limit of {limit} bytes"))
+}
+
+/// Collects a request body of at most `limit` bytes (413 beyond it).
+pub async fn read_body(body: axum::body::Body, limit: u64) -> Result<Vec<u8>, ApiError> {
+    use futures_util::StreamExt;
+    let mut stream = body.into_data_stream();
+    let mut out = Vec::new();
+    while let Some(chunk) = stream.next().await {
+        let chunk =
+            chunk.map_err(|e| ApiError::BadRequest(format!("reading the request body: {e}")))?;
+        if (out.len() + chunk.len()) as u64 > limit {
+            return Err(too_large(limit));
+        }
+        out.extend_from_slice(&chunk);
+    }
+    Ok(out)
+}
+
 /// Runs CPU-bound work on the blocking pool.
 pub async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> T + Send + 'static,

@@ -95,7 +95,8 @@ async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
         .into_response())
 }
 
-/// Middleware (a route layer): counts every request by matched route, method and status.
+/// Middleware (a route layer, so it sees the requests to existing routes only; unmatched paths
+/// answer 404 uncounted): counts requests by matched route, method and status.
 pub async fn count_requests(
     State(state): State<AppState>,
     request: Request,

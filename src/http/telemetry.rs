@@ -19,7 +19,10 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::error::ErrorBody;
-use super::{ApiError, AppState, blocking, check_content_length, media_type, parse_time};
+use super::{
+    ApiError, AppState, blocking, check_content_length, media_type, parse_time, read_body,
+    too_large,
+};
 use crate::telemetry::csv::CsvTelemetry;
 use crate::telemetry::json::{NdjsonTelemetry, parse_array};
 use crate::telemetry::{LineSplitter, TelemetryError, TelemetrySample};
@@ -121,7 +124,7 @@ async fn ingest_telemetry(
     let samples = match format {
         Format::Csv | Format::Ndjson => read_lines(body, limit, format).await?,
         Format::Json => {
-            let bytes = collect(body, limit).await?;
+            let bytes = read_body(body, limit).await?;
             blocking(move || parse_array(&bytes))
                 .await?
                 .map_err(|e| ApiError::BadRequest(e.to_string()))?
@@ -145,10 +148,6 @@ async fn ingest_telemetry(
         first: first.to_rfc3339(),
         last: last.to_rfc3339(),
     }))
-}
-
-fn too_large(limit: u64) -> ApiError {
-    ApiError::PayloadTooLarge(format!("request body exceeds the limit of {limit} bytes"))
 }
 
 /// Parses a line-oriented body (CSV or NDJSON) as it streams in.
@@ -191,21 +190,6 @@ async fn read_lines(
         ));
     }
     Ok(samples)
-}
-
-/// Collects a body up to `limit` bytes.
-async fn collect(body: Body, limit: u64) -> Result<Vec<u8>, ApiError> {
-    let mut stream = body.into_data_stream();
-    let mut out = Vec::new();
-    while let Some(chunk) = stream.next().await {
-        let chunk =
-            chunk.map_err(|e| ApiError::BadRequest(format!("reading the request body: {e}")))?;
-        if (out.len() + chunk.len()) as u64 > limit {
-            return Err(too_large(limit));
-        }
-        out.extend_from_slice(&chunk);
-    }
-    Ok(out)
 }
 
 /// Query of the read-back.
