@@ -8,7 +8,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use magcal::geomag::igrf::Igrf14;
-use magcal::orbit::Ephemeris;
+use magcal::orbit::{Ephemeris, Frame, Method, OemRecord, OemWriter, write_kvn};
 use magcal::reference::reference_field;
 use magcal::time::Epoch;
 
@@ -20,35 +20,32 @@ fn oem() -> String {
     let a = 6878.137_f64;
     let n = (mu / a.powi(3)).sqrt();
     let (si, ci) = 97.4_f64.to_radians().sin_cos();
-    let mut s = String::from(
-        "CCSDS_OEM_VERS = 2.0\nCREATION_DATE = 2026-01-01T00:00:00\nORIGINATOR = MAGCAL-BENCH\n\
-         META_START\nOBJECT_NAME = BENCH\nOBJECT_ID = 2026-001A\nCENTER_NAME = EARTH\n\
-         REF_FRAME = EME2000\nTIME_SYSTEM = UTC\nSTART_TIME = 2026-01-01T00:00:00\n\
-         STOP_TIME = 2026-01-13T00:00:00\nINTERPOLATION = LAGRANGE\nINTERPOLATION_DEGREE = 7\n\
-         META_STOP\n",
-    );
     let start = Epoch::parse_rfc3339("2026-01-01T00:00:00Z").unwrap();
-    for k in 0..=(12 * 1440) {
-        let t = 60.0 * f64::from(k);
-        let (su, cu) = (n * t).sin_cos();
-        let p = [a * cu, a * su * ci, a * su * si];
-        let v = [-a * n * su, a * n * cu * ci, a * n * cu * si];
-        let label = start
-            .checked_add_ns(i64::from(k) * 60_000_000_000)
-            .unwrap()
-            .to_rfc3339();
-        s.push_str(&format!(
-            "{} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9}\n",
-            label.trim_end_matches('Z'),
-            p[0],
-            p[1],
-            p[2],
-            v[0],
-            v[1],
-            v[2]
-        ));
-    }
-    s
+    let states: Vec<OemRecord> = (0..=(12 * 1440))
+        .map(|k| {
+            let t = 60.0 * f64::from(k);
+            let (su, cu) = (n * t).sin_cos();
+            OemRecord {
+                epoch: start.checked_add_ns(i64::from(k) * 60_000_000_000).unwrap(),
+                position_km: [a * cu, a * su * ci, a * su * si],
+                velocity_km_s: [-a * n * su, a * n * cu * ci, a * n * cu * si],
+            }
+        })
+        .collect();
+    write_kvn(&OemWriter {
+        comments: &[],
+        creation_date: start,
+        originator: "MAGCAL-BENCH",
+        object_name: "BENCH",
+        object_id: "2026-001A",
+        frame: Frame::Eme2000,
+        interpolation: Method::Lagrange { degree: 7 },
+        states: &states,
+        time_decimals: 3,
+        position_decimals: 6,
+        velocity_decimals: 9,
+    })
+    .unwrap()
 }
 
 /// 10^6 instants at 1 Hz from 2026-01-01T00:00:30Z (11.6 days), with a 0.25 s offset so that

@@ -1,6 +1,6 @@
 //! Service throughput, measured end to end over real HTTP on a real SQLite file:
-//! CSV ingest of 10⁶ samples (samples/s), and a 10⁶-sample calibration job from submission to
-//! success (seconds), each repeated a few times. A harness benchmark (`harness = false`): the
+//! CSV ingest of 10⁶ samples (samples/s), the same with one auxiliary channel (`temp_c`), and a
+//! 10⁶-sample calibration job from submission to success (seconds), each repeated a few times. A harness benchmark (`harness = false`): the
 //! quantities are one-shot wall-clock figures of a whole server, not micro-benchmarks.
 //!
 //! Run: `cargo bench --bench service` (about a minute; set MAGCAL_BENCH_SAMPLES to change N).
@@ -28,7 +28,17 @@ fn main() {
         eprintln!("generating a {n}-sample pass ...");
         let data = dataset(n, 0.1, 7);
         let mut ingest = Vec::new();
+        let mut ingest_aux = Vec::new();
         let mut jobs = Vec::new();
+        let mut with_aux = String::with_capacity(data.telemetry_csv.len() + n * 12);
+        for (k, line) in data.telemetry_csv.lines().enumerate() {
+            with_aux.push_str(line);
+            if k == 0 {
+                with_aux.push_str(",temp_c\n");
+            } else {
+                with_aux.push_str(&format!(",{}\n", 20.0 + (k % 1000) as f64 * 1e-3));
+            }
+        }
         for round in 0..3 {
             let server = TestServer::start(2, 1024 * 1024 * 1024).await;
             server
@@ -51,6 +61,19 @@ fn main() {
             assert_eq!(s, 200, "{r}");
             assert_eq!(r["stored"].as_u64(), Some(n as u64));
             ingest.push(n as f64 / secs);
+            server.create_sensor("sat", "mag-aux", None).await;
+            let t = Instant::now();
+            let (s, r) = server
+                .post_body(
+                    "/satellites/sat/sensors/mag-aux/telemetry",
+                    "text/csv",
+                    with_aux.clone(),
+                )
+                .await;
+            let aux_secs = t.elapsed().as_secs_f64();
+            assert_eq!(s, 200, "{r}");
+            assert_eq!(r["stored"].as_u64(), Some(n as u64));
+            ingest_aux.push(n as f64 / aux_secs);
             let t = Instant::now();
             let (s, job) = server
                 .post_json(
@@ -67,8 +90,9 @@ fn main() {
             assert_eq!(done["status"], "succeeded", "{done}");
             jobs.push(job_secs);
             eprintln!(
-                "round {round}: ingest {:.0} samples/s ({secs:.2} s), job {job_secs:.2} s",
-                n as f64 / secs
+                "round {round}: ingest {:.0} samples/s ({secs:.2} s), with temp_c {:.0} samples/s ({aux_secs:.2} s), job {job_secs:.2} s",
+                n as f64 / secs,
+                n as f64 / aux_secs
             );
             server.stop().await;
         }
@@ -83,6 +107,11 @@ fn main() {
             "service/ingest_csv/{n}: best {:.0} samples/s, all {:?}",
             best(&ingest, true),
             ingest.iter().map(|v| v.round()).collect::<Vec<_>>()
+        );
+        println!(
+            "service/ingest_csv_aux/{n}: best {:.0} samples/s, all {:?}",
+            best(&ingest_aux, true),
+            ingest_aux.iter().map(|v| v.round()).collect::<Vec<_>>()
         );
         println!(
             "service/job_end_to_end/{n}: best {:.2} s, all {:?}",

@@ -1,43 +1,34 @@
-//! magcal: attitude-independent calibration of spacecraft magnetometers.
+//! magcal: the calibration service for spacecraft magnetometers.
 //!
-//! The crate is a library with a thin command-line front end (`src/main.rs`, [`cli`]).
-//! Layering (DESIGN.md §2): the math modules are synchronous, do no I/O beyond parsing bytes
-//! they are given, and never depend on the service layers.
+//! A Cargo workspace of three crates, layered so that the compiler enforces it
+//! (see `docs/architecture.md`):
+//!
+//! - `magcal-core` (`crates/magcal-core`): the math and the file formats, synchronous, no I/O,
+//!   no async runtime. Its modules are re-exported here under their own names
+//!   ([`calibration`], [`geomag`], [`orbit`], …), so `magcal::calibration::…` works.
+//! - `magcal-sim` (`crates/magcal-sim`): simulated data with known truth and the Monte Carlo
+//!   experiment, re-exported as [`simulation`].
+//! - this package: the service layers on top of them, and the `magcal` binary.
 //!
 //! | module | what it is for |
 //! |---|---|
-//! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
-//! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
-//! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
-//! | [`telemetry`] | the telemetry sample type and its CSV / JSON / NDJSON / MCAP (ROS 2 CDR, JSON) readers |
-//! | [`store`] | service layer: the SQLite store (sqlx) |
-//! | [`jobs`] | service layer: the calibration job pipeline and its worker pool |
-//! | [`http`] | service layer: the HTTP API (axum), one module per resource |
-//! | [`metrics`] | service layer: counters and histograms in the Prometheus text format |
+//! | [`store`] | the SQLite store (sqlx): telemetry, ephemerides, jobs, versions, schedules, tokens |
+//! | [`jobs`] | the calibration job pipeline, its worker pool and the scheduler |
+//! | [`http`] | the HTTP API (axum), one module per resource |
+//! | [`metrics`] | counters and histograms in the Prometheus text format |
 //! | [`server`] | the service assembled: store + workers + HTTP, clean shutdown |
-//! | [`orbit`] | ephemerides (OEM, TLE/SGP4, state-vector CSV) → ITRF positions ([`orbit::Ephemeris`]) |
-//! | [`reference`] | ephemeris + field model → the reference field R_k (ECEF, NED, \|R_k\|) per instant |
-//! | [`simulation`] | the paper's Monte Carlo experiment: orbit and spherical profiles, reports, plots |
-//! | [`time`] | UTC instants ([`time::Epoch`]), RFC 3339 text, the IGRF decimal year |
-//! | [`timescale`] | TAI, TT and GPS time and the leap-second table ([`timescale::TaiInstant`]) |
-//! | [`tabular`] | the strict CSV table reader shared by every CSV input |
-//! | [`uplink`] | export of an approved calibration version: canonical JSON, CSV, binary table with CRC-32, C header |
+//! | [`task`] | the one helper that runs CPU-bound work on the blocking pool |
 //! | [`cli`] | one module per subcommand of the `magcal` binary |
 
-pub mod calibration;
 pub mod cli;
-pub mod geodesy;
-pub mod geomag;
 pub mod http;
 pub mod jobs;
 pub mod metrics;
-pub mod orbit;
-pub mod reference;
 pub mod server;
-pub mod simulation;
 pub mod store;
-pub mod tabular;
-pub mod telemetry;
-pub mod time;
-pub mod timescale;
-pub mod uplink;
+pub mod task;
+
+pub use magcal_core::{
+    calibration, geodesy, geomag, orbit, reference, tabular, telemetry, time, timescale, uplink,
+};
+pub use magcal_sim::simulation;

@@ -4,130 +4,142 @@
 //! duration of finished jobs by outcome (a histogram). Jobs by status are read from the
 //! database at scrape time, so they survive restarts and count every worker.
 
-use std::collections::BTreeMap;
-use std::fmt::Write as _;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicU64, Ordering};
+use prometheus_client::encoding::{EncodeLabelSet, prometheus_text};
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::registry::Registry;
 
 /// Upper bounds of the job-duration buckets, seconds.
 pub const JOB_DURATION_BUCKETS_S: [f64; 10] =
     [0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0];
 
-#[derive(Debug, Default, Clone)]
-struct Histogram {
-    counts: [u64; JOB_DURATION_BUCKETS_S.len()],
-    count: u64,
-    sum: f64,
+/// The job statuses `magcal_jobs` always lists (zero when the database has none).
+const JOB_STATUSES: [&str; 5] = ["queued", "running", "succeeded", "failed", "cancelled"];
+
+/// Labels of `magcal_http_requests_total`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, EncodeLabelSet)]
+struct HttpLabels {
+    route: String,
+    method: String,
+    status: u16,
 }
 
-/// The metrics of one service process.
-#[derive(Debug, Default)]
+/// Label of `magcal_jobs`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, EncodeLabelSet)]
+struct StatusLabel {
+    status: String,
+}
+
+/// Label of `magcal_job_duration_seconds`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, EncodeLabelSet)]
+struct OutcomeLabel {
+    outcome: String,
+}
+
+fn job_histogram() -> Histogram {
+    Histogram::new(JOB_DURATION_BUCKETS_S)
+}
+
+/// The metrics of one service process (a `prometheus-client` registry).
+#[derive(Debug)]
 pub struct Metrics {
-    samples_ingested: AtomicU64,
-    http: Mutex<BTreeMap<(String, String, u16), u64>>,
-    jobs: Mutex<BTreeMap<&'static str, Histogram>>,
+    registry: Registry,
+    samples_ingested: Counter,
+    jobs: Family<StatusLabel, Gauge>,
+    job_duration: Family<OutcomeLabel, Histogram, fn() -> Histogram>,
+    http: Family<HttpLabels, Counter>,
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 impl Metrics {
     /// New, all zero.
     pub fn new() -> Self {
-        Self::default()
+        let samples_ingested = Counter::default();
+        let jobs = Family::<StatusLabel, Gauge>::default();
+        let job_duration: Family<OutcomeLabel, Histogram, fn() -> Histogram> =
+            Family::new_with_constructor(job_histogram);
+        let http = Family::<HttpLabels, Counter>::default();
+        // The encoder ends every help text with a full stop.
+        let mut registry = Registry::default();
+        registry.register(
+            "magcal_samples_ingested",
+            "Telemetry samples stored by this process (CSV, JSON, NDJSON, MCAP)",
+            samples_ingested.clone(),
+        );
+        registry.register(
+            "magcal_jobs",
+            "Calibration jobs in the database by status",
+            jobs.clone(),
+        );
+        registry.register(
+            "magcal_job_duration_seconds",
+            "Wall-clock time of jobs run by this process, from claim to outcome",
+            job_duration.clone(),
+        );
+        registry.register(
+            "magcal_http_requests",
+            "HTTP requests by matched route, method and status",
+            http.clone(),
+        );
+        Self {
+            registry,
+            samples_ingested,
+            jobs,
+            job_duration,
+            http,
+        }
     }
 
     /// Counts stored telemetry samples.
     pub fn add_samples(&self, n: u64) {
-        self.samples_ingested.fetch_add(n, Ordering::Relaxed);
+        self.samples_ingested.inc_by(n);
     }
 
     /// Counts one HTTP request by matched route pattern, method and status.
     pub fn record_http(&self, route: &str, method: &str, status: u16) {
-        let mut map = self.http.lock().unwrap_or_else(|p| p.into_inner());
-        *map.entry((route.to_string(), method.to_string(), status))
-            .or_insert(0) += 1;
+        self.http
+            .get_or_create(&HttpLabels {
+                route: route.to_string(),
+                method: method.to_string(),
+                status,
+            })
+            .inc();
     }
 
     /// Records a finished job: its outcome (`succeeded`, `failed`, `cancelled`, `released`) and
     /// wall-clock duration.
     pub fn observe_job(&self, outcome: &'static str, seconds: f64) {
-        let mut map = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
-        let h = map.entry(outcome).or_default();
-        for (i, le) in JOB_DURATION_BUCKETS_S.iter().enumerate() {
-            if seconds <= *le {
-                h.counts[i] += 1;
-            }
-        }
-        h.count += 1;
-        h.sum += seconds;
+        self.job_duration
+            .get_or_create(&OutcomeLabel {
+                outcome: outcome.to_string(),
+            })
+            .observe(seconds);
     }
 
-    /// The text exposition, with `jobs_by_status` (status, count) from the database.
+    /// The text exposition (Prometheus text format 0.0.4), with `jobs_by_status` (status,
+    /// count) from the database.
     pub fn render(&self, jobs_by_status: &[(String, i64)]) -> String {
-        let mut out = String::new();
-        let _ = writeln!(
-            out,
-            "# HELP magcal_samples_ingested_total Telemetry samples stored by this process (CSV, JSON, NDJSON, MCAP)."
-        );
-        let _ = writeln!(out, "# TYPE magcal_samples_ingested_total counter");
-        let _ = writeln!(
-            out,
-            "magcal_samples_ingested_total {}",
-            self.samples_ingested.load(Ordering::Relaxed)
-        );
-        let _ = writeln!(
-            out,
-            "# HELP magcal_jobs Calibration jobs in the database by status."
-        );
-        let _ = writeln!(out, "# TYPE magcal_jobs gauge");
-        for status in ["queued", "running", "succeeded", "failed", "cancelled"] {
+        for status in JOB_STATUSES {
             let n = jobs_by_status
                 .iter()
                 .find(|(s, _)| s == status)
                 .map_or(0, |(_, n)| *n);
-            let _ = writeln!(out, "magcal_jobs{{status=\"{status}\"}} {n}");
+            self.jobs
+                .get_or_create(&StatusLabel {
+                    status: status.to_string(),
+                })
+                .set(n);
         }
-        let _ = writeln!(
-            out,
-            "# HELP magcal_job_duration_seconds Wall-clock time of jobs run by this process, from claim to outcome."
-        );
-        let _ = writeln!(out, "# TYPE magcal_job_duration_seconds histogram");
-        for (outcome, h) in self.jobs.lock().unwrap_or_else(|p| p.into_inner()).iter() {
-            for (i, le) in JOB_DURATION_BUCKETS_S.iter().enumerate() {
-                let _ = writeln!(
-                    out,
-                    "magcal_job_duration_seconds_bucket{{outcome=\"{outcome}\",le=\"{le}\"}} {}",
-                    h.counts[i]
-                );
-            }
-            let _ = writeln!(
-                out,
-                "magcal_job_duration_seconds_bucket{{outcome=\"{outcome}\",le=\"+Inf\"}} {}",
-                h.count
-            );
-            let _ = writeln!(
-                out,
-                "magcal_job_duration_seconds_sum{{outcome=\"{outcome}\"}} {}",
-                h.sum
-            );
-            let _ = writeln!(
-                out,
-                "magcal_job_duration_seconds_count{{outcome=\"{outcome}\"}} {}",
-                h.count
-            );
-        }
-        let _ = writeln!(
-            out,
-            "# HELP magcal_http_requests_total HTTP requests by matched route, method and status."
-        );
-        let _ = writeln!(out, "# TYPE magcal_http_requests_total counter");
-        for ((route, method, status), n) in
-            self.http.lock().unwrap_or_else(|p| p.into_inner()).iter()
-        {
-            let route = route.replace('\\', "\\\\").replace('"', "\\\"");
-            let _ = writeln!(
-                out,
-                "magcal_http_requests_total{{route=\"{route}\",method=\"{method}\",status=\"{status}\"}} {n}"
-            );
-        }
+        let mut out = String::new();
+        // Writing to a String cannot fail.
+        let _ = prometheus_text::encode(&mut out, &self.registry);
         out
     }
 }
@@ -144,6 +156,25 @@ mod tests {
         m.observe_job("succeeded", 0.3);
         let text = m.render(&[("queued".into(), 2)]);
         assert!(text.contains("magcal_samples_ingested_total 5\n"));
+        for (family, kind) in [
+            ("magcal_samples_ingested_total", "counter"),
+            ("magcal_jobs", "gauge"),
+            ("magcal_job_duration_seconds", "histogram"),
+            ("magcal_http_requests_total", "counter"),
+        ] {
+            assert!(
+                text.contains(&format!("# TYPE {family} {kind}\n")),
+                "{text}"
+            );
+            assert!(text.contains(&format!("# HELP {family} ")), "{text}");
+        }
+        assert!(!text.contains(".."), "{text}");
+        assert!(
+            text.contains(
+                "magcal_job_duration_seconds_bucket{outcome=\"succeeded\",le=\"+Inf\"} 1\n"
+            )
+        );
+        assert!(text.contains("magcal_job_duration_seconds_sum{outcome=\"succeeded\"} 0.3\n"));
         assert!(text.contains("magcal_jobs{status=\"queued\"} 2\n"));
         assert!(text.contains("magcal_jobs{status=\"failed\"} 0\n"));
         assert!(

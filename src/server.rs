@@ -1,10 +1,13 @@
 //! The service assembled: store, job workers and the HTTP API, with a clean shutdown.
 //!
 //! Start-up: open the database (migrations applied), create and print an admin token if there is
-//! none, queue again the jobs a dead process left running, start the workers and the schedule
-//! scheduler, serve HTTP. Shutdown (SIGINT, SIGTERM or the caller's future): stop accepting
-//! connections and finish in-flight requests, stop the scheduler and the workers (a running job
-//! is released to the queue at its next stage boundary), close the database.
+//! none, start the workers (whose lease sweep queues again the jobs of dead instances once their
+//! lease expires) and the schedule scheduler, serve HTTP. Shutdown (SIGINT, SIGTERM or the caller's future) has one deadline,
+//! [`ServiceConfig::shutdown_timeout`] from the signal: stop accepting connections, let the
+//! requests in flight finish while the scheduler and the workers stop (a running job is dropped
+//! and released to the queue at once), cut the requests still running shortly before the
+//! deadline (a stalled upload is dropped; a write that began committing ends in its own task),
+//! close the database.
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -12,7 +15,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
+use hyper_util::rt::TokioIo;
+use hyper_util::service::TowerToHyperService;
 use tokio::net::TcpListener;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
 
 use crate::http::{self, AppState, HttpConfig};
 use crate::jobs::{
@@ -30,8 +37,12 @@ pub struct ServiceConfig {
     pub http: HttpConfig,
     /// Worker settings.
     pub workers: WorkerConfig,
-    /// How long shutdown waits for running jobs to reach a stage boundary.
+    /// How long shutdown waits for running jobs to reach a stage boundary (capped by
+    /// `shutdown_timeout`).
     pub shutdown_grace: Duration,
+    /// The whole shutdown's deadline, from the signal: requests still running are cut and the
+    /// service returns within it.
+    pub shutdown_timeout: Duration,
 }
 
 /// Why the service stopped with an error.
@@ -55,13 +66,6 @@ pub async fn run(
 ) -> Result<(), ServiceError> {
     let store = Store::open(&config.database).await?;
     bootstrap_admin_token(&store).await?;
-    let requeued = store.requeue_running_jobs().await?;
-    if requeued > 0 {
-        tracing::warn!(
-            requeued,
-            "jobs left running by a previous process are queued again"
-        );
-    }
     let queue = JobQueue::new();
     let metrics = Arc::new(Metrics::new());
     let pool = WorkerPool::start(
@@ -89,14 +93,87 @@ pub async fn run(
     let address = listener.local_addr()?;
     tracing::info!(%address, database = %config.database.display(), "serving");
     on_ready(address);
-    let served = axum::serve(listener, http::router(state))
-        .with_graceful_shutdown(shutdown)
-        .await;
-    tracing::info!("shutting down: stopping the scheduler and the workers");
-    scheduler.shutdown(config.shutdown_grace).await;
-    pool.shutdown(config.shutdown_grace).await;
-    store.close().await;
+    // Time kept after the cut for closing the database (and, in `magcal serve`, the runtime).
+    let reserve = (config.shutdown_timeout / 5).min(Duration::from_secs(1));
+    let budget = config.shutdown_timeout.saturating_sub(reserve);
+    let stop = CancellationToken::new();
+    let signal = stop.clone();
+    tokio::spawn(async move {
+        shutdown.await;
+        signal.cancel();
+    });
+    let served = serve(listener, http::router(state), stop.clone(), budget);
+    let stopping = async {
+        stop.cancelled().await;
+        tracing::info!(
+            deadline_s = config.shutdown_timeout.as_secs_f64(),
+            "shutting down: draining requests, stopping the scheduler and the workers"
+        );
+        let grace = config.shutdown_grace.min(budget);
+        tokio::join!(scheduler.shutdown(grace), pool.shutdown(grace));
+    };
+    let (served, ()) = tokio::join!(served, stopping);
+    if tokio::time::timeout(reserve, store.close()).await.is_err() {
+        tracing::warn!("database connections still busy at the shutdown deadline");
+    }
     served?;
+    Ok(())
+}
+
+/// Serves HTTP/1.1 connections on `listener` until `stop`; then stops accepting, lets each
+/// connection finish its request in flight and close, and after `drain` cuts those still open
+/// (their handlers are dropped).
+async fn serve(
+    listener: TcpListener,
+    app: axum::Router,
+    stop: CancellationToken,
+    drain: Duration,
+) -> std::io::Result<()> {
+    let connections = TaskTracker::new();
+    let cut = CancellationToken::new();
+    loop {
+        let stream = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok((stream, _)) => stream,
+                Err(e) => {
+                    // Out of file descriptors and the like: wait, do not spin.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            () = stop.cancelled() => break,
+        };
+        let _ = stream.set_nodelay(true);
+        let service = TowerToHyperService::new(app.clone());
+        let (stop, cut) = (stop.clone(), cut.clone());
+        connections.spawn(async move {
+            let connection = hyper::server::conn::http1::Builder::new()
+                .serve_connection(TokioIo::new(stream), service);
+            tokio::pin!(connection);
+            tokio::select! {
+                _ = connection.as_mut() => return,
+                () = stop.cancelled() => connection.as_mut().graceful_shutdown(),
+            }
+            tokio::select! {
+                _ = connection.as_mut() => {}
+                () = cut.cancelled() => {}
+            }
+        });
+    }
+    drop(listener);
+    connections.close();
+    if tokio::time::timeout(drain, connections.wait())
+        .await
+        .is_err()
+    {
+        tracing::warn!(
+            connections = connections.len(),
+            "shutdown deadline: cutting the requests still in flight"
+        );
+        cut.cancel();
+        connections.wait().await;
+    }
     Ok(())
 }
 

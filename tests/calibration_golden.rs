@@ -1,4 +1,4 @@
-//! Golden cases B, C and F (`tests/data/golden`, from `../shared/data/golden`): the centered,
+//! Golden cases B, C and F (`tests/data/golden`): the centered,
 //! TWOSTEP and consistent estimates and sigmas in the reference configuration "H" (and "B0"),
 //! to the tolerances of the golden README.
 

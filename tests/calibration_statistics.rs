@@ -1,5 +1,5 @@
 //! Statistical and behavioural acceptance tests of the calibration core: noise-free recovery,
-//! Monte Carlo NEES (`calibration-math.md` §9.3, §10.3), TWOSTEP's bias against `consistent`,
+//! Monte Carlo NEES (`docs/estimators.md#nees`), TWOSTEP's bias against `consistent`,
 //! constant |R|, poor geometry, outliers, unknown and per-sample noise. All runs are seeded.
 
 mod common;
@@ -118,7 +118,7 @@ fn noise_free_data_are_recovered_exactly() {
 
 #[test]
 fn golden_truth_full_sphere_nees() {
-    // §9.3: mean NEES over 200 runs in [8.1, 9.9] for TWOSTEP (F at the estimate) and for the
+    // `docs/estimators.md#nees`: mean NEES over 200 runs in [8.1, 9.9] for TWOSTEP (F at the estimate) and for the
     // centered estimator with F̃.
     let truth = golden_truth();
     let mut rng = rng(2024);
@@ -152,7 +152,7 @@ fn golden_truth_full_sphere_nees() {
         "centered mean NEES {}",
         ce.mean_nees
     );
-    // Centering loses the centre information: its scale-factor sigmas are larger (§7.3a).
+    // Centering loses the centre information: its scale-factor sigmas are larger (`docs/estimators.md#centering-loss`).
     for i in 3..6 {
         assert!(ce.mean_predicted_sigma[i] > 1.1 * ts.mean_predicted_sigma[i]);
     }
@@ -166,7 +166,7 @@ fn golden_truth_full_sphere_nees() {
 /// Generates the field vectors of one Monte Carlo run.
 type FieldGenerator = Box<dyn Fn(&mut rand::rngs::StdRng) -> Vec<[f64; 3]>>;
 
-/// The paper's sensor, §10.3: the full-sphere and the 40° cone cases.
+/// The paper's sensor, `docs/estimators.md#nees`: the full-sphere and the 40° cone cases.
 fn paper_cases() -> Vec<(&'static str, FieldGenerator)> {
     vec![
         (

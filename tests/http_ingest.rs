@@ -319,11 +319,44 @@ async fn ephemeris_uploads_of_every_kind() {
     );
     let (s, _) = server.post_body(path, "text/plain", "hello").await;
     assert_eq!(s, 400);
-    let (s, _) = server.post_body(path, "application/xml", "<oem/>").await;
+    // XML is an OEM form: a bare <oem/> is a 400 naming what is missing; other types are 415.
+    let (s, e) = server.post_body(path, "application/xml", "<oem/>").await;
+    assert_eq!(s, 400, "{e}");
+    assert!(
+        e["error"]["message"].as_str().unwrap().contains("version"),
+        "{e}"
+    );
+    let (s, _) = server
+        .post_body(path, "application/octet-stream", "<oem/>")
+        .await;
     assert_eq!(s, 415);
     let (s, list) = server.get(path).await;
     assert_eq!((s, list.as_array().unwrap().len()), (200, 3));
     let (s, _) = server.get("/satellites/nope/ephemerides").await;
     assert_eq!(s, 404);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_early_error_reaches_a_client_still_sending_the_body() {
+    // The second line is malformed and 25 MB follow: the server answers at line 2, and reads
+    // (and drops) the rest so that the answer is not lost to a connection reset.
+    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+    server.create_sensor("sat", "mag", None).await;
+    let path = "/satellites/sat/sensors/mag/telemetry";
+    let mut body = String::from("time,bx_nt,by_nt,bz_nt\nnot-a-time,1,2,3\n");
+    body.push_str(csv_lines(400_000, 0).split_once('\n').unwrap().1);
+    for _ in 0..3 {
+        let (s, e) = server.post_body(path, "text/csv", body.clone()).await;
+        assert_eq!(s, 400, "{e}");
+        assert!(
+            e["error"]["message"]
+                .as_str()
+                .unwrap()
+                .starts_with("line 2,"),
+            "{e}"
+        );
+    }
+    assert_eq!(count(&server, "sat", "mag").await, 0);
     server.stop().await;
 }

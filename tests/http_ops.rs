@@ -289,6 +289,32 @@ async fn mcap_import_through_the_api() {
         (200, Some(5)),
         "same instants: {r}"
     );
+    // An instant already stored with other values is a conflict, counted apart; the first
+    // value is kept.
+    server.create_sensor("sat", "mag2", None).await;
+    let (s, r) = server
+        .post_body(
+            "/satellites/sat/sensors/mag2/telemetry",
+            "text/csv",
+            "time,bx_nt,by_nt,bz_nt\n2023-11-14T22:13:20Z,1,2,3\n",
+        )
+        .await;
+    assert_eq!(s, 200, "{r}");
+    let (s, r) = server
+        .post_body(
+            "/satellites/sat/sensors/mag2/telemetry/mcap",
+            "application/octet-stream",
+            file.clone(),
+        )
+        .await;
+    let c = &r["channels"][0];
+    assert_eq!(
+        (s, &c["imported"], &c["duplicates"], &c["conflicts"]),
+        (200, &json!(4), &json!(0), &json!(1)),
+        "{r}"
+    );
+    let (_, v) = server.get("/satellites/sat/sensors/mag2/telemetry").await;
+    assert_eq!(v[0]["b_nt"], json!([1.0, 2.0, 3.0]), "{v}");
     let (_, v) = server.get("/satellites/sat/sensors/mag/telemetry").await;
     let samples = v.as_array().unwrap();
     assert_eq!(samples.len(), 5);

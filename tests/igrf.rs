@@ -346,7 +346,7 @@ fn bad_input_is_an_error_value() {
     assert!(igrf.field_geocentric(2020.0, f64::NAN, 1.0, 0.0).is_err());
 }
 
-/// The BGS web service value for Boulder reported in `igrf-notes.md` §6 (printed to 1 nT and
+/// The BGS web service value for Boulder reported in `docs/architecture.md#igrf-validation` (printed to 1 nT and
 /// 0.001°): an external check of the geodetic route.
 #[test]
 fn bgs_web_service_boulder() {

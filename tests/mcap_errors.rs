@@ -342,11 +342,13 @@ fn cli_imports_or_stores_nothing() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(
-        stdout.contains("5 samples imported, 0 duplicates; time source: header stamp"),
+        stdout.contains("5 samples imported, 0 duplicates, 0 conflicts; time source: header stamp"),
         "{stdout}"
     );
     assert!(
-        stdout.contains("/mag (channel 1, 5 messages) -> sensor mag-1: 5 imported, 0 duplicates"),
+        stdout.contains(
+            "/mag (channel 1, 5 messages) -> sensor mag-1: 5 imported, 0 duplicates, 0 conflicts"
+        ),
         "{stdout}"
     );
     let out = import(&good, &db, &["--format", "json"]);

@@ -533,7 +533,15 @@ fn attachments_and_metadata_are_reported() {
     assert_eq!(c.attachments[0].name, "cal.bin");
     assert_eq!(c.attachments[0].bytes, 100);
     assert_eq!(c.metadata[0].metadata["station"], "KSAT");
-    let r = serde_json::to_value(c.report("mag-1", &[(3, 0)])).unwrap();
+    let r = serde_json::to_value(c.report(
+        "mag-1",
+        &[magcal::telemetry::mcap::StoredCounts {
+            imported: 3,
+            duplicates: 0,
+            conflicts: 0,
+        }],
+    ))
+    .unwrap();
     assert_eq!(
         r["attachments"][0]["media_type"],
         "application/octet-stream"

@@ -94,7 +94,7 @@ fn apply_quaternion(q: &satkit::Quaternion, r: [f64; 3]) -> [f64; 3] {
 }
 
 fn rotate(m: &Matrix3, r: [f64; 3]) -> [f64; 3] {
-    frames::mat_vec(m, r)
+    std::array::from_fn(|i| (0..3).map(|j| m[(i, j)] * r[j]).sum())
 }
 
 /// Instants over 2026-03-10 .. 2026-03-13 at whole microseconds.

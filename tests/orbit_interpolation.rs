@@ -1,7 +1,7 @@
 //! Interpolation accuracy on an analytic Keplerian orbit sampled every 60 s.
 
 use magcal::orbit::frames::{self, Frame};
-use magcal::orbit::{EarthOrientation, Ephemeris};
+use magcal::orbit::{EarthOrientation, Ephemeris, Method, OemRecord, OemWriter, write_kvn};
 use magcal::time::Epoch;
 
 const MU_KM3_S2: f64 = 398600.4418;
@@ -64,30 +64,33 @@ fn at(seconds: f64) -> Epoch {
 }
 
 /// An OEM of the orbit: 121 states, 60 s apart (2 h), in GCRF.
-fn oem(interpolation: &str, degree: usize) -> String {
+fn oem(interpolation: Method) -> String {
     let k = Kepler::new();
-    let mut s = format!(
-        "CCSDS_OEM_VERS = 2.0\nCREATION_DATE = 2026-04-01T00:00:00\nORIGINATOR = MAGCAL-TESTS\n\
-         META_START\nOBJECT_NAME = KEPLER\nOBJECT_ID = 2026-100A\nCENTER_NAME = EARTH\nREF_FRAME = GCRF\n\
-         TIME_SYSTEM = UTC\nSTART_TIME = 2026-04-01T00:00:00\nSTOP_TIME = 2026-04-01T02:00:00\n\
-         INTERPOLATION = {interpolation}\nINTERPOLATION_DEGREE = {degree}\nMETA_STOP\n"
-    );
-    for i in 0..=120 {
-        let t = 60.0 * f64::from(i);
-        let (p, v) = k.state(t);
-        let label = at(t).to_rfc3339();
-        s.push_str(&format!(
-            "{} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12}\n",
-            label.trim_end_matches('Z'),
-            p[0],
-            p[1],
-            p[2],
-            v[0],
-            v[1],
-            v[2]
-        ));
-    }
-    s
+    let states: Vec<OemRecord> = (0..=120)
+        .map(|i| {
+            let t = 60.0 * f64::from(i);
+            let (position_km, velocity_km_s) = k.state(t);
+            OemRecord {
+                epoch: at(t),
+                position_km,
+                velocity_km_s,
+            }
+        })
+        .collect();
+    write_kvn(&OemWriter {
+        comments: &[],
+        creation_date: t0(),
+        originator: "MAGCAL-TESTS",
+        object_name: "KEPLER",
+        object_id: "2026-100A",
+        frame: Frame::Gcrf,
+        interpolation,
+        states: &states,
+        time_decimals: 3,
+        position_decimals: 9,
+        velocity_decimals: 12,
+    })
+    .unwrap()
 }
 
 /// Largest distance (km) between the interpolated ITRF position and the analytic orbit rotated
@@ -116,14 +119,14 @@ fn max_error_km(text: &str) -> f64 {
 
 #[test]
 fn lagrange_degree_7_is_within_a_metre() {
-    let e = max_error_km(&oem("LAGRANGE", 7));
+    let e = max_error_km(&oem(Method::Lagrange { degree: 7 }));
     assert!(e < 1e-3, "Lagrange 7: {e} km");
 }
 
 #[test]
 fn hermite_is_within_a_metre() {
     for degree in [5, 7] {
-        let e = max_error_km(&oem("HERMITE", degree));
+        let e = max_error_km(&oem(Method::Hermite { degree }));
         assert!(e < 1e-3, "Hermite {degree}: {e} km");
     }
 }
@@ -132,15 +135,15 @@ fn hermite_is_within_a_metre() {
 fn low_degrees_are_measurably_worse() {
     // A check that the comparison can fail: linear interpolation of a LEO orbit at 60 s spacing
     // is kilometres off, Lagrange 3 is metres off.
-    let linear = max_error_km(&oem("LINEAR", 1));
+    let linear = max_error_km(&oem(Method::Linear));
     assert!(linear > 1.0, "linear: {linear} km");
-    let cubic = max_error_km(&oem("LAGRANGE", 3));
+    let cubic = max_error_km(&oem(Method::Lagrange { degree: 3 }));
     assert!(cubic > 1e-3 && cubic < 0.1, "Lagrange 3: {cubic} km");
 }
 
 #[test]
 fn tabulated_states_are_reproduced_and_batches_agree_with_single_calls() {
-    let text = oem("LAGRANGE", 7);
+    let text = oem(Method::Lagrange { degree: 7 });
     let eph = Ephemeris::from_oem(&text).unwrap();
     let k = Kepler::new();
     let eop = EarthOrientation::none();

@@ -1,4 +1,4 @@
-//! CCSDS OEM reading: the shared sample, malformed files, segments, gaps and time systems.
+//! CCSDS OEM reading: the sample OEM (wording only: it is `tests/data/ephemeris/sample_oem.txt`), malformed files, segments, gaps and time systems.
 
 use magcal::orbit::oem;
 use magcal::orbit::{Ephemeris, Frame, Method, OrbitError, Span};

@@ -70,6 +70,7 @@ async fn schedule(
                 method: "consistent".into(),
                 fit: "symmetric".into(),
                 min_samples,
+                model: None,
             },
             created,
         )

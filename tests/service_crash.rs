@@ -1,51 +1,18 @@
 //! Crash recovery with the real binary: a job running when the process is killed with SIGKILL is
-//! taken up again after a restart, and exactly one version results.
+//! taken up again after a restart (once its lease expired), and exactly one version results.
 
 mod support;
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 use support::dataset;
+use support::service_process::Service;
 
-/// Starts `magcal serve` on a free port; returns the child, the API base URL and the admin
-/// token it printed (on the first start only).
-fn spawn(db: &std::path::Path) -> (Child, String, Option<String>) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_magcal"))
-        .args([
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--workers",
-            "1",
-            "--database",
-        ])
-        .arg(db)
-        .env("RUST_LOG", "warn")
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start magcal serve");
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        // Keep reading to the end so the server never blocks on a full pipe.
-        let mut token = None;
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if line.starts_with("magcal: created the first API token") {
-                token = line.rsplit(' ').next().map(str::to_string);
-            }
-            if let Some(rest) = line.strip_prefix("magcal: listening on ") {
-                let base = rest.split_whitespace().next().unwrap_or("").to_string();
-                let _ = tx.send((base, token.take()));
-            }
-        }
-    });
-    let (base, token) = rx
-        .recv_timeout(Duration::from_secs(30))
-        .expect("server address");
-    (child, format!("{base}/api/v1"), token)
+/// Starts `magcal serve` with one worker; the restarted service takes the job back once the
+/// killed one's lease (2 s) expires.
+fn spawn(db: &std::path::Path) -> Service {
+    Service::spawn(db, &["--workers", "1", "--lease-s", "2"], &[])
 }
 
 async fn get(client: &reqwest::Client, url: String) -> Value {
@@ -56,8 +23,12 @@ async fn get(client: &reqwest::Client, url: String) -> Value {
 async fn a_killed_job_completes_after_restart_with_one_version() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("magcal.db");
-    let (mut child, api, token) = spawn(&db);
-    let token = token.expect("the first start prints an admin token");
+    let service = spawn(&db);
+    let api = service.api.clone();
+    let token = service
+        .token
+        .clone()
+        .expect("the first start prints an admin token");
     let client = support::client_with(&token);
 
     let data = dataset(1_000_000, 0.05, 31);
@@ -114,12 +85,12 @@ async fn a_killed_job_completes_after_restart_with_one_version() {
         assert!(Instant::now() < deadline, "job never started: {j}");
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    service.kill();
 
-    let (mut child, api, again) = spawn(&db);
+    let service = spawn(&db);
+    let api = service.api.clone();
     assert!(
-        again.is_none(),
+        service.token.is_none(),
         "a token is printed only on the first start"
     );
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -143,6 +114,5 @@ async fn a_killed_job_completes_after_restart_with_one_version() {
     )
     .await;
     assert_eq!(versions.as_array().unwrap().len(), 1, "{versions}");
-    child.kill().unwrap();
-    child.wait().unwrap();
+    service.kill();
 }

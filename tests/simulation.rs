@@ -1,6 +1,6 @@
 //! The paper's Monte Carlo experiment (`magcal::simulation`): the spherical and orbital profiles
 //! with the default settings, determinism, failed runs, the SVG figures and the simulated data
-//! set. Acceptance criteria from `calibration-math.md` §10.3 and DESIGN.md §6.
+//! set. Acceptance criteria from `docs/estimators.md#nees` and `docs/estimators.md#paper-experiment`.
 
 use magcal::calibration::{self, Fit, Method, Noise, Options};
 use magcal::simulation::montecarlo::{self, MethodStatus};
@@ -41,7 +41,7 @@ fn spherical_profile_with_the_defaults() {
     let ts = report.method(Method::TwoStep);
     assert_eq!((cs.status, cs.succeeded), (MethodStatus::Ok, 100));
     assert_eq!((ts.status, ts.succeeded), (MethodStatus::Ok, 100));
-    // consistent is unbiased and consistent (§10.3).
+    // consistent is unbiased and consistent (`docs/estimators.md#nees`).
     for p in &cs.parameters {
         assert!(
             p.bias_std.abs() <= 0.4,
@@ -126,7 +126,7 @@ fn orbital_profile_with_the_defaults() {
             c.std
         );
     }
-    // The data are weakly observed (math doc §7.1): the condition numbers are reported and
+    // The data are weakly observed (`docs/estimators.md#orbit-geometry`): the condition numbers are reported and
     // much larger than on the spherical profile; consistent stays consistent.
     assert!(ts.condition_number.unwrap().median > 50.0);
     assert!(ce.condition_number.unwrap().median > ts.condition_number.unwrap().median);

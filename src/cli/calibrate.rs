@@ -1,19 +1,23 @@
 //! `magcal calibrate`: calibrate from a CSV of sensor vectors and reference magnitudes.
 //!
 //! Input: a headed CSV with columns `bx_nt,by_nt,bz_nt` and either `r_nt` (the reference
-//! magnitude) or `rx_nt,ry_nt,rz_nt` (the reference vector; only its magnitude is used). Other
-//! columns, such as `time`, are ignored. Units are whatever the file uses, as long as they agree
-//! with `--sigma-nt`. Output: a text report, or the JSON of DESIGN.md §4 with `--format json`.
+//! magnitude) or `rx_nt,ry_nt,rz_nt` (the reference vector, ECEF). With `consistent` (the
+//! default) the flight model reads `time`, a position and every other column as an auxiliary
+//! channel (see `flight`); `twostep` and `centered` ignore other columns. Units are whatever
+//! the file uses, as long as they agree with `--sigma-nt`. Output: a text report, or the JSON of `docs/formats.md#calibration-json` with `--format json`.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use crate::calibration::flight::{AuxTerm, ExternalModel, ModelOptions};
 use crate::calibration::{
     self, Calibration, CalibrationError, Fit, Method, Noise, Options, Robust, Sample,
 };
 use crate::tabular::{CsvError, Table};
 
 use super::{CliError, TextOrJson, read_input};
+
+mod flight;
 
 /// Arguments of `magcal calibrate`.
 #[derive(Debug, clap::Args)]
@@ -46,10 +50,36 @@ pub struct Args {
     /// Iteration cap.
     #[arg(long, default_value_t = 50)]
     pub max_iterations: usize,
+    /// Bias linear in a channel: NAME or NAME=REF (REF, the channel value at which the bias
+    /// holds, defaults to 0). Repeatable.
+    #[arg(long = "aux", value_name = "NAME[=REF]")]
+    pub aux: Vec<String>,
+    /// Diagonal scale linear in a channel. Repeatable.
+    #[arg(long = "aux-scale", value_name = "NAME")]
+    pub aux_scale: Vec<String>,
+    /// External field: none, constant (ECEF vector) or index:FILE (an index CSV time,VALUE_NT
+    /// scaled along the dipole axis).
+    #[arg(long, default_value = "none")]
+    pub external: String,
+    /// Keep only samples with |dipole latitude| at most this, deg.
+    #[arg(long)]
+    pub max_magnetic_latitude_deg: Option<f64>,
+    /// Exclude samples where this channel is non-zero.
+    #[arg(long)]
+    pub mask_channel: Option<String>,
 }
 
 /// Runs `magcal calibrate`.
 pub fn run(args: &Args) -> Result<(), CliError> {
+    let (model, index_file) = model_options(args)?;
+    if args.method == Method::Consistent {
+        return flight::run(args, &model, index_file.as_deref());
+    }
+    if !model.is_plain() {
+        return Err(CliError::BadInput(
+            "--aux, --aux-scale, --external, --max-magnetic-latitude-deg and --mask-channel need --method consistent".into(),
+        ));
+    }
     let file = args.input.display().to_string();
     let text = read_input(&args.input)?;
     let (samples, lines) =
@@ -71,7 +101,52 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     Ok(())
 }
 
-fn options(args: &Args) -> Result<Options, CliError> {
+/// The model options of the command line, and the index file of `--external index:FILE`.
+fn model_options(args: &Args) -> Result<(ModelOptions, Option<PathBuf>), CliError> {
+    let mut model = ModelOptions::default();
+    for spec in &args.aux {
+        let (name, reference) = match spec.split_once('=') {
+            Some((name, r)) => {
+                let value: f64 = r.trim().parse().map_err(|_| {
+                    CliError::BadInput(format!("--aux {spec}: reference {r:?} is not a number"))
+                })?;
+                (name.trim(), value)
+            }
+            None => (spec.trim(), 0.0),
+        };
+        if name.is_empty() || !reference.is_finite() {
+            return Err(CliError::BadInput(format!(
+                "--aux {spec}: expected NAME or NAME=REF with a finite REF"
+            )));
+        }
+        model.aux.push(AuxTerm {
+            name: name.to_string(),
+            reference,
+        });
+    }
+    model.aux_scale = args.aux_scale.clone();
+    let mut index = None;
+    model.external = match args.external.as_str() {
+        "none" => ExternalModel::None,
+        "constant" => ExternalModel::Constant,
+        other => match other.strip_prefix("index:") {
+            Some(path) if !path.is_empty() => {
+                index = Some(PathBuf::from(path));
+                ExternalModel::Index
+            }
+            _ => {
+                return Err(CliError::BadInput(format!(
+                    "--external {other:?}: expected none, constant or index:FILE"
+                )));
+            }
+        },
+    };
+    model.max_magnetic_latitude_deg = args.max_magnetic_latitude_deg;
+    model.mask_channel = args.mask_channel.clone();
+    Ok((model, index))
+}
+
+pub(super) fn options(args: &Args) -> Result<Options, CliError> {
     if let Some(s) = args.sigma_nt.filter(|s| !(*s > 0.0 && s.is_finite())) {
         return Err(CliError::BadInput(format!(
             "--sigma-nt must be positive and finite, got {s}"
@@ -168,7 +243,7 @@ enum Reference {
     Vector([usize; 3]),
 }
 
-fn map_error(file: &str, lines: &[usize], e: CalibrationError) -> CliError {
+pub(super) fn map_error(file: &str, lines: &[usize], e: CalibrationError) -> CliError {
     match e {
         CalibrationError::TooFewSamples {
             samples,

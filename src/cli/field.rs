@@ -1,4 +1,4 @@
-//! `magcal field`: the IGRF-14 reference field at points listed in a CSV file (DESIGN.md §4).
+//! `magcal field`: the IGRF-14 reference field at points listed in a CSV file (`docs/formats.md#reference-and-field-csv`).
 //!
 //! Input: a headed CSV with the columns `time` (RFC 3339 UTC), `lat_deg`, `lon_deg` (WGS84
 //! geodetic degrees) and `alt_km` (km above the ellipsoid); other columns are passed through.

@@ -1,13 +1,17 @@
 //! `magcal import`: load recorded telemetry into the store.
 //!
 //! `magcal import mcap FILE --satellite ID --sensor ID [--database magcal.db]
-//! [--topic TOPIC[=SENSOR] ...] [--time-source header|log] [--format text|json]` reads an MCAP
+//! [--topic TOPIC[=SENSOR] ...] [--time-source header|log] [--aux TOPIC[:FIELD]=CHANNEL ...]
+//! [--aux-tolerance-s S] [--format text|json]` reads an MCAP
 //! file streaming ([`crate::telemetry::mcap`]), then stores every imported channel in one
 //! transaction (`Store::import_mcap`): all or nothing. Without `--topic`, the file's one
 //! magnetometer topic goes to `--sensor`; with `--topic`, only the listed topics are imported,
 //! each into its sensor (`--sensor` when none is given). The answer lists, per channel, the
 //! samples imported, the duplicates and, for a skipped channel, the reason, plus the time source
-//! used, the attachments and the metadata records. Exit code 2 for a bad file, an unknown
+//! used, the attachments and the metadata records. `--aux` reads a `sensor_msgs/msg/Temperature`
+//! topic (`TOPIC=CHANNEL`) or a numeric member of a JSON topic (`TOPIC:FIELD=CHANNEL`) into an
+//! auxiliary channel of the samples, joined nearest in time within `--aux-tolerance-s` (default
+//! 1 s); the report says, per channel, how many samples had no match. Exit code 2 for a bad file, an unknown
 //! satellite or sensor, or a bad mapping; 1 when the database fails.
 
 use std::fmt::Write as _;
@@ -19,7 +23,8 @@ use clap::Subcommand;
 use super::{CliError, TextOrJson};
 use crate::store::{Store, StoreError};
 use crate::telemetry::mcap::{
-    McapImportReport, McapOptions, TimeSource, TopicMapping, TopicSelection, read_mcap,
+    AuxMapping, McapImportReport, McapOptions, TimeSource, TopicMapping, TopicSelection,
+    parse_tolerance_s, read_mcap,
 };
 
 /// Arguments of `magcal import`.
@@ -58,6 +63,14 @@ pub struct McapArgs {
     /// The instant of a sample: the time in the message (header) or the MCAP log time (log).
     #[arg(long, value_enum, default_value_t = TimeSourceArg::Header)]
     pub time_source: TimeSourceArg,
+    /// Read an auxiliary channel: a sensor_msgs/msg/Temperature topic (TOPIC=CHANNEL, °C) or
+    /// a numeric member of a JSON topic (TOPIC:FIELD=CHANNEL); repeat for several.
+    #[arg(long = "aux", value_name = "TOPIC[:FIELD]=CHANNEL")]
+    pub aux: Vec<AuxMapping>,
+    /// A sample gets an auxiliary value when a message of the source is at most this far in
+    /// time, seconds.
+    #[arg(long = "aux-tolerance-s", value_name = "SECONDS", default_value = "1", value_parser = parse_tolerance_s)]
+    pub aux_tolerance_ns: u64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = TextOrJson::Text)]
     pub format: TextOrJson,
@@ -103,6 +116,8 @@ fn run_mcap(args: &McapArgs) -> Result<(), CliError> {
         } else {
             TopicSelection::Map(args.topics.clone())
         },
+        aux: args.aux.clone(),
+        aux_tolerance_ns: args.aux_tolerance_ns,
         ..McapOptions::default()
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -157,18 +172,28 @@ pub fn report_text(report: &McapImportReport, satellite: &str) -> String {
     let mut out = String::new();
     let imported: usize = report.channels.iter().map(|c| c.imported).sum();
     let duplicates: usize = report.channels.iter().map(|c| c.duplicates).sum();
+    let conflicts: usize = report.channels.iter().map(|c| c.conflicts).sum();
     let _ = writeln!(
         out,
-        "satellite {satellite}: {imported} samples imported, {duplicates} duplicates; time source: {}",
+        "satellite {satellite}: {imported} samples imported, {duplicates} duplicates, {conflicts} conflicts; time source: {}",
         report.time_source.describe()
     );
     for c in &report.channels {
         let _ = match (&c.sensor, &c.skipped) {
             (Some(sensor), _) => writeln!(
                 out,
-                "  {} (channel {}, {} messages) -> sensor {sensor}: {} imported, {} duplicates",
-                c.topic, c.channel_id, c.messages, c.imported, c.duplicates
-            ),
+                "  {} (channel {}, {} messages) -> sensor {sensor}: {} imported, {} duplicates, {} conflicts",
+                c.topic, c.channel_id, c.messages, c.imported, c.duplicates, c.conflicts
+            )
+            .and_then(|()| {
+                c.aux.iter().try_for_each(|a| {
+                    writeln!(
+                        out,
+                        "    channel {}: {} samples matched, {} without a message within {} s",
+                        a.channel, a.matched, a.unmatched, report.aux_tolerance_s
+                    )
+                })
+            }),
             (None, reason) => writeln!(
                 out,
                 "  {} (channel {}, {} messages) skipped: {}",

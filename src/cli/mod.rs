@@ -1,6 +1,6 @@
 //! The command-line interface: argument parsing (clap) and one module per subcommand.
 //!
-//! Contract (DESIGN.md §4): human-readable text by default, machine-readable output with
+//! Contract (`docs/formats.md#command-line`): human-readable text by default, machine-readable output with
 //! `--format json` (or CSV where stated); exit code 0 on success, 2 on bad input with a
 //! one-line message naming the file, line and field, 1 when valid input cannot be processed
 //! (for example a fit that does not converge).

@@ -173,7 +173,7 @@ fn map_error(file: &str, lines: &[usize], e: ReferenceError) -> CliError {
     }
 }
 
-/// The CSV columns of DESIGN.md §4.
+/// The CSV columns of `docs/formats.md#reference-and-field-csv`.
 pub const CSV_HEADER: &str = "time,x_km,y_km,z_km,lat_deg,lon_deg,alt_km,rx_nt,ry_nt,rz_nt,r_nt";
 
 fn csv(samples: &[ReferenceSample]) -> String {

@@ -29,9 +29,26 @@ pub struct Args {
     /// Request time limit, seconds.
     #[arg(long, env = "MAGCAL_REQUEST_TIMEOUT_S", default_value_t = 300)]
     pub request_timeout_s: u64,
+    /// Shutdown deadline, seconds: after SIGTERM or SIGINT, requests still running (a stalled
+    /// upload) are cut and the process exits within it.
+    #[arg(long, env = "MAGCAL_SHUTDOWN_TIMEOUT_S", default_value_t = 20)]
+    pub shutdown_timeout_s: u64,
+    /// Most samples one telemetry read-back answers (the default and maximum of its `limit`).
+    #[arg(long, env = "MAGCAL_MAX_READBACK_SAMPLES", default_value_t = crate::http::DEFAULT_MAX_READBACK_SAMPLES)]
+    pub max_readback_samples: u64,
     /// An IERS finals2000A file for Earth orientation (default: none, UT1 = UTC, < 0.5 km).
     #[arg(long, env = "MAGCAL_EOP_FILE")]
     pub eop: Option<PathBuf>,
+    /// Job lease, seconds: a running job whose service instance has not renewed its lease for
+    /// this long is taken back by another instance (or by the next start).
+    #[arg(long, env = "MAGCAL_LEASE_S", default_value_t = 30)]
+    pub lease_s: u64,
+    /// Times a job may stop its worker (the process died, the lease expired) before it fails.
+    #[arg(long, env = "MAGCAL_MAX_ATTEMPTS", default_value_t = 3)]
+    pub max_attempts: u32,
+    /// The most samples a job's window may hold.
+    #[arg(long, env = "MAGCAL_MAX_JOB_SAMPLES", default_value_t = 20_000_000)]
+    pub max_job_samples: u64,
     /// Log format: `text` or `json` (level from RUST_LOG, default info).
     #[arg(long, env = "MAGCAL_LOG_FORMAT", default_value = "text")]
     pub log_format: String,
@@ -47,6 +64,18 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         }
         workers.workers = n;
     }
+    for (flag, value) in [
+        ("--lease-s", args.lease_s),
+        ("--max-attempts", u64::from(args.max_attempts)),
+        ("--max-job-samples", args.max_job_samples),
+    ] {
+        if value == 0 {
+            return Err(CliError::BadInput(format!("{flag} must be at least 1")));
+        }
+    }
+    workers.lease = Duration::from_secs(args.lease_s);
+    workers.max_attempts = args.max_attempts;
+    workers.max_job_samples = args.max_job_samples;
     if let Some(path) = &args.eop {
         let text = super::read_input(path)?;
         let eop = EarthOrientation::from_finals2000a(&text)
@@ -58,15 +87,22 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         http: HttpConfig {
             max_body_bytes: args.max_body_mb.saturating_mul(1024 * 1024),
             request_timeout: Duration::from_secs(args.request_timeout_s.max(1)),
+            max_readback_samples: args.max_readback_samples,
         },
         workers,
         shutdown_grace: Duration::from_secs(30),
+        shutdown_timeout: Duration::from_secs(args.shutdown_timeout_s.max(1)),
     };
+    if args.max_readback_samples == 0 {
+        return Err(CliError::BadInput(
+            "--max-readback-samples must be at least 1".into(),
+        ));
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .map_err(|e| CliError::Failed(format!("cannot start the runtime: {e}")))?;
-    runtime.block_on(async {
+    let result = runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
             .map_err(|e| CliError::BadInput(format!("--listen {}: {e}", args.listen)))?;
@@ -76,7 +112,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         server::run(config, listener, server::shutdown_signal(), ready)
             .await
             .map_err(|e| CliError::Failed(e.to_string()))
-    })
+    });
+    // Work still on blocking threads past the deadline (a job between stage boundaries) is not
+    // waited for: its job is queued again at the next start.
+    runtime.shutdown_background();
+    result
 }
 
 fn init_tracing(format: &str) -> Result<(), CliError> {

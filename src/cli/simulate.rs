@@ -1,4 +1,4 @@
-//! `magcal simulate`: the seed paper's Monte Carlo experiment (DESIGN.md §6), and simulated
+//! `magcal simulate`: the seed paper's Monte Carlo experiment (`docs/estimators.md#paper-experiment`), and simulated
 //! data sets.
 //!
 //! Runs the orbital and/or the spherical profile, R seeded runs each (parallel over the cores,
@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use crate::calibration::{Fit, Params};
 use crate::simulation::{
     self, AttitudeKind, CircularOrbit, Directions, MonteCarloSettings, ProfileKind, Report,
-    SensorModel, Settings, dataset, plots,
+    SensorModel, Settings, dataset, flight, flight_report, plots,
 };
 use crate::time::Epoch;
 
@@ -119,6 +119,9 @@ pub enum ProfileChoice {
     Spherical,
     /// Both, orbit first.
     Both,
+    /// The flight profile: temperature with bias coefficients, an index-driven ring current
+    /// and auroral disturbances; the full flight model against the plain fit.
+    Flight,
 }
 
 /// Output format of `magcal simulate`.
@@ -133,6 +136,9 @@ pub enum MarkdownOrJson {
 /// Runs `magcal simulate`.
 pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
     let settings = settings(args)?;
+    if args.profile == Some(ProfileChoice::Flight) {
+        return run_flight(args, flight_settings(args, settings));
+    }
     if let Some(dir) = &args.write_dataset {
         if args.profile == Some(ProfileChoice::Spherical) {
             return Err(CliError::BadInput(
@@ -143,7 +149,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
         return write_dataset(dir, &settings, args.format);
     }
     let kinds: &[ProfileKind] = match args.profile.unwrap_or(ProfileChoice::Both) {
-        ProfileChoice::Orbit => &[ProfileKind::Orbit],
+        ProfileChoice::Orbit | ProfileChoice::Flight => &[ProfileKind::Orbit],
         ProfileChoice::Spherical => &[ProfileKind::Spherical],
         ProfileChoice::Both => &[ProfileKind::Orbit, ProfileKind::Spherical],
     };
@@ -250,6 +256,93 @@ pub fn settings(args: &SimulateArgs) -> Result<Settings, CliError> {
         )));
     }
     Ok(settings)
+}
+
+/// The flight profile's settings: options left at their defaults take the flight defaults
+/// (inclination 97.4°, 12 h at 10 s, tumbling at 0.5 deg/s, the flight sensor).
+fn flight_settings(args: &SimulateArgs, mut s: Settings) -> Settings {
+    let paper = CircularOrbit::paper_default();
+    if args.inclination_deg == paper.inclination_deg {
+        s.orbit.inclination_deg = 97.4;
+    }
+    if args.duration_h == paper.duration_s / 3600.0 {
+        s.orbit.duration_s = 12.0 * 3600.0;
+    }
+    if args.step_s == paper.step_s {
+        s.orbit.step_s = 10.0;
+    }
+    if args.attitude == AttitudeKind::Ecef {
+        s.attitude = AttitudeKind::Tumbling;
+        if args.tumble_rate_deg_s == Settings::default().tumble_rate_deg_s {
+            s.tumble_rate_deg_s = 0.5;
+        }
+    }
+    let flight = flight::flight_sensor();
+    let table1 = SensorModel::paper_table1();
+    if s.sensor.truth == table1.truth {
+        s.sensor.truth = flight.truth;
+    }
+    if s.sensor.noise_sigma_nt == table1.noise_sigma_nt {
+        s.sensor.noise_sigma_nt = flight.noise_sigma_nt;
+    }
+    s
+}
+
+fn run_flight(args: &SimulateArgs, settings: Settings) -> Result<(), CliError> {
+    let effects = flight::FlightEffects::default();
+    let bad = |e: simulation::SimulationError| CliError::BadInput(e.to_string());
+    if let Some(dir) = &args.write_dataset {
+        let pass = flight::flight_pass(&settings, &effects).map_err(bad)?;
+        let mut rng = simulation::montecarlo::stream_rng(settings.monte_carlo.seed, 0);
+        let samples = flight::measure(&pass, &settings.sensor, &mut rng);
+        let (csv, index, mut truth) = flight::files(&pass, &samples, &settings.sensor);
+        if let Some(map) = truth.as_object_mut() {
+            map.insert("seed".into(), settings.monte_carlo.seed.into());
+            map.insert("samples".into(), samples.len().into());
+        }
+        let (oem, states) = dataset::oem(&settings).map_err(bad)?;
+        create_dir(dir)?;
+        let truth_text = serde_json::to_string_pretty(&truth).unwrap_or_default() + "\n";
+        let files = [
+            ("calibration.csv", csv),
+            ("index.csv", index),
+            ("orbit.oem", oem),
+            ("truth.json", truth_text),
+        ];
+        for (name, contents) in &files {
+            write_file(&dir.join(name), contents)?;
+        }
+        let names: Vec<&str> = files.iter().map(|(n, _)| *n).collect();
+        let out = match args.format {
+            MarkdownOrJson::Json => serde_json::json!({
+                "directory": dir.display().to_string(),
+                "files": names,
+                "samples": samples.len(),
+                "oem_states": states,
+            })
+            .to_string(),
+            MarkdownOrJson::Markdown => format!(
+                "wrote {} ({} samples, {states} OEM states) to {}",
+                names.join(", "),
+                samples.len(),
+                dir.display()
+            ),
+        };
+        println!("{out}");
+        return Ok(());
+    }
+    let bar = ProgressBar::new("flight", settings.monte_carlo.runs);
+    let report = flight_report::run(&settings, &settings.sensor, &effects, &|d| bar.update(d))
+        .map_err(bad)?;
+    bar.finish();
+    let out = match args.format {
+        MarkdownOrJson::Json => {
+            serde_json::to_string_pretty(&report).map_err(|e| CliError::Failed(e.to_string()))?
+        }
+        MarkdownOrJson::Markdown => report.to_markdown(),
+    };
+    println!("{}", out.trim_end());
+    Ok(())
 }
 
 /// Exactly N comma-separated finite numbers.

@@ -13,39 +13,29 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::auth::Caller;
 use super::error::ErrorBody;
-use super::{ApiError, AppState};
-use crate::store::{CalibrationEvent, CalibrationRecord, CalibrationStatus, Sensor};
-use crate::uplink::{UplinkError, UplinkFormat, UplinkTable};
+use super::{ApiError, AppState, Gate};
+use crate::store::Role;
+use crate::store::{CalibrationEvent, CalibrationRecord, CalibrationStatus, Sensor, StoredVersion};
+use crate::uplink::{UplinkError, UplinkFormat};
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::default()
-        .routes(routes!(list_calibrations))
-        .routes(routes!(get_calibration))
-        .routes(routes!(approve_calibration))
-        .routes(routes!(reject_calibration))
-        .routes(routes!(mark_uplinked))
-        .routes(routes!(export_uplink))
+        .routes(auth::role(Role::Viewer, routes!(list_calibrations)))
+        .routes(auth::role(Role::Viewer, routes!(get_calibration)))
+        .routes(auth::role(Role::Approver, routes!(approve_calibration)))
+        .routes(auth::role(Role::Approver, routes!(reject_calibration)))
+        .routes(auth::role(Role::Approver, routes!(mark_uplinked)))
+        .routes(auth::role(Role::Approver, routes!(export_uplink)))
 }
 
-/// A version as returned by the API: its record fields and, at the same level, the stored
-/// parameter set with its diagnostics and provenance.
-///
-/// The stored members (parameter order p = [b1, b2, b3, D11, D22, D33, D12, D13, D23]):
-/// `estimated` (names of the estimated parameters), `bias` ([3], nT), `d` (symmetric D, 3×3,
-/// dimensionless), `correction` (I + D, 3×3; calibrated = (I + D)·B − b), `covariance` (9×9
-/// over p; nT² for b×b, nT for b×D, 1 for D×D; zeros where not estimated), `sigma3` ([9], 3σ
-/// of p), `iterations`, `eta_history`, `converged`, `condition_number`, `noise` (`{sigma,
-/// estimated}`, nT), `residual_rms` (`{before, after}`, nT), `chi_square` (`{value, dof, ...}`
-/// or null), `samples` (`{total, used, rejected}`), `rejected_indices` (when any),
-/// `centered_step` (`ok`, `ill_conditioned` or `degenerate`), `direction_spread_deg`,
-/// `warnings`; provenance: `window` (`{start, end, first_sample, last_sample, samples}`),
-/// `field_model`, `ephemeris` (`{id, kind, frame, object_name, sha256}`), `software_version`,
-/// `input_sha256`, and `difference_to_approved` (per parameter `{delta, sigma_units}` against
-/// the version in force when it was computed, with `version` and `max_abs_sigma_units`; null
-/// when there was none).
+/// A version as returned by the API: its record members (`version`, `status`, `satellite`,
+/// `sensor`, `job_id`, `created`, and `history` for one version) and, at the same level, the
+/// stored document ([`StoredVersion`]: parameters in the order b1, b2, b3, D11, D22, D33, D12,
+/// D13, D23, covariance, diagnostics, warnings and provenance).
 #[derive(Debug, Serialize, ToSchema)]
 pub struct CalibrationView {
     /// Version number.
@@ -58,57 +48,30 @@ pub struct CalibrationView {
     pub sensor: String,
     /// The job that produced it.
     pub job_id: Option<String>,
-    /// Estimator: `consistent`, `twostep` or `centered`.
-    pub method: String,
-    /// Fit kind: `symmetric`, `diagonal` or `bias`.
-    pub fit: String,
     /// Computation instant, RFC 3339.
     #[schema(format = DateTime)]
     pub created: String,
-    /// Parameters, covariance, diagnostics and provenance (the members listed above).
+    /// Parameters, covariance, diagnostics and provenance.
     #[serde(flatten)]
-    #[schema(value_type = Object)]
-    pub body: serde_json::Value,
+    pub body: StoredVersion,
     /// The lifecycle changes, oldest first (single-version responses only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub history: Option<Vec<CalibrationEvent>>,
 }
-
-/// The members of a [`CalibrationView`] set from the record. The stored body carries some of
-/// them too (`method`, `fit`); those are dropped from the body so that no member repeats.
-const RECORD_MEMBERS: [&str; 9] = [
-    "version",
-    "status",
-    "satellite",
-    "sensor",
-    "job_id",
-    "method",
-    "fit",
-    "created",
-    "history",
-];
 
 fn view(
     sensor: &Sensor,
     r: CalibrationRecord,
     history: Option<Vec<CalibrationEvent>>,
 ) -> CalibrationView {
-    let mut body = r.body;
-    if let Some(members) = body.as_object_mut() {
-        for name in RECORD_MEMBERS {
-            members.remove(name);
-        }
-    }
     CalibrationView {
         version: r.version,
         status: r.status,
         satellite: sensor.satellite_id.clone(),
         sensor: sensor.id.clone(),
         job_id: r.job_id,
-        method: r.method,
-        fit: r.fit,
         created: r.created.to_rfc3339(),
-        body,
+        body: r.body,
         history,
     }
 }
@@ -119,8 +82,8 @@ fn view(
     path = "/satellites/{sat}/sensors/{sensor}/calibrations",
     tag = "calibrations",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
     ),
     responses(
         (status = 200, description = "The versions, newest first.", body = Vec<CalibrationView>),
@@ -147,9 +110,9 @@ async fn list_calibrations(
     path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}",
     tag = "calibrations",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
-        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
+        ("version" = i64, Path, minimum = 1, description = "Version number (1, 2, 3, … per sensor)."),
     ),
     responses(
         (status = 200, description = "The version, with `history`.", body = CalibrationView),
@@ -178,6 +141,7 @@ pub struct Transition {
 
 async fn transition(
     state: AppState,
+    gate: Gate,
     caller: Caller,
     (sat, sensor, version): (String, String, i64),
     body: Bytes,
@@ -191,6 +155,7 @@ async fn transition(
             .unwrap_or_default()
     };
     let sensor = state.store.sensor(&sat, &sensor).await?;
+    gate.commit()?;
     let actor = caller.name;
     let record = state
         .store
@@ -207,9 +172,9 @@ async fn transition(
     path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/approve",
     tag = "calibrations",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
-        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
+        ("version" = i64, Path, minimum = 1, description = "Version number (1, 2, 3, … per sensor)."),
     ),
     request_body(
         description = "Optional: an empty body or `null` records no note; the content type is not checked.",
@@ -225,11 +190,12 @@ async fn transition(
 )]
 async fn approve_calibration(
     State(s): State<AppState>,
+    gate: Gate,
     Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
     body: Bytes,
 ) -> Result<Json<CalibrationView>, ApiError> {
-    transition(s, caller, p, body, CalibrationStatus::Approved).await
+    transition(s, gate, caller, p, body, CalibrationStatus::Approved).await
 }
 
 /// Rejects a version.
@@ -238,9 +204,9 @@ async fn approve_calibration(
     path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/reject",
     tag = "calibrations",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
-        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
+        ("version" = i64, Path, minimum = 1, description = "Version number (1, 2, 3, … per sensor)."),
     ),
     request_body(
         description = "Optional: an empty body or `null` records no note; the content type is not checked.",
@@ -256,11 +222,12 @@ async fn approve_calibration(
 )]
 async fn reject_calibration(
     State(s): State<AppState>,
+    gate: Gate,
     Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
     body: Bytes,
 ) -> Result<Json<CalibrationView>, ApiError> {
-    transition(s, caller, p, body, CalibrationStatus::Rejected).await
+    transition(s, gate, caller, p, body, CalibrationStatus::Rejected).await
 }
 
 /// Records that a version is loaded on board; the sensor's other uplinked version becomes `superseded`.
@@ -269,9 +236,9 @@ async fn reject_calibration(
     path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/uplinked",
     tag = "calibrations",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
-        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
+        ("version" = i64, Path, minimum = 1, description = "Version number (1, 2, 3, … per sensor)."),
     ),
     request_body(
         description = "Optional: an empty body or `null` records no note; the content type is not checked.",
@@ -287,11 +254,12 @@ async fn reject_calibration(
 )]
 async fn mark_uplinked(
     State(s): State<AppState>,
+    gate: Gate,
     Extension(caller): Extension<Caller>,
     Path(p): Path<(String, String, i64)>,
     body: Bytes,
 ) -> Result<Json<CalibrationView>, ApiError> {
-    transition(s, caller, p, body, CalibrationStatus::Uplinked).await
+    transition(s, gate, caller, p, body, CalibrationStatus::Uplinked).await
 }
 
 /// The `json` uplink table: canonical JSON (RFC 8785 form: members sorted,
@@ -349,9 +317,9 @@ pub struct UplinkQuery {
     path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/uplink",
     tag = "calibrations",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
-        ("version" = i64, Path, description = "Version number (1, 2, 3, … per sensor)."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
+        ("version" = i64, Path, minimum = 1, description = "Version number (1, 2, 3, … per sensor)."),
         UplinkQuery,
     ),
     responses(
@@ -382,14 +350,7 @@ async fn export_uplink(
     };
     let sensor = state.store.sensor(&sat, &sensor).await?;
     let record = state.store.calibration(sensor.key, version).await?;
-    let table = UplinkTable::from_version(
-        &sat,
-        &sensor.id,
-        version,
-        record.status.as_str(),
-        &record.body,
-    )
-    .map_err(|e| match e {
+    let table = record.uplink_table(&sat, &sensor.id).map_err(|e| match e {
         UplinkError::NotExportable { .. } => ApiError::Conflict(e.to_string()),
         UplinkError::Field { .. } => ApiError::Unprocessable(e.to_string()),
         other => ApiError::Internal(other.to_string()),
@@ -416,26 +377,24 @@ mod tests {
             noise_sigma_nt: None,
             created: Epoch::from_unix_ns(0),
         };
+        let stored: StoredVersion =
+            serde_json::from_str(include_str!("../../tests/data/store-v0/v1.json")).unwrap();
         let record = CalibrationRecord {
             sensor_key: 1,
             version: 3,
             status: CalibrationStatus::Candidate,
             job_id: None,
-            method: "twostep".into(),
-            fit: "bias".into(),
             start: Epoch::from_unix_ns(0),
             end: Epoch::from_unix_ns(1),
-            input_sha256: String::new(),
-            body: serde_json::json!({"method": "twostep", "fit": "bias", "version": 9, "bias": [1.0, 2.0, 3.0]}),
+            body: stored,
             created: Epoch::from_unix_ns(0),
         };
         let text = serde_json::to_string(&view(&sensor, record, None)).unwrap();
-        for member in ["\"method\"", "\"fit\"", "\"version\""] {
+        for member in ["\"method\"", "\"fit\"", "\"status\"", "\"bias\""] {
             assert_eq!(text.matches(member).count(), 1, "{member} in {text}");
         }
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-        assert_eq!(v["version"], 3, "the record's version wins: {text}");
-        assert_eq!(v["bias"], serde_json::json!([1.0, 2.0, 3.0]));
-        assert_eq!(v["method"], "twostep");
+        assert_eq!(v["version"], 3, "the record's version: {text}");
+        assert_eq!(v["method"], "consistent");
     }
 }

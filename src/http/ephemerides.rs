@@ -15,24 +15,37 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
-use super::{ApiError, AppState, blocking, check_content_length, media_type, read_body};
+use super::{ApiError, AppState, Gate, blocking, check_content_length, media_type, read_body};
 use crate::orbit::{Ephemeris, EphemerisKind, Frame, Span};
+use crate::store::Role;
 use crate::store::{EphemerisRecord, NewEphemeris};
 use crate::time::Epoch;
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::default().routes(routes!(list_ephemerides, upload_ephemeris))
+    OpenApiRouter::default()
+        .routes(auth::role(Role::Viewer, routes!(list_ephemerides)))
+        .routes(auth::role(Role::Operator, routes!(upload_ephemeris)))
 }
 
 /// An ephemeris as `text/plain`: a CCSDS OEM in KVN form (recognised by
-/// `CCSDS_OEM_VERS`; `REF_FRAME` and `TIME_SYSTEM` are taken from its metadata) or a TLE (two
+/// `CCSDS_OEM_VERS`) or NDM/XML form (recognised by a leading `<`), `REF_FRAME` and
+/// `TIME_SYSTEM` taken from its metadata, or a TLE (two
 /// lines, optionally after a title line; propagated with SGP4 in TEME).
 // Documentation type (never built): the schema of a body the handler writes or reads as bytes.
 #[derive(ToSchema)]
 #[schema(value_type = String)]
 pub struct EphemerisText(pub String);
+
+/// A CCSDS OEM in NDM/XML form (`<oem id="CCSDS_OEM_VERS" version="2.0|3.0">`): the same
+/// content as the KVN form, covariance blocks accepted and skipped; errors name the line and the
+/// element.
+// Documentation type (never built): the schema of a body the handler writes or reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String)]
+pub struct OemXml(pub String);
 
 /// State vectors as `text/csv`: a header naming `time` (RFC 3339),
 /// `x_km`, `y_km`, `z_km` and optionally all of `vx_km_s`, `vy_km_s`, `vz_km_s`, then one
@@ -42,16 +55,51 @@ pub struct EphemerisText(pub String);
 #[schema(value_type = String, example = "time,x_km,y_km,z_km,vx_km_s,vy_km_s,vz_km_s\n2026-06-01T00:00:00Z,6878.137,0,0,0,1.0,7.5\n")]
 pub struct StateVectorCsv(pub String);
 
+/// The forms of an uploaded ephemeris.
+// Documentation type (never built): `kind` travels as a string.
+#[derive(ToSchema)]
+#[schema(rename_all = "lowercase")]
+pub enum KindName {
+    /// CCSDS OEM (KVN).
+    Oem,
+    /// Two- or three-line element set.
+    Tle,
+    /// State-vector CSV.
+    Csv,
+}
+
+/// The frame names of a stored state-vector ephemeris.
+// Documentation type (never built): `frame` travels as a string.
+#[derive(ToSchema)]
+pub enum FrameName {
+    /// Mean equator and equinox of J2000.0.
+    #[schema(rename = "EME2000")]
+    Eme2000,
+    /// Geocentric celestial reference frame.
+    #[schema(rename = "GCRF")]
+    Gcrf,
+    /// International celestial reference frame.
+    #[schema(rename = "ICRF")]
+    Icrf,
+    /// International terrestrial reference frame.
+    #[schema(rename = "ITRF")]
+    Itrf,
+    /// True equator, mean equinox (SGP4).
+    #[schema(rename = "TEME")]
+    Teme,
+}
+
 /// An ephemeris as returned by the API.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct EphemerisView {
     /// Store id.
     pub id: i64,
     /// `oem`, `tle` or `csv`.
-    #[schema(example = "oem")]
+    #[schema(value_type = KindName, example = "oem")]
     pub kind: String,
     /// The frame given for a CSV upload (`EME2000`, `GCRF`, `ICRF`, `ITRF` or `TEME`); null
     /// for OEM (its `REF_FRAME` applies) and TLE (TEME).
+    #[schema(value_type = Option<FrameName>)]
     pub frame: Option<String>,
     /// OBJECT_NAME or TLE title.
     pub object_name: Option<String>,
@@ -108,7 +156,7 @@ impl From<EphemerisRecord> for EphemerisView {
     get,
     path = "/satellites/{sat}/ephemerides",
     tag = "ephemerides",
-    params(("sat" = String, Path, description = "Satellite id.")),
+    params(("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id.")),
     responses(
         (status = 200, description = "The ephemerides, newest first.", body = Vec<EphemerisView>),
         (status = 404, description = "No such satellite.", body = ErrorBody),
@@ -138,13 +186,14 @@ async fn list_ephemerides(
     path = "/satellites/{sat}/ephemerides",
     tag = "ephemerides",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
         ("frame" = Option<String>, Query, pattern = "^(EME2000|GCRF|ICRF|ITRF|TEME)$", description = "The frame of `text/csv` state vectors (required for them, refused otherwise): `EME2000`, `GCRF`, `ICRF`, `ITRF` or `TEME`."),
     ),
     request_body(
-        description = "UTF-8 text: a CCSDS OEM or a TLE as `text/plain` (detected), or state vectors as `text/csv`.",
+        description = "UTF-8 text: a CCSDS OEM (KVN or NDM/XML) or a TLE as `text/plain` (detected), an NDM/XML OEM as `application/xml`, or state vectors as `text/csv`.",
         content(
             (EphemerisText = "text/plain"),
+            (OemXml = "application/xml"),
             (StateVectorCsv = "text/csv"),
         ),
     ),
@@ -153,12 +202,13 @@ async fn list_ephemerides(
         (status = 400, description = "The text does not parse (the message names the line and field), is not UTF-8, is neither OEM nor TLE, or `frame` is missing, unknown or given for OEM/TLE.", body = ErrorBody),
         (status = 404, description = "No such satellite.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
-        (status = 415, description = "Not `text/plain` or `text/csv`.", body = ErrorBody),
+        (status = 415, description = "Not `text/plain`, `application/xml` or `text/csv`.", body = ErrorBody),
         (status = 422, description = "The ephemeris holds no usable states.", body = ErrorBody),
     )
 )]
 async fn upload_ephemeris(
     State(state): State<AppState>,
+    gate: Gate,
     Path(sat): Path<String>,
     Query(query): Query<HashMap<String, String>>,
     headers: HeaderMap,
@@ -173,12 +223,14 @@ async fn upload_ephemeris(
         })
     });
     let frame = frame.transpose()?;
-    let is_csv = match media_type(&headers).as_deref() {
-        Some("text/csv") => true,
-        Some("text/plain") => false,
+    let media = media_type(&headers);
+    let (is_csv, is_xml) = match media.as_deref() {
+        Some("text/csv") => (true, false),
+        Some("text/plain") => (false, false),
+        Some("application/xml" | "text/xml") => (false, true),
         other => {
             return Err(ApiError::UnsupportedMediaType(format!(
-                "an ephemeris is text/plain (CCSDS OEM or TLE) or text/csv (state vectors), not {}",
+                "an ephemeris is text/plain (CCSDS OEM or TLE), application/xml (CCSDS OEM in NDM/XML) or text/csv (state vectors), not {}",
                 other.unwrap_or("(none)")
             )));
         }
@@ -192,12 +244,15 @@ async fn upload_ephemeris(
             ));
         }
         EphemerisKind::Csv
+    } else if is_xml {
+        EphemerisKind::Oem
     } else {
         match EphemerisKind::detect(&text) {
             Some(k @ (EphemerisKind::Oem | EphemerisKind::Tle)) => k,
             _ => {
                 return Err(ApiError::BadRequest(
-                    "text/plain body is neither a CCSDS OEM (CCSDS_OEM_VERS) nor a TLE".into(),
+                    "text/plain body is neither a CCSDS OEM (CCSDS_OEM_VERS, or NDM/XML) nor a TLE"
+                        .into(),
                 ));
             }
         }
@@ -230,6 +285,7 @@ async fn upload_ephemeris(
             }
         },
     };
+    gate.commit()?;
     let record = state
         .store
         .insert_ephemeris(&NewEphemeris {

@@ -14,6 +14,7 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
 use crate::store::StoreError;
+use crate::task::BlockingError;
 
 /// An HTTP error: a status and a message.
 #[derive(Debug, thiserror::Error)]
@@ -42,6 +43,13 @@ pub enum ApiError {
     /// 422: well-formed but unusable (out of range, inconsistent).
     #[error("{0}")]
     Unprocessable(String),
+    /// 408: the request's deadline passed before its work was committed; nothing was stored.
+    #[error("{0}")]
+    Timeout(String),
+    /// 507: the database cannot be written (disk full or an I/O error on write); nothing of
+    /// the request was stored.
+    #[error("{0}")]
+    StorageFull(String),
     /// 500: a fault of the service; details are logged, not returned.
     #[error("{0}")]
     Internal(String),
@@ -62,6 +70,8 @@ impl ApiError {
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::Timeout(_) => StatusCode::REQUEST_TIMEOUT,
+            ApiError::StorageFull(_) => StatusCode::INSUFFICIENT_STORAGE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
             ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
         }
@@ -87,6 +97,7 @@ pub fn code_for(status: StatusCode) -> &'static str {
         415 => "unsupported_media_type",
         422 => "unprocessable",
         503 => "unavailable",
+        507 => "storage_full",
         s if s >= 500 => "internal",
         _ => "error",
     }
@@ -105,7 +116,7 @@ pub struct ErrorDetail {
     /// Machine-readable code, one per status: `bad_request` (400), `unauthorized` (401),
     /// `forbidden` (403), `not_found` (404), `method_not_allowed` (405), `request_timeout` (408),
     /// `conflict` (409), `payload_too_large` (413), `unsupported_media_type` (415),
-    /// `unprocessable` (422), `internal` (500), `unavailable` (503).
+    /// `unprocessable` (422), `internal` (500), `unavailable` (503), `storage_full` (507).
     #[schema(example = "not_found")]
     pub code: String,
     /// Human-readable explanation naming the offending field, line or resource.
@@ -143,9 +154,25 @@ impl IntoResponse for ApiError {
     }
 }
 
+impl From<BlockingError> for ApiError {
+    fn from(e: BlockingError) -> Self {
+        ApiError::Internal(e.to_string())
+    }
+}
+
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
+        if e.is_storage_full() {
+            tracing::error!(error = %e, "the database cannot be written");
+            return ApiError::StorageFull(
+                "the database cannot be written (storage full or an I/O error on write); nothing was stored"
+                    .into(),
+            );
+        }
         match e {
+            StoreError::DeadlinePassed => ApiError::Timeout(
+                "the request timed out before its write committed; nothing was stored".into(),
+            ),
             StoreError::NotFound(what) => ApiError::NotFound(format!("{what} not found")),
             StoreError::Conflict(msg) => ApiError::Conflict(msg),
             StoreError::Database(sqlx::Error::PoolTimedOut) => {
@@ -179,4 +206,72 @@ pub async fn json_errors(request: Request, next: Next) -> Response {
     );
     parts.headers.remove(header::CONTENT_LENGTH);
     Response::from_parts(parts, Body::from(body))
+}
+
+/// The answer to a panic in a handler (the [`tower_http::catch_panic`] layer): a JSON 500.
+/// The panic message is logged, inside the request's span, so with its request id.
+pub fn panic_response(panic: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    let detail = panic
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".into());
+    tracing::error!(panic = %detail, "a handler panicked");
+    (
+        StatusCode::INTERNAL_SERVER_ERROR,
+        Json(error_body("internal", "internal error (logged)")),
+    )
+        .into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use axum::routing::get;
+    use tower::ServiceExt;
+    use tower_http::catch_panic::CatchPanicLayer;
+
+    #[tokio::test]
+    async fn a_panicking_handler_answers_a_json_500() {
+        let app = axum::Router::new()
+            .route(
+                "/boom",
+                get(|| async {
+                    let text = "é12345";
+                    // A byte-position slice inside a multi-byte character, as in a parser bug.
+                    let n = text.len() - 6;
+                    text[n..].to_string()
+                }),
+            )
+            .layer(CatchPanicLayer::custom(panic_response));
+        let response = app
+            .oneshot(Request::get("/boom").body(Body::empty()).unwrap())
+            .await
+            .unwrap();
+        assert_eq!(response.status(), StatusCode::INTERNAL_SERVER_ERROR);
+        let bytes = axum::body::to_bytes(response.into_body(), 1 << 16)
+            .await
+            .unwrap();
+        let body: ErrorBody = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(body, error_body("internal", "internal error (logged)"));
+    }
+
+    #[test]
+    fn store_errors_map_to_their_statuses() {
+        assert_eq!(
+            ApiError::from(StoreError::DeadlinePassed).status(),
+            StatusCode::REQUEST_TIMEOUT
+        );
+        let full = StoreError::Database(sqlx::Error::Io(std::io::Error::new(
+            std::io::ErrorKind::StorageFull,
+            "no space",
+        )));
+        assert!(full.is_storage_full());
+        let e = ApiError::from(full);
+        assert_eq!((e.status().as_u16(), e.code()), (507, "storage_full"));
+        assert_eq!(
+            ApiError::from(StoreError::Conflict("x".into())).status(),
+            StatusCode::CONFLICT
+        );
+    }
 }

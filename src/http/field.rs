@@ -8,14 +8,16 @@ use serde::Serialize;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
 use super::{ApiError, AppState, parse_time};
 use crate::geodesy::Geodetic;
 use crate::geomag::igrf::Igrf14;
+use crate::store::Role;
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::default().routes(routes!(get_field))
+    OpenApiRouter::default().routes(auth::role(Role::Viewer, routes!(get_field)))
 }
 
 /// The field at a point.
@@ -75,14 +77,14 @@ fn number(q: &HashMap<String, String>, name: &str) -> Result<f64, ApiError> {
     tag = "field",
     params(
         ("time" = String, Query, format = DateTime, description = "Instant, RFC 3339.", example = "2026-01-01T00:00:00Z"),
-        ("lat" = f64, Query, description = "Geodetic latitude, deg (−90 to 90)."),
-        ("lon" = f64, Query, description = "Longitude, deg (east positive)."),
-        ("alt_km" = f64, Query, description = "Height above the WGS84 ellipsoid, km."),
+        ("lat" = f64, Query, minimum = -90.0, maximum = 90.0, description = "Geodetic latitude, deg (−90 to 90)."),
+        ("lon" = f64, Query, minimum = -360.0, maximum = 360.0, description = "Longitude, deg (east positive, −360 to 360)."),
+        ("alt_km" = f64, Query, minimum = -1000.0, maximum = 100000.0, description = "Height above the WGS84 ellipsoid, km (−1 000 to 100 000)."),
     ),
     responses(
         (status = 200, description = "The field components and angles.", body = FieldView),
         (status = 400, description = "A parameter is missing, not a number or not finite, or `time` is not RFC 3339.", body = ErrorBody),
-        (status = 422, description = "The latitude is outside −90 to 90 deg, or the instant is outside the validity of IGRF-14.", body = ErrorBody),
+        (status = 422, description = "The latitude, longitude or height is out of its range, or the instant is outside the validity of IGRF-14.", body = ErrorBody),
     )
 )]
 async fn get_field(Query(q): Query<HashMap<String, String>>) -> Result<Json<FieldView>, ApiError> {
@@ -96,6 +98,11 @@ async fn get_field(Query(q): Query<HashMap<String, String>>) -> Result<Json<Fiel
         number(&q, "lon")?,
         number(&q, "alt_km")?,
     );
+    if !(-360.0..=360.0).contains(&lon) {
+        return Err(ApiError::Unprocessable(format!(
+            "lon: {lon} deg is outside -360 to 360"
+        )));
+    }
     let point = Geodetic::new(lat, lon, alt).map_err(|e| ApiError::Unprocessable(e.to_string()))?;
     let f = Igrf14::get()
         .field_geodetic(time, &point)

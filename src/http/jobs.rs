@@ -12,16 +12,20 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
-use super::{ApiError, ApiJson, AppState, parse_time};
-use crate::store::{Job, JobStatus, NewJob};
+use super::{ApiError, ApiJson, AppState, FitName, Gate, MethodName, parse_time};
+use crate::calibration::Method;
+use crate::store::Role;
+use crate::store::{Job, JobModel, JobStatus, NewJob, StoreError};
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::default()
-        .routes(routes!(list_jobs, submit_job))
-        .routes(routes!(get_job))
-        .routes(routes!(cancel_job))
+        .routes(auth::role(Role::Viewer, routes!(list_jobs)))
+        .routes(auth::role(Role::Operator, routes!(submit_job)))
+        .routes(auth::role(Role::Viewer, routes!(get_job)))
+        .routes(auth::role(Role::Operator, routes!(cancel_job)))
 }
 
 /// Request body of `POST /jobs`: calibrate the samples of a sensor with
@@ -30,8 +34,10 @@ pub fn router() -> OpenApiRouter<AppState> {
 #[serde(deny_unknown_fields)]
 pub struct SubmitJob {
     /// Satellite id.
+    #[schema(pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64)]
     pub satellite: String,
     /// Sensor id.
+    #[schema(pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64)]
     pub sensor: String,
     /// Window start, RFC 3339 (inclusive).
     #[schema(format = DateTime, example = "2026-06-01T00:00:00Z")]
@@ -40,12 +46,16 @@ pub struct SubmitJob {
     #[schema(format = DateTime, example = "2026-06-02T00:00:00Z")]
     pub end: String,
     /// `consistent` (default), `twostep` or `centered`.
-    #[schema(example = "consistent")]
+    #[schema(value_type = Option<MethodName>, example = "consistent")]
     pub method: Option<String>,
     /// `symmetric` (default: bias and symmetric D), `diagonal` (bias and diagonal D) or `bias`
     /// (bias only).
-    #[schema(example = "symmetric")]
+    #[schema(value_type = Option<FitName>, example = "symmetric")]
     pub fit: Option<String>,
+    /// The flight model (needs `method` `consistent`): auxiliary-channel bias and scale terms,
+    /// an external field, the magnetic-latitude cut and a mask channel. Absent: the
+    /// 9-parameter model.
+    pub model: Option<JobModel>,
 }
 
 /// A job as returned by the API.
@@ -64,9 +74,13 @@ pub struct JobView {
     #[schema(format = DateTime)]
     pub end: String,
     /// Estimator: `consistent`, `twostep` or `centered`.
+    #[schema(value_type = MethodName)]
     pub method: String,
     /// Fit kind: `symmetric`, `diagonal` or `bias`.
+    #[schema(value_type = FitName)]
     pub fit: String,
+    /// The flight-model options (`null`: the 9-parameter model).
+    pub model: Option<JobModel>,
     /// `queued`, `running`, `succeeded`, `failed` or `cancelled`.
     pub status: JobStatus,
     /// Fraction done, 0 to 1.
@@ -79,6 +93,13 @@ pub struct JobView {
     pub calibration_version: Option<i64>,
     /// How many times a worker started it.
     pub attempts: i64,
+    /// The service instance (`PID-RANDOM`) that claimed it last: while `running`, the one
+    /// whose worker holds it.
+    pub claimed_by: Option<String>,
+    /// Until when that instance's lease holds, RFC 3339: renewed by its heartbeat; once past,
+    /// any instance may requeue the job.
+    #[schema(format = DateTime)]
+    pub lease_until: Option<String>,
     /// Submission instant, RFC 3339.
     #[schema(format = DateTime)]
     pub created: String,
@@ -100,17 +121,51 @@ impl From<Job> for JobView {
             end: j.end.to_rfc3339(),
             method: j.method,
             fit: j.fit,
+            model: j.model,
             status: j.status,
             progress: j.progress,
             stage: j.stage,
             error: j.error,
             calibration_version: j.calibration_version,
             attempts: j.attempts,
+            claimed_by: j.claimed_by,
+            lease_until: j.lease_until.map(|e| e.to_rfc3339()),
             created: j.created.to_rfc3339(),
             started: j.started.map(|e| e.to_rfc3339()),
             finished: j.finished.map(|e| e.to_rfc3339()),
         }
     }
+}
+
+/// Checks a job's or schedule's model options (422 naming the member): the options
+/// themselves, the method (the flight model is the consistent estimator's) and that a named
+/// index series is stored.
+pub(super) async fn check_model(
+    state: &AppState,
+    method: Method,
+    model: Option<&JobModel>,
+) -> Result<(), ApiError> {
+    let Some(model) = model else {
+        return Ok(());
+    };
+    model.check().map_err(ApiError::Unprocessable)?;
+    if method != Method::Consistent {
+        return Err(ApiError::Unprocessable(format!(
+            "model: the flight model needs method consistent, not {method}"
+        )));
+    }
+    if let Some(name) = model.external.index() {
+        match state.store.index_record(name).await {
+            Ok(_) => {}
+            Err(StoreError::NotFound(_)) => {
+                return Err(ApiError::Unprocessable(format!(
+                    "model.external: no index series {name:?} is stored; upload it with POST /api/v1/indices/{name}"
+                )));
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(())
 }
 
 /// Queues a calibration job; a worker runs it (poll `GET /api/v1/jobs/{id}`).
@@ -127,11 +182,12 @@ impl From<Job> for JobView {
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "`end` is not after `start`, or an unknown `method` or `fit`.", body = ErrorBody),
+        (status = 422, description = "`end` is not after `start`, an unknown `method` or `fit`, or an invalid `model`: a name twice, `max_magnetic_latitude_deg` not in (0, 90], an `index:NAME` with no stored index NAME, or a method other than `consistent`.", body = ErrorBody),
     )
 )]
 async fn submit_job(
     State(state): State<AppState>,
+    gate: Gate,
     ApiJson(body): ApiJson<SubmitJob>,
 ) -> Result<Response, ApiError> {
     let start = parse_time("start", &body.start)?;
@@ -143,6 +199,8 @@ async fn submit_job(
     }
     let (method, fit) = super::method_and_fit(body.method.as_deref(), body.fit.as_deref())?;
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
+    check_model(&state, method, body.model.as_ref()).await?;
+    gate.commit()?;
     let job = state
         .store
         .insert_job(&NewJob {
@@ -151,6 +209,7 @@ async fn submit_job(
             end,
             method: method.as_str().into(),
             fit: fit.as_str().into(),
+            model: body.model,
         })
         .await?;
     state.jobs.wake();
@@ -213,7 +272,7 @@ async fn list_jobs(
     get,
     path = "/jobs/{id}",
     tag = "jobs",
-    params(("id" = String, Path, description = "Job id (UUID).")),
+    params(("id" = String, Path, pattern = "^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$", max_length = 36, description = "Job id (UUID).")),
     responses(
         (status = 200, description = "The job.", body = JobView),
         (status = 404, description = "No such job.", body = ErrorBody),
@@ -233,7 +292,7 @@ async fn get_job(
     post,
     path = "/jobs/{id}/cancel",
     tag = "jobs",
-    params(("id" = String, Path, description = "Job id (UUID).")),
+    params(("id" = String, Path, pattern = "^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$", max_length = 36, description = "Job id (UUID).")),
     responses(
         (status = 200, description = "Cancelled.", body = JobView),
         (status = 404, description = "No such job.", body = ErrorBody),
@@ -242,7 +301,9 @@ async fn get_job(
 )]
 async fn cancel_job(
     State(state): State<AppState>,
+    gate: Gate,
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, ApiError> {
+    gate.commit()?;
     Ok(Json(state.store.cancel_job(&id).await?.into()))
 }

@@ -6,7 +6,8 @@
 //! ([`super::openapi()`]); a route cannot be mounted without being described. This module holds
 //! the document's frame ([`ApiDoc`]: info, servers, tags, the bearer security scheme), the
 //! access pass [`document_access`] that derives each operation's security and its 401/403
-//! responses from [`super::auth::required_role`] (the function that enforces them), the
+//! responses from the access its router declares ([`super::auth::AccessTable`], the table the
+//! authorization middleware enforces), the
 //! responses that the layers can give on any route, the canonical serialisation
 //! ([`to_json`]), and the `GET /openapi.json` route. The committed `openapi/openapi.json` is
 //! `magcal openapi` output; `tests/openapi.rs` fails when it differs from what the code
@@ -25,7 +26,7 @@ use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouter};
 use utoipa_axum::routes;
 
 use super::AppState;
-use super::auth::required_role;
+use super::auth::{Access, AccessTable};
 use super::error::{ErrorBody, ErrorDetail};
 use crate::store::Role;
 
@@ -40,7 +41,7 @@ pub const BEARER: &str = "bearer";
         title = "magcal",
         version = env!("CARGO_PKG_VERSION"),
         description = "Magnetometer calibration service: satellites and their magnetometers, \
-telemetry and ephemeris ingest, the IGRF-14 reference field, calibration jobs (TWOSTEP, \
+telemetry and ephemeris ingest, index series for the external field, the IGRF-14 reference field, calibration jobs (TWOSTEP, \
 consistent, centered), versioned calibrations with an audited lifecycle and uplink export, \
 and periodic recalibration schedules.\n\n\
 All API paths carry the `/api/v1` prefix; `/healthz`, `/metrics` and `/openapi.json` are \
@@ -57,6 +58,7 @@ states the role it needs. Every error is `{\"error\": {\"code\", \"message\"}}` 
         (name = "satellites", description = "Satellites and their magnetometers (sensors); ids are client-chosen slugs."),
         (name = "telemetry", description = "Magnetometer samples of a sensor: ingest (CSV, JSON, NDJSON, MCAP) and read-back."),
         (name = "ephemerides", description = "Orbits of a satellite: CCSDS OEM, TLE or state-vector CSV."),
+        (name = "indices", description = "Index series (Dst, a ring-current index; nT) for the external-field model of jobs: CSV upload and read-back."),
         (name = "field", description = "The IGRF-14 reference field at a point."),
         (name = "jobs", description = "Calibration jobs: queued, run by the workers, producing a calibration version."),
         (name = "calibrations", description = "Calibration versions of a sensor, their lifecycle (candidate, approved, rejected, uplinked, superseded) and the uplink export."),
@@ -121,7 +123,13 @@ const SHARED_RESPONSES: &[(&str, &str)] = &[
     ),
     (
         "RequestTimeout",
-        "The request did not complete within the configured time limit.",
+        "The request did not complete within the configured time limit; nothing of it was \
+         stored (a write that began committing is always awaited and answered).",
+    ),
+    (
+        "StorageFull",
+        "The database cannot be written (disk full, or an I/O error on write); nothing of the \
+         request was stored.",
     ),
     (
         "Internal",
@@ -134,7 +142,7 @@ const SHARED_RESPONSES: &[(&str, &str)] = &[
 ];
 
 /// The operations of a path item with their methods.
-fn operations_mut(
+pub(crate) fn operations_mut(
     item: &mut PathItem,
 ) -> impl Iterator<Item = (Method, &mut utoipa::openapi::path::Operation)> {
     [
@@ -151,19 +159,29 @@ fn operations_mut(
     .filter_map(|(m, op)| Some((m, op?)))
 }
 
-/// Documents access on every operation from [`required_role`], the rule the authorization
-/// middleware enforces: the bearer security requirement, the role in the description and the
+/// Documents access on every operation from `table` (taken from `doc` by
+/// [`AccessTable::take`]), the table the authorization middleware enforces: the bearer security requirement, the role in the description and the
 /// 401 (and, above `viewer`, 403) responses; and the responses every route can give (408, 500,
-/// 503), unless the operation describes them itself.
-pub fn document_access(doc: &mut utoipa::openapi::OpenApi) {
+/// 503; 507 for the writing methods), unless the operation describes them itself.
+pub fn document_access(doc: &mut utoipa::openapi::OpenApi, table: &AccessTable) {
     for (path, item) in doc.paths.paths.iter_mut() {
         for (method, op) in operations_mut(item) {
-            let role = required_role(&method, path);
+            // Every operation is in the table (`AccessTable::take` fails otherwise).
+            let Some(access) = table.access(&method, path) else {
+                continue;
+            };
+            let role = match access {
+                Access::Role(role) => Some(role),
+                Access::Public => None,
+            };
             let mut shared = vec![
                 ("408", "RequestTimeout"),
                 ("500", "Internal"),
                 ("503", "Unavailable"),
             ];
+            if method != Method::GET {
+                shared.push(("507", "StorageFull"));
+            }
             let access = match role {
                 None => "Public: no token needed.".to_string(),
                 Some(role) => {
@@ -240,10 +258,13 @@ async fn openapi_json() -> Response {
 
 /// `GET /openapi.json` at the root.
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::default().routes(routes!(openapi_json))
+    OpenApiRouter::default().routes(super::auth::role(Role::Viewer, routes!(openapi_json)))
 }
 
 /// `GET /openapi.json` under `/api/v1` (operation id `openapi_json_api`).
 pub fn api_router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::default().routes(with_operation_id_suffix(routes!(openapi_json), "_api"))
+    OpenApiRouter::default().routes(super::auth::role(
+        Role::Viewer,
+        with_operation_id_suffix(routes!(openapi_json), "_api"),
+    ))
 }

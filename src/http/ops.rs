@@ -1,4 +1,4 @@
-//! Operations routes: `GET /healthz` (public; checks the database) and `GET /metrics`
+//! Operations routes: `GET /healthz` (public; checks that the database takes writes) and `GET /metrics`
 //! (Prometheus text format), mounted at the root ([`router`]) and under `/api/v1`
 //! ([`api_router`]); and the middleware that counts requests for the metrics.
 
@@ -11,22 +11,30 @@ use serde::Serialize;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
 use super::openapi::with_operation_id_suffix;
 use super::{ApiError, AppState};
+use crate::store::Role;
 
 /// The routes of this resource, at the root.
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::default()
-        .routes(routes!(healthz))
-        .routes(routes!(metrics))
+        .routes(auth::public(routes!(healthz)))
+        .routes(auth::role(Role::Viewer, routes!(metrics)))
 }
 
 /// The same routes for mounting under `/api/v1` (operation ids `healthz_api`, `metrics_api`).
 pub fn api_router() -> OpenApiRouter<AppState> {
     OpenApiRouter::default()
-        .routes(with_operation_id_suffix(routes!(healthz), "_api"))
-        .routes(with_operation_id_suffix(routes!(metrics), "_api"))
+        .routes(auth::public(with_operation_id_suffix(
+            routes!(healthz),
+            "_api",
+        )))
+        .routes(auth::role(
+            Role::Viewer,
+            with_operation_id_suffix(routes!(metrics), "_api"),
+        ))
 }
 
 /// The answer of a health check.
@@ -47,22 +55,30 @@ pub struct Health {
 #[schema(value_type = String)]
 pub struct MetricsText(pub String);
 
-/// Health check: the service runs and its database answers.
+/// Health check: the service runs and its database can be written.
+///
+/// The check rewrites one row of the database and looks at the free space of its file system
+/// (at least 1 MiB), so a full disk, a read-only file or a database locked for too long is
+/// reported here (503, with the reason) before an ingest fails with 507.
 #[utoipa::path(
     get,
     path = "/healthz",
     tag = "operations",
     responses(
-        (status = 200, description = "Healthy.", body = Health),
-        (status = 503, description = "The database does not answer.", body = ErrorBody),
+        (status = 200, description = "Healthy: the database answers and takes writes.", body = Health),
+        (status = 503, description = "The database does not answer or cannot be written now; the message says why (for example the free space left).", body = ErrorBody),
     )
 )]
 async fn healthz(State(state): State<AppState>) -> Result<Json<Health>, ApiError> {
-    state
-        .store
-        .ping()
-        .await
-        .map_err(|e| ApiError::Unavailable(format!("database: {e}")))?;
+    state.store.check_writable().await.map_err(|e| {
+        let reason = if e.is_storage_full() {
+            format!("the database cannot be written: storage full ({e})")
+        } else {
+            format!("the database cannot be written: {e}")
+        };
+        tracing::warn!(%reason, "health check failed");
+        ApiError::Unavailable(reason)
+    })?;
     Ok(Json(Health {
         status: "ok",
         version: env!("CARGO_PKG_VERSION"),

@@ -9,17 +9,21 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
-use super::{ApiError, ApiJson, AppState, check_id};
+use super::{ApiError, ApiJson, AppState, Gate, check_id, check_name};
+use crate::store::Role;
 use crate::store::{Satellite, Sensor};
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::default()
-        .routes(routes!(list_satellites, create_satellite))
-        .routes(routes!(get_satellite))
-        .routes(routes!(list_sensors, create_sensor))
-        .routes(routes!(get_sensor))
+        .routes(auth::role(Role::Viewer, routes!(list_satellites)))
+        .routes(auth::role(Role::Operator, routes!(create_satellite)))
+        .routes(auth::role(Role::Viewer, routes!(get_satellite)))
+        .routes(auth::role(Role::Viewer, routes!(list_sensors)))
+        .routes(auth::role(Role::Operator, routes!(create_sensor)))
+        .routes(auth::role(Role::Viewer, routes!(get_sensor)))
 }
 
 /// Request body of `POST /satellites`.
@@ -28,9 +32,15 @@ pub fn router() -> OpenApiRouter<AppState> {
 pub struct NewSatellite {
     /// Client-chosen slug: 1 to 64 letters, digits, `.`, `_` or `-`, starting with a letter or
     /// digit.
-    #[schema(example = "sat-1")]
+    #[schema(
+        example = "sat-1",
+        pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+        min_length = 1,
+        max_length = 64
+    )]
     pub id: String,
-    /// Human-readable name (defaults to the id).
+    /// Human-readable name (defaults to the id), at most 256 characters.
+    #[schema(max_length = 256)]
     pub name: Option<String>,
 }
 
@@ -61,9 +71,15 @@ impl From<Satellite> for SatelliteView {
 #[serde(deny_unknown_fields)]
 pub struct NewSensor {
     /// Client-chosen slug, unique per satellite (same rules as a satellite id).
-    #[schema(example = "mag-1")]
+    #[schema(
+        example = "mag-1",
+        pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+        min_length = 1,
+        max_length = 64
+    )]
     pub id: String,
-    /// Isotropic noise sigma, nT (optional; estimated from the data when absent).
+    /// Isotropic noise sigma, nT, positive (optional; estimated from the data when absent).
+    #[schema(exclusive_minimum = 0.0)]
     pub noise_sigma_nt: Option<f64>,
 }
 
@@ -104,15 +120,18 @@ impl From<Sensor> for SensorView {
         (status = 409, description = "A satellite with this id exists.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "The id is not a valid slug.", body = ErrorBody),
+        (status = 422, description = "The id is not a valid slug, or the name is longer than 256 characters.", body = ErrorBody),
     )
 )]
 async fn create_satellite(
     State(state): State<AppState>,
+    gate: Gate,
     ApiJson(body): ApiJson<NewSatellite>,
 ) -> Result<(StatusCode, Json<SatelliteView>), ApiError> {
     check_id("satellite", &body.id)?;
     let name = body.name.unwrap_or_else(|| body.id.clone());
+    check_name("satellite", &name)?;
+    gate.commit()?;
     let sat = state.store.insert_satellite(&body.id, &name).await?;
     Ok((StatusCode::CREATED, Json(sat.into())))
 }
@@ -145,7 +164,7 @@ async fn list_satellites(
     get,
     path = "/satellites/{sat}",
     tag = "satellites",
-    params(("sat" = String, Path, description = "Satellite id.")),
+    params(("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id.")),
     responses(
         (status = 200, description = "The satellite.", body = SatelliteView),
         (status = 404, description = "No such satellite.", body = ErrorBody),
@@ -163,7 +182,7 @@ async fn get_satellite(
     post,
     path = "/satellites/{sat}/sensors",
     tag = "satellites",
-    params(("sat" = String, Path, description = "Satellite id.")),
+    params(("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id.")),
     request_body = NewSensor,
     responses(
         (status = 201, description = "Created.", body = SensorView),
@@ -177,6 +196,7 @@ async fn get_satellite(
 )]
 async fn create_sensor(
     State(state): State<AppState>,
+    gate: Gate,
     Path(sat): Path<String>,
     ApiJson(body): ApiJson<NewSensor>,
 ) -> Result<(StatusCode, Json<SensorView>), ApiError> {
@@ -186,6 +206,7 @@ async fn create_sensor(
             "noise_sigma_nt must be positive, got {s}"
         )));
     }
+    gate.commit()?;
     let sensor = state
         .store
         .insert_sensor(&sat, &body.id, body.noise_sigma_nt)
@@ -198,7 +219,7 @@ async fn create_sensor(
     get,
     path = "/satellites/{sat}/sensors",
     tag = "satellites",
-    params(("sat" = String, Path, description = "Satellite id.")),
+    params(("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id.")),
     responses(
         (status = 200, description = "The sensors, newest first.", body = Vec<SensorView>),
         (status = 404, description = "No such satellite.", body = ErrorBody),
@@ -224,7 +245,7 @@ async fn list_sensors(
     get,
     path = "/satellites/{sat}/sensors/{sensor}",
     tag = "satellites",
-    params(("sat" = String, Path, description = "Satellite id."), ("sensor" = String, Path, description = "Sensor id (unique within the satellite).")),
+    params(("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."), ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id (unique within the satellite).")),
     responses(
         (status = 200, description = "The sensor.", body = SensorView),
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),

@@ -16,14 +16,19 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
-use super::{ApiError, ApiJson, AppState};
+use super::{ApiError, ApiJson, AppState, FitName, Gate, MethodName};
 use crate::jobs::cron::{CronError, CronSchedule};
-use crate::store::{self, JobStatus, NewSchedule, RunStatus, Schedule, ScheduleRun};
+use crate::store::Role;
+use crate::store::{self, JobModel, JobStatus, NewSchedule, RunStatus, Schedule, ScheduleRun};
 use crate::time::Epoch;
 
 /// The longest window, seconds (366 days).
 pub const MAX_WINDOW_S: i64 = 366 * 86_400;
+
+/// The longest cron expression, characters.
+pub const MAX_CRON_CHARS: usize = 256;
 
 /// Runs shown per schedule in `GET /schedules` (newest first).
 const RUNS_IN_LIST: i64 = 5;
@@ -33,8 +38,10 @@ const RUNS_IN_ONE: i64 = 100;
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::default()
-        .routes(routes!(list_schedules, create_schedule))
-        .routes(routes!(get_schedule, delete_schedule))
+        .routes(auth::role(Role::Viewer, routes!(list_schedules)))
+        .routes(auth::role(Role::Operator, routes!(create_schedule)))
+        .routes(auth::role(Role::Viewer, routes!(get_schedule)))
+        .routes(auth::role(Role::Operator, routes!(delete_schedule)))
 }
 
 /// Request body of `POST /schedules`.
@@ -42,24 +49,34 @@ pub fn router() -> OpenApiRouter<AppState> {
 #[serde(deny_unknown_fields)]
 pub struct CreateSchedule {
     /// Satellite id.
+    #[schema(pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64)]
     pub satellite: String,
     /// Sensor id.
+    #[schema(pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64)]
     pub sensor: String,
-    /// Five-field cron expression (minute hour day-of-month month day-of-week), UTC.
-    #[schema(example = "0 3 * * *")]
+    /// Five-field cron expression (minute hour day-of-month month day-of-week), UTC; at most
+    /// 256 characters.
+    #[schema(example = "0 3 * * *", max_length = 256)]
     pub cron: String,
     /// Window length, seconds (1 to 31 622 400, i.e. 366 days): a run at due time `d`
     /// calibrates the samples with `d − window_s <= time < d`.
     #[schema(minimum = 1, maximum = 31_622_400, example = 86_400)]
+    #[serde(deserialize_with = "super::integer")]
     pub window_s: i64,
     /// `consistent` (default), `twostep` or `centered`.
+    #[schema(value_type = Option<MethodName>)]
     pub method: Option<String>,
     /// `symmetric` (default), `diagonal` or `bias`.
+    #[schema(value_type = Option<FitName>)]
     pub fit: Option<String>,
     /// The fewest samples in the window for a job to be queued (default 1); fewer records a
     /// skipped run.
     #[schema(minimum = 1)]
+    #[serde(default, deserialize_with = "super::optional_integer")]
     pub min_samples: Option<i64>,
+    /// The flight model of the jobs it queues (as `model` of `POST /jobs`; needs `method`
+    /// `consistent`). Absent: the 9-parameter model.
+    pub model: Option<JobModel>,
 }
 
 /// One due time of a schedule as returned by the API.
@@ -98,11 +115,15 @@ pub struct ScheduleView {
     /// Window length, seconds.
     pub window_s: i64,
     /// Estimator: `consistent`, `twostep` or `centered`.
+    #[schema(value_type = MethodName)]
     pub method: String,
     /// Fit kind: `symmetric`, `diagonal` or `bias`.
+    #[schema(value_type = FitName)]
     pub fit: String,
     /// The fewest samples for a job (`null`: 1).
     pub min_samples: Option<i64>,
+    /// The flight-model options of the jobs it queues (`null`: the 9-parameter model).
+    pub model: Option<JobModel>,
     /// The next due time after now, RFC 3339 (`null` if the expression matches no later
     /// instant).
     #[schema(format = DateTime)]
@@ -151,6 +172,7 @@ fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView 
         method: schedule.method,
         fit: schedule.fit,
         min_samples: schedule.min_samples,
+        model: schedule.model,
     }
 }
 
@@ -168,14 +190,20 @@ fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView 
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "An invalid cron expression or one that never fires again, `window_s` out of range, `min_samples` below 1, or an unknown `method` or `fit`.", body = ErrorBody),
+        (status = 422, description = "An invalid cron expression or one that never fires again, `window_s` out of range, `min_samples` below 1, an unknown `method` or `fit`, or an invalid `model` (as for `POST /jobs`).", body = ErrorBody),
     )
 )]
 async fn create_schedule(
     State(state): State<AppState>,
+    gate: Gate,
     ApiJson(body): ApiJson<CreateSchedule>,
 ) -> Result<Response, ApiError> {
     let now = store::now();
+    if body.cron.chars().count() > MAX_CRON_CHARS {
+        return Err(ApiError::Unprocessable(format!(
+            "cron: at most {MAX_CRON_CHARS} characters"
+        )));
+    }
     let cron: CronSchedule = body
         .cron
         .parse()
@@ -195,6 +223,8 @@ async fn create_schedule(
     }
     let (method, fit) = super::method_and_fit(body.method.as_deref(), body.fit.as_deref())?;
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
+    super::jobs::check_model(&state, method, body.model.as_ref()).await?;
+    gate.commit()?;
     let schedule = state
         .store
         .insert_schedule(
@@ -205,6 +235,7 @@ async fn create_schedule(
                 method: method.as_str().into(),
                 fit: fit.as_str().into(),
                 min_samples: body.min_samples,
+                model: body.model,
             },
             now,
         )
@@ -248,7 +279,7 @@ async fn list_schedules(
     get,
     path = "/schedules/{id}",
     tag = "schedules",
-    params(("id" = String, Path, description = "Schedule id (UUID).")),
+    params(("id" = String, Path, pattern = "^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$", max_length = 36, description = "Schedule id (UUID).")),
     responses(
         (status = 200, description = "The schedule.", body = ScheduleView),
         (status = 404, description = "No such schedule (or it was deleted).", body = ErrorBody),
@@ -268,7 +299,7 @@ async fn get_schedule(
     delete,
     path = "/schedules/{id}",
     tag = "schedules",
-    params(("id" = String, Path, description = "Schedule id (UUID).")),
+    params(("id" = String, Path, pattern = "^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$", max_length = 36, description = "Schedule id (UUID).")),
     responses(
         (status = 204, description = "Deleted."),
         (status = 404, description = "No such schedule (or it was already deleted).", body = ErrorBody),
@@ -276,8 +307,10 @@ async fn get_schedule(
 )]
 async fn delete_schedule(
     State(state): State<AppState>,
+    gate: Gate,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
+    gate.commit()?;
     state.store.delete_schedule(&id, store::now()).await?;
     state.schedules.wake();
     Ok(StatusCode::NO_CONTENT)

@@ -2,15 +2,21 @@
 //! by time window, under `/satellites/{sat}/sensors/{sensor}/telemetry`.
 //!
 //! CSV and NDJSON bodies are parsed line by line as they arrive, so the text is never held;
-//! the parsed samples (32 bytes each) are stored in one transaction once the whole body is
-//! valid. A JSON array is held once (bounded by the body limit) and parsed at the end.
+//! the parsed samples (32 bytes each, plus 8 bytes per auxiliary channel) are stored in one
+//! transaction once the whole body is valid. A JSON array is held once (bounded by the body
+//! limit) and parsed at the end.
+//!
+//! Auxiliary channels: CSV columns beyond `time,bx_nt,by_nt,bz_nt`, the `aux` object of a JSON
+//! or NDJSON sample. They are read back the same way (an empty CSV cell, or no member, where a
+//! sample lacks a channel others in the page have).
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use axum::Json;
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
-use axum::http::{HeaderMap, header};
+use axum::http::{HeaderMap, HeaderName, HeaderValue, header};
 use axum::response::{IntoResponse, Response};
 use futures_util::StreamExt;
 use serde::{Deserialize, Serialize};
@@ -18,33 +24,41 @@ use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
 use super::{
-    ApiError, AppState, blocking, check_content_length, media_type, parse_time, read_body,
+    ApiError, AppState, Gate, blocking, check_content_length, media_type, parse_time, read_body,
     too_large,
 };
+use crate::store::Role;
 use crate::telemetry::csv::CsvTelemetry;
 use crate::telemetry::json::{NdjsonTelemetry, parse_array};
-use crate::telemetry::{LineSplitter, TelemetryError, TelemetrySample};
+use crate::telemetry::{LineSplitter, TelemetryBatch, TelemetryError};
 use crate::time::Epoch;
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::default().routes(routes!(ingest_telemetry, read_telemetry))
+    OpenApiRouter::default()
+        .routes(auth::role(Role::Operator, routes!(ingest_telemetry)))
+        .routes(auth::role(Role::Viewer, routes!(read_telemetry)))
 }
 
 /// Telemetry as CSV: a header line naming `time`, `bx_nt`, `by_nt`,
 /// `bz_nt`, then one sample per line; `time` is RFC 3339, the field in nT.
+/// Every other column is an auxiliary channel named by its header (a letter or `_`, then
+/// letters, digits, `_`, `.`, `-`; at most 64 bytes and 64 channels): a finite number, or an
+/// empty cell where the sample lacks the channel.
 // Documentation type (never built): the schema of a body the handler writes or reads as bytes.
 #[derive(ToSchema)]
-#[schema(value_type = String, example = "time,bx_nt,by_nt,bz_nt\n2026-06-01T00:00:00Z,21000.5,-3200.25,40100\n")]
+#[schema(value_type = String, example = "time,bx_nt,by_nt,bz_nt,temp_c\n2026-06-01T00:00:00Z,21000.5,-3200.25,40100,21.5\n")]
 pub struct TelemetryCsv(pub String);
 
 /// Telemetry as NDJSON: one `SampleView` object per line,
-/// `{"time": RFC 3339, "b_nt": [x, y, z]}` with the field in nT; blank lines are skipped.
+/// `{"time": RFC 3339, "b_nt": [x, y, z], "aux": {...}}` with the field in nT and `aux`
+/// optional; blank lines are skipped.
 // Documentation type (never built): the schema of a body the handler writes or reads as bytes.
 #[derive(ToSchema)]
-#[schema(value_type = String, example = "{\"time\": \"2026-06-01T00:00:00Z\", \"b_nt\": [21000.5, -3200.25, 40100.0]}\n")]
+#[schema(value_type = String, example = "{\"time\": \"2026-06-01T00:00:00Z\", \"b_nt\": [21000.5, -3200.25, 40100.0], \"aux\": {\"temp_c\": 21.5}}\n")]
 pub struct TelemetryNdjson(pub String);
 
 /// The answer to an ingest.
@@ -54,8 +68,12 @@ pub struct IngestResponse {
     pub received: usize,
     /// Samples newly stored.
     pub stored: usize,
-    /// Samples already present (same sensor and instant), not stored again.
+    /// Samples not stored because the sensor already had (or the request repeated) the instant
+    /// with the same field values.
     pub duplicates: usize,
+    /// Samples not stored because the sensor already had (or the request repeated) the instant
+    /// with different field values: the first stored value is kept.
+    pub conflicts: usize,
     /// Earliest instant in the request, RFC 3339.
     #[schema(format = DateTime)]
     pub first: String,
@@ -74,15 +92,20 @@ enum Format {
 /// Ingests magnetometer samples of a sensor, all or nothing.
 ///
 /// The whole body is parsed before anything is stored; one bad line or element rejects the
-/// request (400, naming the line and field) and stores nothing. A sample at an instant the
-/// sensor already has is counted in `duplicates` and not stored again.
+/// request (400, naming the line and field, or the line and channel) and stores nothing.
+/// Auxiliary channels (CSV: the columns beyond `time,bx_nt,by_nt,bz_nt`; JSON and NDJSON:
+/// `aux`) are stored with the samples; a channel value must be a finite number. A sample at an instant the
+/// sensor already has (or that the request repeats) is not stored again: it is counted in
+/// `duplicates` when its values (field and channels) are the stored ones, in `conflicts` when
+/// they differ (the first stored sample is kept). The answer tells the truth about the commit: 200 means everything
+/// counted as stored is stored, and an error (408 timeout, 507 storage full, …) means nothing is.
 #[utoipa::path(
     post,
     path = "/satellites/{sat}/sensors/{sensor}/telemetry",
     tag = "telemetry",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
     ),
     request_body(
         description = "Samples, raw field in nT in the sensor frame, instants in RFC 3339 (UTC).",
@@ -94,8 +117,9 @@ enum Format {
     ),
     responses(
         (status = 200, description = "Stored: the counts and the time span of the request.", body = IngestResponse),
-        (status = 400, description = "Malformed CSV, JSON or NDJSON (the message names the line, element or field).", body = ErrorBody),
+        (status = 400, description = "Malformed CSV, JSON or NDJSON (the message names the line, element or field, or the line and channel).", body = ErrorBody),
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+        (status = 409, description = "The sensor cannot take a new channel (it has 65 535).", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `text/csv`, `application/json` or `application/x-ndjson`.", body = ErrorBody),
         (status = 422, description = "The body holds no samples.", body = ErrorBody),
@@ -103,6 +127,7 @@ enum Format {
 )]
 async fn ingest_telemetry(
     State(state): State<AppState>,
+    Gate(gate): Gate,
     Path((sat, sensor)): Path<(String, String)>,
     headers: HeaderMap,
     body: Body,
@@ -121,7 +146,7 @@ async fn ingest_telemetry(
     };
     let limit = state.config.max_body_bytes;
     check_content_length(&headers, limit)?;
-    let samples = match format {
+    let TelemetryBatch { samples, aux } = match format {
         Format::Csv | Format::Ndjson => read_lines(body, limit, format).await?,
         Format::Json => {
             let bytes = read_body(body, limit).await?;
@@ -138,28 +163,29 @@ async fn ingest_telemetry(
             "no samples in the request body".into(),
         ));
     };
-    let counts = state.store.insert_telemetry(sensor.key, &samples).await?;
+    let store = state.store.gated(&gate);
+    let key = sensor.key;
+    let counts =
+        super::write(async move { store.insert_telemetry_with_aux(key, &samples, &aux).await })
+            .await?;
     state.metrics.add_samples(counts.stored as u64);
-    tracing::info!(sensor = %sensor.id, stored = counts.stored, duplicates = counts.duplicates, "telemetry ingested");
+    tracing::info!(sensor = %sensor.id, stored = counts.stored, duplicates = counts.duplicates, conflicts = counts.conflicts, "telemetry ingested");
     Ok(Json(IngestResponse {
         received: counts.received,
         stored: counts.stored,
         duplicates: counts.duplicates,
+        conflicts: counts.conflicts,
         first: first.to_rfc3339(),
         last: last.to_rfc3339(),
     }))
 }
 
 /// Parses a line-oriented body (CSV or NDJSON) as it streams in.
-async fn read_lines(
-    body: Body,
-    limit: u64,
-    format: Format,
-) -> Result<Vec<TelemetrySample>, ApiError> {
+async fn read_lines(body: Body, limit: u64, format: Format) -> Result<TelemetryBatch, ApiError> {
     let mut stream = body.into_data_stream();
     let mut splitter = LineSplitter::new();
     let mut csv = CsvTelemetry::new();
-    let mut ndjson = NdjsonTelemetry;
+    let mut ndjson = NdjsonTelemetry::new();
     let mut samples = Vec::new();
     let mut received = 0u64;
     let mut on_line = |line: usize, text: &str| -> Result<(), TelemetryError> {
@@ -177,9 +203,12 @@ async fn read_lines(
         if received > limit {
             return Err(too_large(limit));
         }
-        splitter
-            .push(&chunk, &mut on_line)
-            .map_err(|e| ApiError::BadRequest(e.to_string()))?;
+        if let Err(e) = splitter.push(&chunk, &mut on_line) {
+            // Read the rest before answering: a server that closes with unread bytes makes the
+            // kernel reset the connection, and the client may never see the 400.
+            super::discard_rest(&mut stream, limit.saturating_sub(received)).await;
+            return Err(ApiError::BadRequest(e.to_string()));
+        }
     }
     splitter
         .finish(&mut on_line)
@@ -189,7 +218,11 @@ async fn read_lines(
             "empty body: expected a CSV header time,bx_nt,by_nt,bz_nt".into(),
         ));
     }
-    Ok(samples)
+    let aux = match format {
+        Format::Csv => csv.into_aux(),
+        _ => ndjson.into_aux(),
+    };
+    Ok(TelemetryBatch { samples, aux })
 }
 
 /// Query of the read-back.
@@ -205,6 +238,11 @@ pub struct WindowQuery {
     /// `json` (default) or `csv`; without it, `Accept: text/csv` selects CSV.
     #[param(pattern = "^(json|csv)$")]
     pub format: Option<String>,
+    /// At most this many samples (default and maximum: the service's `--max-readback-samples`,
+    /// 100 000 unless configured). When more remain in the window, the answer carries
+    /// `X-Next-Start`: pass it as `start` to read the next page.
+    #[param(minimum = 1)]
+    pub limit: Option<u64>,
 }
 
 /// One sample in JSON (the element of a JSON ingest and of the JSON read-back).
@@ -216,6 +254,11 @@ pub struct SampleView {
     /// Raw field `[x, y, z]` in the sensor frame, nT.
     #[schema(min_items = 3, max_items = 3, example = json!([21000.5, -3200.25, 40100.0]))]
     pub b_nt: [f64; 3],
+    /// Auxiliary channels of the sample, by name: finite numbers in the channel's unit
+    /// (absent: the sample has none; a channel the sample lacks has no member).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(example = json!({"temp_c": 21.5}))]
+    pub aux: Option<BTreeMap<String, f64>>,
 }
 
 /// Reads back the stored samples of a sensor in a time window, in time order.
@@ -224,17 +267,20 @@ pub struct SampleView {
     path = "/satellites/{sat}/sensors/{sensor}/telemetry",
     tag = "telemetry",
     params(
-        ("sat" = String, Path, description = "Satellite id."),
-        ("sensor" = String, Path, description = "Sensor id."),
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
         WindowQuery,
     ),
     responses(
-        (status = 200, description = "The samples with `start <= time < end`, in time order.", content(
+        (status = 200, description = "The first `limit` samples with `start <= time < end`, in time order.", content(
             (Vec<SampleView> = "application/json"),
             (TelemetryCsv = "text/csv"),
+        ), headers(
+            ("X-Next-Start" = String, description = "Present when the window holds more samples than this page: the `start` (RFC 3339) of the next page, 1 ns after the last sample of this one."),
         )),
-        (status = 400, description = "`start` or `end` is not RFC 3339, or `format` is not `json` or `csv`.", body = ErrorBody),
+        (status = 400, description = "`start` or `end` is not RFC 3339, `format` is not `json` or `csv`, or `limit` is not a positive integer.", body = ErrorBody),
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
+        (status = 422, description = "`start` is after `end`, or `limit` is above the service's maximum.", body = ErrorBody),
     )
 )]
 async fn read_telemetry(
@@ -269,21 +315,84 @@ async fn read_telemetry(
             .and_then(|v| v.to_str().ok())
             .is_some_and(|v| v.contains("text/csv")),
     };
-    let samples = state.store.telemetry(sensor.key, start, end).await?;
-    if wants_csv {
-        let mut text = String::with_capacity(samples.len() * 64 + 32);
-        text.push_str("time,bx_nt,by_nt,bz_nt\n");
-        for s in &samples {
-            let _ = writeln!(text, "{},{},{},{}", s.time, s.b_nt[0], s.b_nt[1], s.b_nt[2]);
+    if start > end {
+        return Err(ApiError::Unprocessable(format!(
+            "start {start} is after end {end}"
+        )));
+    }
+    let max = state.config.max_readback_samples;
+    let limit = match q.limit {
+        None => max,
+        Some(0) => return Err(ApiError::BadRequest("limit must be at least 1".into())),
+        Some(l) if l > max => {
+            return Err(ApiError::Unprocessable(format!(
+                "limit {l} is above this service's maximum of {max} samples per read-back"
+            )));
         }
-        return Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], text).into_response());
+        Some(l) => l,
+    };
+    let mut batch = state
+        .store
+        .telemetry_batch_page(sensor.key, start, end, Some(limit.saturating_add(1)))
+        .await?;
+    let next_start = if batch.samples.len() as u64 > limit {
+        let keep = usize::try_from(limit).unwrap_or(usize::MAX);
+        batch.samples.truncate(keep);
+        batch.aux.truncate(keep);
+        batch
+            .samples
+            .last()
+            .and_then(|s| s.time.checked_add_ns(1))
+            .map(Epoch::to_rfc3339)
+    } else {
+        None
+    };
+    let mut response = render(&batch, wants_csv);
+    if let Some(next) = next_start.and_then(|n| HeaderValue::from_str(&n).ok()) {
+        response
+            .headers_mut()
+            .insert(HeaderName::from_static("x-next-start"), next);
+    }
+    Ok(response)
+}
+
+/// The read-back body: CSV (a column per channel of the page, empty where a sample lacks
+/// it) or a JSON array (`aux` on the samples that have channels).
+fn render(batch: &TelemetryBatch, wants_csv: bool) -> Response {
+    let (samples, aux) = (&batch.samples, &batch.aux);
+    if wants_csv {
+        let channels = aux.channels();
+        let mut text = String::with_capacity(samples.len() * (64 + 16 * channels.len()) + 32);
+        text.push_str("time,bx_nt,by_nt,bz_nt");
+        for c in channels {
+            text.push(',');
+            text.push_str(&c.name);
+        }
+        text.push('\n');
+        for (k, s) in samples.iter().enumerate() {
+            let _ = write!(text, "{},{},{},{}", s.time, s.b_nt[0], s.b_nt[1], s.b_nt[2]);
+            for c in channels {
+                text.push(',');
+                if let Some(v) = c.values.get(k).filter(|v| !v.is_nan()) {
+                    let _ = write!(text, "{v}");
+                }
+            }
+            text.push('\n');
+        }
+        return ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], text).into_response();
     }
     let view: Vec<SampleView> = samples
         .iter()
-        .map(|s| SampleView {
-            time: s.time.to_rfc3339(),
-            b_nt: s.b_nt,
+        .enumerate()
+        .map(|(k, s)| {
+            let channels: BTreeMap<String, f64> =
+                aux.row(k).map(|(n, v)| (n.to_string(), v)).collect();
+            SampleView {
+                time: s.time.to_rfc3339(),
+                b_nt: s.b_nt,
+                aux: (!channels.is_empty()).then_some(channels),
+            }
         })
         .collect();
-    Ok(Json(view).into_response())
+    Json(view).into_response()
 }

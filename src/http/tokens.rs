@@ -9,15 +9,17 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth;
 use super::error::ErrorBody;
-use super::{ApiError, ApiJson, AppState, check_id};
+use super::{ApiError, ApiJson, AppState, Gate, check_id};
 use crate::store::{Role, Token};
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::default()
-        .routes(routes!(list_tokens, create_token))
-        .routes(routes!(revoke_token))
+        .routes(auth::role(Role::Admin, routes!(list_tokens)))
+        .routes(auth::role(Role::Admin, routes!(create_token)))
+        .routes(auth::role(Role::Admin, routes!(revoke_token)))
 }
 
 /// Request body of `POST /tokens`.
@@ -26,10 +28,15 @@ pub fn router() -> OpenApiRouter<AppState> {
 pub struct NewToken {
     /// Unique name of the holder (a slug: 1 to 64 letters, digits, `.`, `_` or `-`, starting
     /// with a letter or digit); recorded as the actor of lifecycle changes.
-    #[schema(example = "alice")]
+    #[schema(
+        example = "alice",
+        pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+        min_length = 1,
+        max_length = 64
+    )]
     pub name: String,
     /// `viewer`, `operator`, `approver` or `admin`.
-    #[schema(example = "operator")]
+    #[schema(value_type = Role, example = "operator")]
     pub role: String,
 }
 
@@ -107,10 +114,12 @@ async fn list_tokens(State(state): State<AppState>) -> Result<Json<Vec<TokenView
 )]
 async fn create_token(
     State(state): State<AppState>,
+    gate: Gate,
     ApiJson(body): ApiJson<NewToken>,
 ) -> Result<(StatusCode, Json<CreatedToken>), ApiError> {
     check_id("token", &body.name)?;
     let role: Role = body.role.parse().map_err(ApiError::Unprocessable)?;
+    gate.commit()?;
     let (token, secret) = state.store.create_token(&body.name, role).await?;
     Ok((
         StatusCode::CREATED,
@@ -126,16 +135,18 @@ async fn create_token(
     delete,
     path = "/tokens/{name}",
     tag = "tokens",
-    params(("name" = String, Path, description = "Token name.")),
+    params(("name" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Token name.")),
     responses(
         (status = 200, description = "Revoked: the record with `revoked` set.", body = TokenView),
         (status = 404, description = "No such token.", body = ErrorBody),
-        (status = 409, description = "The token is already revoked.", body = ErrorBody),
+        (status = 409, description = "The token is already revoked, or it is the last live admin token (create another admin token first).", body = ErrorBody),
     )
 )]
 async fn revoke_token(
     State(state): State<AppState>,
+    gate: Gate,
     Path(name): Path<String>,
 ) -> Result<Json<TokenView>, ApiError> {
+    gate.commit()?;
     Ok(Json(state.store.revoke_token(&name).await?.into()))
 }

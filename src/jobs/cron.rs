@@ -6,6 +6,8 @@
 //! a due time is a whole minute, as an [`Epoch`]. These functions are pure (no clock, no I/O):
 //! the scheduler ([`super::scheduler`]) passes them the instants it reads from its clock.
 
+#![warn(clippy::string_slice, clippy::indexing_slicing)]
+
 use std::str::FromStr;
 
 use chrono::{DateTime, Utc};
@@ -48,6 +50,19 @@ impl FromStr for CronSchedule {
     /// Parses a five-field expression (leading and trailing blanks ignored).
     fn from_str(expression: &str) -> Result<Self, CronError> {
         let expression = expression.trim();
+        // croner reads a leading `+` on the day of week as "day of month AND day of week". We
+        // promise Vixie's OR, and an AND that can never hold (`4 3 3 * +3L`: the 3rd that is
+        // the last Wednesday) sends croner's search on for seconds (a fuzz finding): refuse it.
+        if expression
+            .split_whitespace()
+            .nth(4)
+            .is_some_and(|dow| dow.contains('+'))
+        {
+            return Err(CronError::Invalid {
+                expression: expression.to_string(),
+                message: "the `+` (day of month AND day of week) modifier is not supported: a restricted day of month and day of week match either".to_string(),
+            });
+        }
         let parser = CronParser::builder()
             .seconds(Seconds::Disallowed)
             .year(Year::Disallowed)
@@ -337,5 +352,13 @@ mod tests {
         let late = Epoch::from_unix_ns(i64::MAX - 1);
         let s: CronSchedule = "0 0 1 1 *".parse().unwrap();
         assert!(s.next_after(late).is_err());
+    }
+
+    #[test]
+    fn the_and_modifier_is_refused_quickly() {
+        // Found by the cron fuzz target: croner searched for more than 10 s.
+        let err = "4 3 3 * +3L".parse::<CronSchedule>().unwrap_err();
+        assert!(err.to_string().contains("not supported"), "{err}");
+        assert!("0 3 * * 1-5".parse::<CronSchedule>().is_ok());
     }
 }

@@ -2,26 +2,32 @@
 //! [`scheduler`] that queues the jobs of recalibration schedules ([`cron`] due times, read
 //! from a [`clock`]).
 //!
-//! Jobs live in the database ([`crate::store::Job`]); a worker claims the oldest queued job
-//! atomically, runs [`pipeline`] (CPU work on blocking threads, off the async runtime),
-//! and records success (with its version, in one transaction), failure or cancellation.
-//! Shutdown: workers stop claiming, and a running job stops at its next stage boundary and is
-//! released to the queue; a job whose worker died with the process is queued again at the
-//! next start-up ([`crate::store::Store::requeue_running_jobs`]).
+//! Jobs live in the database ([`crate::store::Job`]). A worker claims the oldest queued job
+//! atomically under a lease held by its service instance (an id generated at each process
+//! start), renews the lease from a heartbeat task while the job runs, runs [`pipeline`] (CPU
+//! work on blocking threads, off the async runtime) and records success (with its version,
+//! in one transaction), failure or cancellation; every update names the claim, so a worker
+//! whose job was taken over changes nothing. A sweep, at start-up and every half lease, takes
+//! back the running jobs of other instances whose lease expired: queued again, or failed
+//! once they have stopped their worker `max_attempts` times. Shutdown: workers stop
+//! claiming, and a running job is dropped and released to the queue at once (not counted as
+//! an attempt).
 
 pub mod clock;
 pub mod cron;
+mod faults;
+mod flight;
 pub mod pipeline;
 pub mod scheduler;
-mod version;
+pub mod version;
+mod worker;
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use tokio::sync::Notify;
-use tokio::task::JoinHandle;
-use tracing::Instrument;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
 
 pub use clock::{Clock, ManualClock, SystemClock};
 pub use scheduler::{PassReport, Scheduler, SchedulerConfig, SchedulerHandle, SchedulerWake};
@@ -29,6 +35,7 @@ pub use scheduler::{PassReport, Scheduler, SchedulerConfig, SchedulerHandle, Sch
 use crate::metrics::Metrics;
 use crate::orbit::EarthOrientation;
 use crate::store::Store;
+use worker::WorkerShared;
 
 /// A handle to wake the workers when a job is queued.
 #[derive(Debug, Clone, Default)]
@@ -46,6 +53,11 @@ impl JobQueue {
     pub fn wake(&self) {
         self.notify.notify_waiters();
     }
+
+    /// Completes at the next [`JobQueue::wake`].
+    pub(crate) async fn notified(&self) {
+        self.notify.notified().await;
+    }
 }
 
 /// Settings of the workers.
@@ -57,6 +69,19 @@ pub struct WorkerConfig {
     pub poll_interval: Duration,
     /// Earth orientation for the rotation to ITRF (default none: UT1 = UTC, < 0.5 km).
     pub earth_orientation: Option<EarthOrientation>,
+    /// How long a claim holds a job without a renewal (default 30 s); the heartbeat renews
+    /// it every quarter of this, and the sweep runs every half.
+    pub lease: Duration,
+    /// Attempts after which a job whose worker keeps stopping (the process dies, the lease
+    /// expires) fails instead of being queued again (default 3).
+    pub max_attempts: u32,
+    /// The most samples a job's window may hold (default 20 000 000); counted before loading.
+    pub max_job_samples: u64,
+    /// The first pause before retrying after a transient database error; it doubles at each
+    /// retry of the same job (default 1 s).
+    pub retry_backoff: Duration,
+    /// The longest such pause (default 60 s).
+    pub retry_backoff_max: Duration,
 }
 
 impl Default for WorkerConfig {
@@ -67,102 +92,80 @@ impl Default for WorkerConfig {
                 .unwrap_or(2),
             poll_interval: Duration::from_millis(500),
             earth_orientation: None,
+            lease: Duration::from_secs(30),
+            max_attempts: 3,
+            max_job_samples: 20_000_000,
+            retry_backoff: Duration::from_secs(1),
+            retry_backoff_max: Duration::from_secs(60),
         }
     }
 }
 
-/// Shared stop signal.
-#[derive(Debug, Default)]
-pub(crate) struct Shutdown {
-    flag: AtomicBool,
-    notify: Notify,
+/// A new service instance id: the process id and a random suffix.
+fn instance_id() -> String {
+    let random = uuid::Uuid::new_v4().simple().to_string();
+    let short: String = random.chars().take(12).collect();
+    format!("{}-{short}", std::process::id())
 }
 
-impl Shutdown {
-    pub(crate) fn requested(&self) -> bool {
-        self.flag.load(Ordering::SeqCst)
-    }
-}
-
-/// The running workers.
+/// The running workers and the lease sweep.
 pub struct WorkerPool {
-    handles: Vec<JoinHandle<()>>,
-    shutdown: Arc<Shutdown>,
+    tracker: TaskTracker,
+    stop: CancellationToken,
+    instance: String,
 }
 
 impl WorkerPool {
-    /// Starts `config.workers` workers on the current runtime.
+    /// Starts `config.workers` workers and the lease sweep on the current runtime, as a new
+    /// service instance.
     pub fn start(
         store: Store,
         queue: JobQueue,
         config: WorkerConfig,
         metrics: Arc<Metrics>,
     ) -> Self {
-        let shutdown = Arc::new(Shutdown::default());
-        let config = Arc::new(config);
-        let handles = (0..config.workers.max(1))
-            .map(|n| {
-                let (store, queue, shutdown, config) = (
-                    store.clone(),
-                    queue.clone(),
-                    shutdown.clone(),
-                    config.clone(),
-                );
-                let metrics = metrics.clone();
-                tokio::spawn(
-                    async move { worker(n, store, queue, shutdown, config, metrics).await },
-                )
-            })
-            .collect();
-        Self { handles, shutdown }
+        let stop = CancellationToken::new();
+        let instance = instance_id();
+        tracing::info!(%instance, lease_s = config.lease.as_secs_f64(), max_attempts = config.max_attempts, "job workers starting");
+        let workers = config.workers.max(1);
+        let shared = Arc::new(WorkerShared {
+            store,
+            queue,
+            config,
+            metrics,
+            instance: instance.clone(),
+            stop: stop.clone(),
+        });
+        let tracker = TaskTracker::new();
+        tracker.spawn(worker::sweeper(shared.clone()));
+        for n in 0..workers {
+            tracker.spawn(worker::worker(n, shared.clone()));
+        }
+        tracker.close();
+        Self {
+            tracker,
+            stop,
+            instance,
+        }
     }
 
-    /// Stops claiming, lets running jobs reach their next stage boundary (where they are
-    /// released to the queue) and waits up to `grace` for the workers to end.
-    pub async fn shutdown(self, grace: Duration) {
-        self.shutdown.flag.store(true, Ordering::SeqCst);
-        self.shutdown.notify.notify_waiters();
-        let all = futures_util::future::join_all(self.handles);
-        if tokio::time::timeout(grace, all).await.is_err() {
+    /// This service instance's id (what `claimed_by` of its jobs says).
+    pub fn instance(&self) -> &str {
+        &self.instance
+    }
+
+    /// Stops claiming, drops the running jobs and releases them to the queue, and waits up to
+    /// `deadline` for that; a job whose release could not be written in time is taken back
+    /// by the sweep of the next instance once its lease expires.
+    pub async fn shutdown(self, deadline: Duration) {
+        self.stop.cancel();
+        if tokio::time::timeout(deadline, self.tracker.wait())
+            .await
+            .is_err()
+        {
             tracing::warn!(
-                "workers still busy after the shutdown grace period; their jobs are requeued at the next start"
+                "job workers still busy at the shutdown deadline; their jobs are queued again once their lease expires"
             );
         }
     }
-}
-
-async fn worker(
-    n: usize,
-    store: Store,
-    queue: JobQueue,
-    shutdown: Arc<Shutdown>,
-    config: Arc<WorkerConfig>,
-
-    metrics: Arc<Metrics>,
-) {
-    tracing::debug!(worker = n, "worker started");
-    while !shutdown.requested() {
-        match store.claim_job().await {
-            Ok(Some(job)) => {
-                let span = tracing::info_span!("job", id = %job.id, worker = n);
-                pipeline::run_and_record(&store, &job, &shutdown, &config, &metrics)
-                    .instrument(span)
-                    .await;
-            }
-            Ok(None) => {
-                let wake = queue.notify.notified();
-                let stop = shutdown.notify.notified();
-                tokio::select! {
-                    _ = wake => {}
-                    _ = stop => {}
-                    _ = tokio::time::sleep(config.poll_interval) => {}
-                }
-            }
-            Err(e) => {
-                tracing::error!(worker = n, error = %e, "cannot claim a job");
-                tokio::time::sleep(config.poll_interval).await;
-            }
-        }
-    }
-    tracing::debug!(worker = n, "worker stopped");
 }

@@ -1,34 +1,54 @@
-//! What a job does: load the window's samples, find an ephemeris of the satellite covering
-//! them, compute the IGRF-14 reference field at every sample, calibrate, and store the result
-//! as a new `candidate` version, with the job's success, in one transaction.
+//! What a job does: count the window's samples against the limit, load them, find an
+//! ephemeris of the satellite covering them, compute the IGRF-14 reference field at every
+//! sample, calibrate (with the flight model of [`super::flight`] when the job has one: its
+//! channels, its index series interpolated to the samples, R̂ and the dipole latitude along
+//! the ephemeris), and store the result as a new `candidate` version, with the job's
+//! success, in one transaction.
 //!
-//! Between stages the worker records progress, which is also where it notices a cancellation
-//! (the job is no longer `running`) or a shutdown (the job is released to the queue). A failure
-//! records a reason a person can act on.
+//! Between stages the pipeline records progress under its [`Claim`], which is also where it
+//! notices that the claim is no longer held (the job was cancelled or taken over). The worker
+//! around it ([`super::worker`]) renews the lease, stops it at shutdown and records the other
+//! outcomes. A failure records a reason a person can act on; storing the version is retried
+//! while the database reports a transient error (busy, full, I/O).
 
+use crate::calibration::flight::{FlightData, ModelOptions};
 use crate::calibration::{self, Fit, Method, Noise, Options, Sample};
 use crate::geomag::igrf::Igrf14;
-use crate::metrics::Metrics;
 use crate::orbit::{Ephemeris, EphemerisKind, Frame};
 use crate::reference::reference_field;
-use crate::store::{EphemerisRecord, Job, NewCalibration, Store, StoreError};
+use crate::store::{Claim, EphemerisRecord, Job, NewCalibration, Store, StoreError};
+use crate::task::{BlockingError, blocking};
 use crate::telemetry::TelemetrySample;
 use crate::time::Epoch;
 
-use super::version::{self, VersionContext};
-use super::{Shutdown, WorkerConfig};
+use super::WorkerConfig;
+use super::faults::Faults;
+use super::flight;
+use super::version::{self, FlightContext, VersionContext};
+use super::worker::is_transient;
 
 /// Why a job stopped before storing a version.
 #[derive(Debug)]
-enum Stop {
-    /// The data cannot give a calibration: the message says why.
+pub(crate) enum Stop {
+    /// The job cannot give a calibration (the data, a limit, a panic): the message says why.
     Failed(String),
-    /// The job was cancelled.
-    Cancelled,
-    /// The service is shutting down: release the job.
-    Shutdown,
-    /// A fault of the service (database).
+    /// The claim is no longer held: the job was cancelled or another instance took it over.
+    Lost,
+    /// A fault of the database.
     Store(StoreError),
+}
+
+/// The failure of a stage run on the blocking pool ([`blocking`]): a panic in it fails the
+/// job with the panic's message.
+impl From<BlockingError> for Stop {
+    fn from(e: BlockingError) -> Self {
+        match e {
+            BlockingError::Panicked(message) => {
+                Stop::Failed(format!("internal error: the job panicked: {message}"))
+            }
+            BlockingError::Cancelled => Stop::Failed(format!("internal error: {e}")),
+        }
+    }
 }
 
 impl From<StoreError> for Stop {
@@ -37,92 +57,56 @@ impl From<StoreError> for Stop {
     }
 }
 
-/// Runs a claimed job and records its outcome.
-pub(crate) async fn run_and_record(
-    store: &Store,
-    job: &Job,
-    shutdown: &Shutdown,
-    config: &WorkerConfig,
-    metrics: &Metrics,
-) {
-    let started = std::time::Instant::now();
-    let outcome = run(store, job, shutdown, config).await;
-    let label = match &outcome {
-        Ok(_) => "succeeded",
-        Err(Stop::Failed(_) | Stop::Store(_)) => "failed",
-        Err(Stop::Cancelled) => "cancelled",
-        Err(Stop::Shutdown) => "released",
-    };
-    metrics.observe_job(label, started.elapsed().as_secs_f64());
-    let recorded = match outcome {
-        Ok(version) => {
-            tracing::info!(
-                version,
-                seconds = started.elapsed().as_secs_f64(),
-                "job succeeded"
-            );
+/// What a running job needs: the store, the claim it holds and the worker settings.
+pub(crate) struct JobContext<'a> {
+    /// The store.
+    pub store: &'a Store,
+    /// The claim under which every update is made.
+    pub claim: &'a Claim,
+    /// Worker settings (limits, Earth orientation, retry backoff).
+    pub config: &'a WorkerConfig,
+}
+
+impl JobContext<'_> {
+    /// Records progress; `Lost` when the claim is no longer held.
+    async fn stage(&self, progress: f64, what: &str) -> Result<(), Stop> {
+        if self
+            .store
+            .set_job_progress(self.claim, progress, what)
+            .await?
+        {
             Ok(())
+        } else {
+            Err(Stop::Lost)
         }
-        Err(Stop::Failed(reason)) => {
-            tracing::info!(%reason, "job failed");
-            store.fail_job(&job.id, &reason).await
-        }
-        Err(Stop::Cancelled) => {
-            tracing::info!("job cancelled");
-            Ok(())
-        }
-        Err(Stop::Shutdown) => {
-            tracing::info!("job released at shutdown");
-            store.release_job(&job.id).await
-        }
-        Err(Stop::Store(e)) => {
-            tracing::error!(error = %e, "job failed on a database error");
-            store
-                .fail_job(&job.id, &format!("internal error: {e}"))
-                .await
-        }
-    };
-    if let Err(e) = recorded {
-        tracing::error!(error = %e, "cannot record the job outcome; it is requeued at the next start");
     }
 }
 
-/// Records progress; stops on cancellation or shutdown.
-async fn stage(
-    store: &Store,
-    job: &Job,
-    shutdown: &Shutdown,
-    progress: f64,
-    what: &str,
-) -> Result<(), Stop> {
-    if shutdown.requested() {
-        return Err(Stop::Shutdown);
-    }
-    if !store.set_job_progress(&job.id, progress, what).await? {
-        return Err(Stop::Cancelled);
-    }
-    Ok(())
-}
-
-async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> Result<T, Stop> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| Stop::Failed(format!("internal error: worker thread failed: {e}")))
-}
-
-async fn run(
-    store: &Store,
-    job: &Job,
-    shutdown: &Shutdown,
-    config: &WorkerConfig,
-) -> Result<i64, Stop> {
+/// Runs a claimed job up to its stored version; returns the version number.
+pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
+    let store = ctx.store;
     let method: Method = job.method.parse().map_err(Stop::Failed)?;
     let fit: Fit = job.fit.parse().map_err(Stop::Failed)?;
     let sensor = store.sensor_by_key(job.sensor_key).await?;
+    let faults = Faults::for_sensor(&sensor.id);
 
     let mut timer = StageTimer::new();
-    stage(store, job, shutdown, 0.05, "loading telemetry").await?;
-    let telemetry = store.telemetry(job.sensor_key, job.start, job.end).await?;
+    ctx.stage(0.02, "counting samples").await?;
+    let count = store
+        .telemetry_count(job.sensor_key, job.start, job.end)
+        .await?;
+    let limit = ctx.config.max_job_samples;
+    if u64::try_from(count).unwrap_or(0) > limit {
+        return Err(Stop::Failed(format!(
+            "too many samples: {count} in the window {} to {}, more than the limit of {limit} \
+             per job (serve --max-job-samples); calibrate shorter windows or raise the limit",
+            job.start, job.end
+        )));
+    }
+    ctx.stage(0.05, "loading telemetry").await?;
+    let (telemetry, channels) = store
+        .telemetry_with_channels(job.sensor_key, job.start, job.end)
+        .await?;
     timer.lap("load");
     let needed = fit.parameter_count() + usize::from(sensor.noise_sigma_nt.is_none());
     let (Some(first), Some(last)) = (
@@ -143,16 +127,31 @@ async fn run(
         )));
     }
 
-    stage(store, job, shutdown, 0.15, "finding an ephemeris").await?;
-    let (record, text) = find_ephemeris(store, &sensor.satellite_id, &telemetry).await?;
+    ctx.stage(0.15, "finding an ephemeris").await?;
+    let (record, text) =
+        find_ephemeris(store, &sensor.satellite_id, &telemetry, (first, last)).await?;
     timer.lap("ephemeris");
 
-    stage(store, job, shutdown, 0.25, "computing the reference field").await?;
+    let model = job.model.clone();
+    let index = match &model {
+        Some(m) => flight::load_index(store, m).await?,
+        None => None,
+    };
+    let flight_channels = match &model {
+        Some(m) => flight::select_channels(&channels, job, m, telemetry.len())?,
+        None => Vec::new(),
+    };
+
+    ctx.stage(0.25, "computing the reference field").await?;
     let times: Vec<Epoch> = telemetry.iter().map(|s| s.time).collect();
-    let eop = config.earth_orientation.clone();
+    let eop = ctx.config.earth_orientation.clone();
     let kind = record.kind.clone();
     let frame = record.frame.clone();
-    let reference = blocking(move || -> Result<Vec<f64>, String> {
+    let stage_faults = faults.clone();
+    let wants_geometry = model.is_some();
+    let (reference, geometry, times) = blocking(move || -> Result<_, String> {
+        stage_faults.blocking_stage();
+        stage_faults.reference_stage();
         let kind = match kind.as_str() {
             "oem" => EphemerisKind::Oem,
             "tle" => EphemerisKind::Tle,
@@ -166,13 +165,25 @@ async fn run(
         }
         let field =
             reference_field(&ephemeris, Igrf14::get(), &times).map_err(|e| e.to_string())?;
-        Ok(field.iter().map(|r| r.magnitude_nt).collect())
+        let geometry = if wants_geometry {
+            Some(flight::geometry(&field, first)?)
+        } else {
+            None
+        };
+        let magnitudes: Vec<f64> = field.iter().map(|r| r.magnitude_nt).collect();
+        Ok((magnitudes, geometry, times))
     })
     .await?
     .map_err(Stop::Failed)?;
     timer.lap("reference");
+    let index_nt = match &index {
+        Some((record, series)) => {
+            Some(flight::index_values(record, series, &times).map_err(Stop::Failed)?)
+        }
+        None => None,
+    };
 
-    stage(store, job, shutdown, 0.7, "calibrating").await?;
+    ctx.stage(0.7, "calibrating").await?;
     let samples: Vec<Sample> = telemetry
         .iter()
         .zip(&reference)
@@ -187,45 +198,88 @@ async fn run(
         fit,
         ..Options::default()
     };
-    let calibration = blocking(move || {
+    let input = match (&model, geometry) {
+        (Some(m), Some(g)) => Input::Flight(
+            m.options(),
+            Box::new(flight::data(samples, &times, g, flight_channels, index_nt)),
+        ),
+        _ => Input::Plain(samples),
+    };
+    let (calibration, flight_result) = blocking(move || -> Result<_, String> {
+        faults.blocking_stage();
+        faults.calibration_stage();
         let noise = match noise_sigma {
             Some(sigma) => Noise::Isotropic { sigma },
             None => Noise::Unknown,
         };
-        calibration::calibrate(&samples, noise, &options)
+        match input {
+            Input::Flight(model, data) => {
+                let r = calibration::flight::calibrate_flight(&data, noise, &options, &model)
+                    .map_err(|e| e.to_string())?;
+                Ok((r.calibration.clone(), Some(r)))
+            }
+            Input::Plain(samples) => calibration::calibrate(&samples, noise, &options)
+                .map(|c| (c, None))
+                .map_err(|e| e.to_string()),
+        }
     })
     .await?
-    .map_err(|e| Stop::Failed(e.to_string()))?;
+    .map_err(Stop::Failed)?;
     timer.lap("calibrate");
 
-    stage(store, job, shutdown, 0.9, "storing the version").await?;
+    ctx.stage(0.9, "storing the version").await?;
     let previous = store.current_calibration(job.sensor_key).await?;
-    let input_sha256 = version::samples_sha256(&telemetry);
+    let input_sha256 = version::input_sha256(&telemetry, &channels).map_err(Stop::Failed)?;
     let context = VersionContext {
         window: (job.start, job.end),
         samples: (first, last, telemetry.len()),
         ephemeris: &record,
         input_sha256: &input_sha256,
         previous: previous.as_ref(),
+        flight: match (&flight_result, &model) {
+            (Some(result), Some(options)) => Some(FlightContext {
+                result,
+                options,
+                index: index.as_ref().map(|(record, _)| record),
+            }),
+            _ => None,
+        },
     };
-    let body = version::body(&calibration, &context);
+    let body = version::document(&calibration, &context).map_err(Stop::Failed)?;
     let new = NewCalibration {
         sensor_key: job.sensor_key,
-        method: method.as_str().into(),
-        fit: fit.as_str().into(),
         start: job.start,
         end: job.end,
-        input_sha256,
         body,
     };
-    match store.complete_job(&job.id, &new).await {
-        Ok(v) => {
-            timer.lap("store");
-            tracing::info!(samples = telemetry.len(), stages = %timer, "job stage timings");
-            Ok(v)
+    let version = complete(ctx, &new).await?;
+    timer.lap("store");
+    tracing::info!(samples = telemetry.len(), stages = %timer, "job stage timings");
+    Ok(version)
+}
+
+/// The calibration's input: the samples alone, or the flight model's options and data.
+enum Input {
+    Plain(Vec<Sample>),
+    Flight(ModelOptions, Box<FlightData>),
+}
+
+/// Stores the version and the job's success, retrying with a growing pause while the
+/// database reports a transient error: a computed result is not thrown away because the disk
+/// was full for a while.
+async fn complete(ctx: &JobContext<'_>, new: &NewCalibration) -> Result<i64, Stop> {
+    let mut pause = ctx.config.retry_backoff;
+    loop {
+        match ctx.store.complete_job(ctx.claim, new).await {
+            Ok(version) => return Ok(version),
+            Err(StoreError::Conflict(_)) => return Err(Stop::Lost),
+            Err(e) if is_transient(&e) => {
+                tracing::warn!(error = %e, retry_in_s = pause.as_secs_f64(), "cannot store the version yet");
+                tokio::time::sleep(pause).await;
+                pause = (pause * 2).min(ctx.config.retry_backoff_max);
+            }
+            Err(e) => return Err(e.into()),
         }
-        Err(StoreError::Conflict(_)) => Err(Stop::Cancelled),
-        Err(e) => Err(e.into()),
     }
 }
 
@@ -267,8 +321,8 @@ async fn find_ephemeris(
     store: &Store,
     satellite: &str,
     telemetry: &[TelemetrySample],
+    (first, last): (Epoch, Epoch),
 ) -> Result<(EphemerisRecord, String), Stop> {
-    let (first, last) = (telemetry[0].time, telemetry[telemetry.len() - 1].time);
     if let Some(record) = store
         .ephemerides_covering(satellite, first, last)
         .await?

@@ -5,19 +5,28 @@
 use std::fmt;
 use std::str::FromStr;
 
-use sqlx::sqlite::SqliteRow;
-use sqlx::{Row, Sqlite, Transaction};
+use sqlx::{Sqlite, Transaction};
 
-use super::{Store, StoreError, decode, now};
+use super::{Store, StoreError, StoredVersion, decode, now};
 use crate::time::Epoch;
+use crate::uplink::{UplinkAux, UplinkError, UplinkFields, UplinkTable};
 
 /// Lifecycle state of a calibration version: `candidate` (computed, awaiting review),
 /// `approved` (for uplink), `rejected`, `uplinked` (loaded on board) or `superseded` (replaced
 /// by a newer approved or uplinked version).
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    utoipa::ToSchema,
+    sqlx::Type,
 )]
 #[serde(rename_all = "lowercase")]
+#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
 pub enum CalibrationStatus {
     /// Computed, awaiting review.
     Candidate,
@@ -81,18 +90,13 @@ impl FromStr for CalibrationStatus {
 pub struct NewCalibration {
     /// Sensor key.
     pub sensor_key: i64,
-    /// Estimator name.
-    pub method: String,
-    /// Fit kind name.
-    pub fit: String,
     /// Window start.
     pub start: Epoch,
     /// Window end.
     pub end: Epoch,
-    /// SHA-256 (hex) of the input samples.
-    pub input_sha256: String,
-    /// The full parameter set and diagnostics, as JSON.
-    pub body: serde_json::Value,
+    /// The full parameter set, diagnostics and provenance (method, fit and the input SHA-256
+    /// are also stored as columns, from it).
+    pub body: StoredVersion,
 }
 
 /// A stored version.
@@ -106,20 +110,58 @@ pub struct CalibrationRecord {
     pub status: CalibrationStatus,
     /// The job that produced it.
     pub job_id: Option<String>,
-    /// Estimator name.
-    pub method: String,
-    /// Fit kind name.
-    pub fit: String,
     /// Window start.
     pub start: Epoch,
     /// Window end.
     pub end: Epoch,
-    /// SHA-256 (hex) of the input samples.
-    pub input_sha256: String,
-    /// Parameters and diagnostics.
-    pub body: serde_json::Value,
+    /// Parameters, diagnostics and provenance, typed.
+    pub body: StoredVersion,
     /// When it was computed.
     pub created: Epoch,
+}
+
+impl CalibrationRecord {
+    /// The uplink table of a stored version: only an approved or uplinked version is exportable;
+    /// valid from the end of its window, open-ended.
+    pub fn uplink_table(&self, satellite: &str, sensor: &str) -> Result<UplinkTable, UplinkError> {
+        let record = self;
+        if !matches!(
+            record.status,
+            CalibrationStatus::Approved | CalibrationStatus::Uplinked
+        ) {
+            return Err(UplinkError::NotExportable {
+                version: record.version,
+                status: record.status.to_string(),
+            });
+        }
+        let version = u32::try_from(record.version).map_err(|_| UplinkError::Field {
+            field: "version",
+            reason: format!("{} is outside 1..={}", record.version, u32::MAX),
+        })?;
+        let body = &record.body;
+        UplinkTable::new(UplinkFields {
+            satellite: satellite.to_string(),
+            sensor: sensor.to_string(),
+            version,
+            method: body.method,
+            fit: body.fit,
+            correction: body.correction,
+            bias_nt: body.bias,
+            valid_from: body.window.end,
+            valid_to: None,
+            input_sha256: body.input_sha256.clone(),
+            aux: body
+                .model
+                .iter()
+                .flat_map(|m| &m.aux)
+                .map(|a| UplinkAux {
+                    name: a.name.clone(),
+                    reference: a.reference,
+                    bias_nt_per_unit: a.bias_nt_per_unit,
+                })
+                .collect(),
+        })
+    }
 }
 
 /// One lifecycle change.
@@ -138,24 +180,67 @@ pub struct CalibrationEvent {
     pub at: String,
 }
 
-const COLUMNS: &str = "sensor_key, version, status, job_id, method, fit, start_ns, end_ns, input_sha256, body, created_ns";
+/// A `calibration_events` row.
+#[derive(sqlx::FromRow)]
+struct EventRow {
+    from_status: Option<String>,
+    to_status: String,
+    actor: String,
+    note: Option<String>,
+    at_ns: i64,
+}
 
-fn record_from(row: &SqliteRow) -> Result<CalibrationRecord, StoreError> {
-    let body: String = row.try_get("body")?;
-    Ok(CalibrationRecord {
-        sensor_key: row.try_get("sensor_key")?,
-        version: row.try_get("version")?,
-        status: decode(&row.try_get::<String, _>("status")?, "calibration status")?,
-        job_id: row.try_get("job_id")?,
-        method: row.try_get("method")?,
-        fit: row.try_get("fit")?,
-        start: Epoch::from_unix_ns(row.try_get("start_ns")?),
-        end: Epoch::from_unix_ns(row.try_get("end_ns")?),
-        input_sha256: row.try_get("input_sha256")?,
-        body: serde_json::from_str(&body)
-            .map_err(|e| StoreError::Corrupt(format!("calibration body: {e}")))?,
-        created: Epoch::from_unix_ns(row.try_get("created_ns")?),
-    })
+impl TryFrom<EventRow> for CalibrationEvent {
+    type Error = StoreError;
+    fn try_from(row: EventRow) -> Result<Self, StoreError> {
+        Ok(CalibrationEvent {
+            from: row
+                .from_status
+                .map(|f| decode(&f, "calibration status"))
+                .transpose()?,
+            to: decode(&row.to_status, "calibration status")?,
+            actor: row.actor,
+            note: row.note,
+            at: Epoch::from_unix_ns(row.at_ns).to_rfc3339(),
+        })
+    }
+}
+
+const COLUMNS: &str = "sensor_key, version, status, job_id, start_ns, end_ns, body, created_ns";
+
+/// A `calibrations` row as stored.
+#[derive(sqlx::FromRow)]
+struct CalibrationRow {
+    sensor_key: i64,
+    version: i64,
+    status: CalibrationStatus,
+    job_id: Option<String>,
+    start_ns: i64,
+    end_ns: i64,
+    body: String,
+    created_ns: i64,
+}
+
+impl TryFrom<CalibrationRow> for CalibrationRecord {
+    type Error = StoreError;
+    fn try_from(row: CalibrationRow) -> Result<Self, StoreError> {
+        let body = StoredVersion::from_json(&row.body).map_err(|e| {
+            StoreError::Corrupt(format!(
+                "calibration version {} of sensor {}: {e}",
+                row.version, row.sensor_key
+            ))
+        })?;
+        Ok(CalibrationRecord {
+            sensor_key: row.sensor_key,
+            version: row.version,
+            status: row.status,
+            job_id: row.job_id,
+            start: Epoch::from_unix_ns(row.start_ns),
+            end: Epoch::from_unix_ns(row.end_ns),
+            body,
+            created: Epoch::from_unix_ns(row.created_ns),
+        })
+    }
 }
 
 /// Inserts a version with the next number of its sensor, inside `tx`; returns the number.
@@ -171,6 +256,10 @@ pub(crate) async fn insert_version(
     .bind(c.sensor_key)
     .fetch_one(&mut **tx)
     .await?;
+    let body = c
+        .body
+        .to_json()
+        .map_err(|e| StoreError::Corrupt(format!("calibration body: {e}")))?;
     let at = now().unix_ns();
     sqlx::query(
         "INSERT INTO calibrations (sensor_key, version, status, job_id, method, fit, start_ns, end_ns, input_sha256, body, created_ns) \
@@ -179,12 +268,12 @@ pub(crate) async fn insert_version(
     .bind(c.sensor_key)
     .bind(version)
     .bind(job_id)
-    .bind(&c.method)
-    .bind(&c.fit)
+    .bind(c.body.method.as_str())
+    .bind(c.body.fit.as_str())
     .bind(c.start.unix_ns())
     .bind(c.end.unix_ns())
-    .bind(&c.input_sha256)
-    .bind(c.body.to_string())
+    .bind(&c.body.input_sha256)
+    .bind(body)
     .bind(at)
     .execute(&mut **tx)
     .await?;
@@ -234,13 +323,13 @@ impl Store {
         &self,
         sensor_key: i64,
     ) -> Result<Vec<CalibrationRecord>, StoreError> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<CalibrationRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? ORDER BY version DESC"
         )))
         .bind(sensor_key)
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(record_from).collect()
+        rows.into_iter().map(CalibrationRecord::try_from).collect()
     }
 
     /// One version.
@@ -249,7 +338,7 @@ impl Store {
         sensor_key: i64,
         version: i64,
     ) -> Result<CalibrationRecord, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let row: CalibrationRow = sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? AND version = ?"
         )))
         .bind(sensor_key)
@@ -257,7 +346,7 @@ impl Store {
         .fetch_optional(self.pool())
         .await?
         .ok_or_else(|| StoreError::NotFound(format!("calibration version {version}")))?;
-        record_from(&row)
+        row.try_into()
     }
 
     /// The version in force: the newest approved or uplinked one.
@@ -265,13 +354,13 @@ impl Store {
         &self,
         sensor_key: i64,
     ) -> Result<Option<CalibrationRecord>, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let row: Option<CalibrationRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? AND status IN ('approved', 'uplinked') ORDER BY version DESC LIMIT 1"
         )))
         .bind(sensor_key)
         .fetch_optional(self.pool())
         .await?;
-        row.as_ref().map(record_from).transpose()
+        row.map(CalibrationRecord::try_from).transpose()
     }
 
     /// Moves a version to `to`, recording who and when. Approving supersedes the sensor's other
@@ -361,24 +450,13 @@ impl Store {
         sensor_key: i64,
         version: i64,
     ) -> Result<Vec<CalibrationEvent>, StoreError> {
-        let rows = sqlx::query(
+        let rows: Vec<EventRow> = sqlx::query_as(
             "SELECT from_status, to_status, actor, note, at_ns FROM calibration_events WHERE sensor_key = ? AND version = ? ORDER BY id",
         )
         .bind(sensor_key)
         .bind(version)
         .fetch_all(self.pool())
         .await?;
-        rows.iter()
-            .map(|r| {
-                let from: Option<String> = r.try_get("from_status")?;
-                Ok(CalibrationEvent {
-                    from: from.map(|f| decode(&f, "calibration status")).transpose()?,
-                    to: decode(&r.try_get::<String, _>("to_status")?, "calibration status")?,
-                    actor: r.try_get("actor")?,
-                    note: r.try_get("note")?,
-                    at: Epoch::from_unix_ns(r.try_get("at_ns")?).to_rfc3339(),
-                })
-            })
-            .collect()
+        rows.into_iter().map(CalibrationEvent::try_from).collect()
     }
 }

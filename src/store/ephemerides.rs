@@ -1,8 +1,6 @@
 //! Uploaded ephemerides: the original text, its kind, frame and parsed usable span.
 
 use sha2::{Digest, Sha256};
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
 
 use super::{Store, StoreError, now};
 use crate::time::Epoch;
@@ -52,18 +50,34 @@ pub struct EphemerisRecord {
 const COLUMNS: &str =
     "id, satellite_id, kind, frame, object_name, start_ns, end_ns, sha256, created_ns";
 
-fn record_from(row: &SqliteRow) -> Result<EphemerisRecord, StoreError> {
-    Ok(EphemerisRecord {
-        id: row.try_get("id")?,
-        satellite_id: row.try_get("satellite_id")?,
-        kind: row.try_get("kind")?,
-        frame: row.try_get("frame")?,
-        object_name: row.try_get("object_name")?,
-        start: Epoch::from_unix_ns(row.try_get("start_ns")?),
-        end: Epoch::from_unix_ns(row.try_get("end_ns")?),
-        sha256: row.try_get("sha256")?,
-        created: Epoch::from_unix_ns(row.try_get("created_ns")?),
-    })
+/// An `ephemerides` row as selected by [`COLUMNS`].
+#[derive(sqlx::FromRow)]
+struct EphemerisRow {
+    id: i64,
+    satellite_id: String,
+    kind: String,
+    frame: Option<String>,
+    object_name: Option<String>,
+    start_ns: i64,
+    end_ns: i64,
+    sha256: String,
+    created_ns: i64,
+}
+
+impl From<EphemerisRow> for EphemerisRecord {
+    fn from(row: EphemerisRow) -> Self {
+        EphemerisRecord {
+            id: row.id,
+            satellite_id: row.satellite_id,
+            kind: row.kind,
+            frame: row.frame,
+            object_name: row.object_name,
+            start: Epoch::from_unix_ns(row.start_ns),
+            end: Epoch::from_unix_ns(row.end_ns),
+            sha256: row.sha256,
+            created: Epoch::from_unix_ns(row.created_ns),
+        }
+    }
 }
 
 /// Lower-case hex SHA-256 of bytes.
@@ -117,13 +131,13 @@ impl Store {
         satellite_id: &str,
     ) -> Result<Vec<EphemerisRecord>, StoreError> {
         self.satellite(satellite_id).await?;
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<EphemerisRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "SELECT {COLUMNS} FROM ephemerides WHERE satellite_id = ? ORDER BY created_ns DESC, id DESC"
         )))
         .bind(satellite_id)
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(record_from).collect()
+        Ok(rows.into_iter().map(EphemerisRecord::from).collect())
     }
 
     /// The ephemerides of a satellite whose span contains `[start, end]`, newest first.
@@ -133,7 +147,7 @@ impl Store {
         start: Epoch,
         end: Epoch,
     ) -> Result<Vec<EphemerisRecord>, StoreError> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<EphemerisRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "SELECT {COLUMNS} FROM ephemerides WHERE satellite_id = ? AND start_ns <= ? AND end_ns >= ? \
              ORDER BY created_ns DESC, id DESC"
         )))
@@ -142,7 +156,7 @@ impl Store {
         .bind(end.unix_ns())
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(record_from).collect()
+        Ok(rows.into_iter().map(EphemerisRecord::from).collect())
     }
 
     /// The text of a stored ephemeris.

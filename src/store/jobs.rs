@@ -1,14 +1,11 @@
-//! Calibration jobs: queueing, atomic claiming, progress, completion (with its version, in one
-//! transaction), failure, cancellation and recovery after a crash.
+//! Calibration jobs: queueing, reading and cancelling them. What a worker does with a job it
+//! holds (claiming, progress, completion, failure, release, lease expiry) is in
+//! [`super::job_leases`].
 
 use std::fmt;
 use std::str::FromStr;
 
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
-
-use super::calibrations::{NewCalibration, insert_version};
-use super::{Store, StoreError, decode, now};
+use super::{JobModel, Store, StoreError, decode, now};
 use crate::time::Epoch;
 
 /// Lifecycle of a job: `queued` (waiting for a worker), `running`, `succeeded` (with a
@@ -76,6 +73,8 @@ pub struct NewJob {
     pub method: String,
     /// Fit kind name.
     pub fit: String,
+    /// The flight-model options (`None`: the 9-parameter model).
+    pub model: Option<JobModel>,
 }
 
 /// A stored job.
@@ -97,6 +96,8 @@ pub struct Job {
     pub method: String,
     /// Fit kind name.
     pub fit: String,
+    /// The flight-model options (`None`: the 9-parameter model).
+    pub model: Option<JobModel>,
     /// Status.
     pub status: JobStatus,
     /// Progress 0..1.
@@ -107,8 +108,17 @@ pub struct Job {
     pub error: Option<String>,
     /// The version it produced.
     pub calibration_version: Option<i64>,
-    /// Times a worker started it.
+    /// Attempts that counted: claims by a worker, less those released at shutdown or after a
+    /// transient database error.
     pub attempts: i64,
+    /// Every claim by a worker (the counter a worker's updates are guarded by).
+    pub claims: i64,
+    /// The service instance that holds (or last held) it.
+    pub claimed_by: Option<String>,
+    /// Until when the holder's lease runs (`running` jobs).
+    pub lease_until: Option<Epoch>,
+    /// A job requeued after a transient error is not claimed before this instant.
+    pub not_before: Option<Epoch>,
     /// Creation instant.
     pub created: Epoch,
     /// When a worker last started it.
@@ -117,35 +127,66 @@ pub struct Job {
     pub finished: Option<Epoch>,
 }
 
-const SELECT: &str = "SELECT j.id, s.satellite_id, s.id AS sensor_id, j.sensor_key, j.start_ns, j.end_ns, j.method, j.fit, \
-    j.status, j.progress, j.stage, j.error, c.version AS calibration_version, j.attempts, j.created_ns, j.started_ns, j.finished_ns \
+const SELECT: &str = "SELECT j.id, s.satellite_id, s.id AS sensor_id, j.sensor_key, j.start_ns, j.end_ns, j.method, j.fit, j.model, \
+    j.status, j.progress, j.stage, j.error, c.version AS calibration_version, j.attempts, j.claims, j.claimed_by, j.lease_until_ns, j.not_before_ns, \
+    j.created_ns, j.started_ns, j.finished_ns \
     FROM jobs j JOIN sensors s ON s.key = j.sensor_key LEFT JOIN calibrations c ON c.job_id = j.id";
 
-fn job_from(row: &SqliteRow) -> Result<Job, StoreError> {
-    let opt = |name: &str| -> Result<Option<Epoch>, StoreError> {
-        Ok(row
-            .try_get::<Option<i64>, _>(name)?
-            .map(Epoch::from_unix_ns))
-    };
-    Ok(Job {
-        id: row.try_get("id")?,
-        satellite_id: row.try_get("satellite_id")?,
-        sensor_id: row.try_get("sensor_id")?,
-        sensor_key: row.try_get("sensor_key")?,
-        start: Epoch::from_unix_ns(row.try_get("start_ns")?),
-        end: Epoch::from_unix_ns(row.try_get("end_ns")?),
-        method: row.try_get("method")?,
-        fit: row.try_get("fit")?,
-        status: decode(&row.try_get::<String, _>("status")?, "job status")?,
-        progress: row.try_get("progress")?,
-        stage: row.try_get("stage")?,
-        error: row.try_get("error")?,
-        calibration_version: row.try_get("calibration_version")?,
-        attempts: row.try_get("attempts")?,
-        created: Epoch::from_unix_ns(row.try_get("created_ns")?),
-        started: opt("started_ns")?,
-        finished: opt("finished_ns")?,
-    })
+/// A row of [`SELECT`].
+#[derive(sqlx::FromRow)]
+struct JobRow {
+    id: String,
+    satellite_id: String,
+    sensor_id: String,
+    sensor_key: i64,
+    start_ns: i64,
+    end_ns: i64,
+    method: String,
+    fit: String,
+    model: Option<String>,
+    status: String,
+    progress: f64,
+    stage: Option<String>,
+    error: Option<String>,
+    calibration_version: Option<i64>,
+    attempts: i64,
+    claims: i64,
+    claimed_by: Option<String>,
+    lease_until_ns: Option<i64>,
+    not_before_ns: Option<i64>,
+    created_ns: i64,
+    started_ns: Option<i64>,
+    finished_ns: Option<i64>,
+}
+
+impl TryFrom<JobRow> for Job {
+    type Error = StoreError;
+    fn try_from(row: JobRow) -> Result<Self, StoreError> {
+        Ok(Job {
+            id: row.id,
+            satellite_id: row.satellite_id,
+            sensor_id: row.sensor_id,
+            sensor_key: row.sensor_key,
+            start: Epoch::from_unix_ns(row.start_ns),
+            end: Epoch::from_unix_ns(row.end_ns),
+            method: row.method,
+            fit: row.fit,
+            model: JobModel::from_column(row.model, "job")?,
+            status: decode(&row.status, "job status")?,
+            progress: row.progress,
+            stage: row.stage,
+            error: row.error,
+            calibration_version: row.calibration_version,
+            attempts: row.attempts,
+            claims: row.claims,
+            claimed_by: row.claimed_by,
+            lease_until: row.lease_until_ns.map(Epoch::from_unix_ns),
+            not_before: row.not_before_ns.map(Epoch::from_unix_ns),
+            created: Epoch::from_unix_ns(row.created_ns),
+            started: row.started_ns.map(Epoch::from_unix_ns),
+            finished: row.finished_ns.map(Epoch::from_unix_ns),
+        })
+    }
 }
 
 /// Inserts a queued job created at `created` (on a pool or inside a transaction); returns its
@@ -157,7 +198,7 @@ pub(super) async fn insert_job_row<'e>(
 ) -> Result<String, StoreError> {
     let id = uuid::Uuid::new_v4().to_string();
     sqlx::query(
-        "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, 'queued', ?)",
+        "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, model, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
     )
     .bind(&id)
     .bind(job.sensor_key)
@@ -165,6 +206,7 @@ pub(super) async fn insert_job_row<'e>(
     .bind(job.end.unix_ns())
     .bind(&job.method)
     .bind(&job.fit)
+    .bind(job.model.as_ref().map(JobModel::to_column).transpose()?)
     .bind(created.unix_ns())
     .execute(executor)
     .await?;
@@ -180,12 +222,12 @@ impl Store {
 
     /// One job.
     pub async fn job(&self, id: &str) -> Result<Job, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} WHERE j.id = ?")))
+        let row: JobRow = sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} WHERE j.id = ?")))
             .bind(id)
             .fetch_optional(self.pool())
             .await?
             .ok_or_else(|| StoreError::NotFound(format!("job {id:?}")))?;
-        job_from(&row)
+        row.try_into()
     }
 
     /// Jobs, newest first, optionally of one status; at most `limit`.
@@ -194,65 +236,21 @@ impl Store {
         status: Option<JobStatus>,
         limit: i64,
     ) -> Result<Vec<Job>, StoreError> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<JobRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "{SELECT} WHERE (?1 IS NULL OR j.status = ?1) ORDER BY j.created_ns DESC, j.id DESC LIMIT ?2"
         )))
         .bind(status.map(JobStatus::as_str))
         .bind(limit)
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(job_from).collect()
+        rows.into_iter().map(Job::try_from).collect()
     }
 
-    /// Atomically claims the oldest queued job (sets it running); `None` when none is queued.
-    pub async fn claim_job(&self) -> Result<Option<Job>, StoreError> {
-        let id: Option<String> = sqlx::query_scalar(
-            "UPDATE jobs SET status = 'running', started_ns = ?, attempts = attempts + 1, progress = 0, stage = 'claimed' \
-             WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY created_ns, id LIMIT 1) AND status = 'queued' \
-             RETURNING id",
-        )
-        .bind(now().unix_ns())
-        .fetch_optional(self.pool())
-        .await?;
-        match id {
-            Some(id) => self.job(&id).await.map(Some),
-            None => Ok(None),
-        }
-    }
-
-    /// Records progress of a running job; `false` if it is no longer running (cancelled).
-    pub async fn set_job_progress(
-        &self,
-        id: &str,
-        progress: f64,
-        stage: &str,
-    ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE jobs SET progress = ?, stage = ? WHERE id = ? AND status = 'running'",
-        )
-        .bind(progress)
-        .bind(stage)
-        .bind(id)
-        .execute(self.pool())
-        .await?;
-        Ok(done.rows_affected() == 1)
-    }
-
-    /// Marks a running job failed with a reason a person can act on.
-    pub async fn fail_job(&self, id: &str, error: &str) -> Result<(), StoreError> {
-        sqlx::query("UPDATE jobs SET status = 'failed', error = ?, finished_ns = ?, stage = 'failed' WHERE id = ? AND status = 'running'")
-            .bind(error)
-            .bind(now().unix_ns())
-            .bind(id)
-            .execute(self.pool())
-            .await?;
-        Ok(())
-    }
-
-    /// Cancels a queued or running job (a running job's worker stops at its next check).
+    /// Cancels a queued or running job (a running job's worker stops at its next heartbeat or
+    /// stage).
     pub async fn cancel_job(&self, id: &str) -> Result<Job, StoreError> {
         let done = sqlx::query(
-            "UPDATE jobs SET status = 'cancelled', finished_ns = ?, stage = 'cancelled' WHERE id = ? AND status IN ('queued', 'running')",
+            "UPDATE jobs SET status = 'cancelled', finished_ns = ?, stage = 'cancelled', lease_until_ns = NULL WHERE id = ? AND status IN ('queued', 'running')",
         )
         .bind(now().unix_ns())
         .bind(id)
@@ -267,62 +265,15 @@ impl Store {
         }
         Ok(job)
     }
-
-    /// Puts a running job back in the queue (its worker is shutting down).
-    pub async fn release_job(&self, id: &str) -> Result<(), StoreError> {
-        sqlx::query("UPDATE jobs SET status = 'queued', progress = 0, stage = 'released at shutdown' WHERE id = ? AND status = 'running'")
-            .bind(id)
-            .execute(self.pool())
-            .await?;
-        Ok(())
-    }
-
-    /// At start-up: queues again every job left running by a process that died. Returns how many.
-    pub async fn requeue_running_jobs(&self) -> Result<u64, StoreError> {
-        let done = sqlx::query("UPDATE jobs SET status = 'queued', progress = 0, stage = 'requeued after restart' WHERE status = 'running'")
-            .execute(self.pool())
-            .await?;
-        Ok(done.rows_affected())
-    }
-
-    /// Completes a running job with its calibration version, in one transaction: the next
-    /// version number of the sensor, the version, its audit entry and the job's success.
-    /// `Conflict` when the job is no longer running (cancelled meanwhile): nothing is written.
-    pub async fn complete_job(
-        &self,
-        job_id: &str,
-        calibration: &NewCalibration,
-    ) -> Result<i64, StoreError> {
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let status: Option<String> = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
-            .bind(job_id)
-            .fetch_optional(&mut *tx)
-            .await?;
-        match status.as_deref() {
-            Some("running") => {}
-            Some(other) => return Err(StoreError::Conflict(format!("job {job_id} is {other}"))),
-            None => return Err(StoreError::NotFound(format!("job {job_id:?}"))),
-        }
-        let version =
-            insert_version(&mut tx, calibration, Some(job_id), &format!("job {job_id}")).await?;
-        sqlx::query("UPDATE jobs SET status = 'succeeded', progress = 1, stage = 'done', finished_ns = ? WHERE id = ?")
-            .bind(now().unix_ns())
-            .bind(job_id)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(version)
-    }
 }
 
 impl Store {
     /// The number of jobs in each status (statuses without jobs are absent).
     pub async fn job_counts(&self) -> Result<Vec<(String, i64)>, StoreError> {
-        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
-            .fetch_all(self.pool())
-            .await?;
-        rows.iter()
-            .map(|r| Ok((r.try_get("status")?, r.try_get("n")?)))
-            .collect()
+        Ok(
+            sqlx::query_as("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
+                .fetch_all(self.pool())
+                .await?,
+        )
     }
 }

@@ -2,12 +2,12 @@
 //! transaction (the shared back end of `magcal import mcap` and the HTTP endpoint).
 
 use super::{Store, StoreError};
-use crate::telemetry::TelemetrySample;
-use crate::telemetry::mcap::{McapContents, McapImportReport};
+use crate::telemetry::mcap::{McapContents, McapImportReport, StoredCounts};
+use crate::telemetry::{AuxColumns, TelemetrySample};
 
 impl Store {
-    /// Stores the samples of `contents` for satellite `satellite_id` in one transaction (all
-    /// or nothing) and reports per channel. Channels without a sensor of their own go to
+    /// Stores the samples of `contents` (with their joined auxiliary channels) for satellite
+    /// `satellite_id` in one transaction (all or nothing) and reports per channel. Channels without a sensor of their own go to
     /// `default_sensor`. Every sensor involved, the default one included, must exist
     /// (`NotFound` otherwise, and nothing is stored).
     pub async fn import_mcap(
@@ -22,17 +22,24 @@ impl Store {
                 keys.push((id, self.sensor(satellite_id, id).await?.key));
             }
         }
-        let batches: Vec<(i64, &[TelemetrySample])> = contents
+        let batches: Vec<(i64, &[TelemetrySample], &AuxColumns)> = contents
             .batches(default_sensor)
             .into_iter()
-            .map(|(id, samples)| {
+            .map(|(id, samples, aux)| {
                 let key = keys.iter().find(|(k, _)| *k == id).map(|(_, key)| *key);
-                key.map(|key| (key, samples))
+                key.map(|key| (key, samples, aux))
                     .ok_or_else(|| StoreError::NotFound(format!("sensor {id:?}")))
             })
             .collect::<Result<_, _>>()?;
         let counts = self.insert_telemetry_many(&batches).await?;
-        let counts: Vec<(usize, usize)> = counts.iter().map(|c| (c.stored, c.duplicates)).collect();
+        let counts: Vec<StoredCounts> = counts
+            .iter()
+            .map(|c| StoredCounts {
+                imported: c.stored,
+                duplicates: c.duplicates,
+                conflicts: c.conflicts,
+            })
+            .collect();
         Ok(contents.report(default_sensor, &counts))
     }
 }

@@ -1,4 +1,5 @@
-//! The SQLite store: satellites, sensors, telemetry, ephemerides, jobs, calibration versions
+//! The SQLite store: satellites, sensors, telemetry, ephemerides, index series, jobs (with
+//! their flight-model options), calibration versions
 //! with their audit trail, recalibration schedules with their runs, and API tokens.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
@@ -10,15 +11,22 @@
 
 mod calibrations;
 mod ephemerides;
+mod indices;
+mod job_leases;
+mod job_model;
 mod jobs;
 mod mcap;
 mod satellites;
 mod schedules;
 mod telemetry;
+mod telemetry_aux;
 mod tokens;
+mod version_document;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use sqlx::migrate::{Migration, MigrationType, Migrator};
@@ -27,11 +35,18 @@ use sqlx::{SqlSafeStr, SqlitePool};
 
 pub use calibrations::{CalibrationEvent, CalibrationRecord, CalibrationStatus, NewCalibration};
 pub use ephemerides::{EphemerisRecord, NewEphemeris};
+pub use indices::IndexRecord;
+pub use job_leases::{Claim, LeaseSweep};
+pub use job_model::{AuxSpec, ExternalSpec, JobModel, MAX_MODEL_NAME_CHARS, is_slug};
 pub use jobs::{Job, JobStatus, NewJob};
 pub use satellites::{Satellite, Sensor};
 pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
 pub use tokens::{Role, Token};
+pub use version_document::{
+    Difference, EphemerisUsed, IndexUsed, NamedParameter, ParameterDifference, StoredVersion,
+    VersionModel, VersionWindow,
+};
 
 use crate::time::Epoch;
 
@@ -53,13 +68,96 @@ pub enum StoreError {
     /// A stored value could not be decoded (the file was edited or is from a newer version).
     #[error("corrupt stored value: {0}")]
     Corrupt(String),
+    /// The write was not committed because its [`WriteGate`] closed first (the request's
+    /// deadline passed); nothing was stored.
+    #[error("the deadline passed before the write committed; nothing was stored")]
+    DeadlinePassed,
+}
+
+impl StoreError {
+    /// Whether the database could not be written for lack of space or an I/O error on write
+    /// (SQLite `SQLITE_FULL`, or `SQLITE_IOERR` other than a read error). The transaction was
+    /// rolled back: nothing of it is stored.
+    pub fn is_storage_full(&self) -> bool {
+        let StoreError::Database(e) = self else {
+            return false;
+        };
+        if let sqlx::Error::Io(io) = e {
+            return io.kind() == std::io::ErrorKind::StorageFull;
+        }
+        let Some(code) = e
+            .as_database_error()
+            .and_then(|d| d.code())
+            .and_then(|c| c.parse::<i32>().ok())
+        else {
+            return false;
+        };
+        // Primary codes: SQLITE_FULL 13, SQLITE_IOERR 10; extended IOERR_READ 266,
+        // IOERR_SHORT_READ 522 are read errors.
+        match code & 0xff {
+            13 => true,
+            10 => !matches!(code, 266 | 522),
+            _ => false,
+        }
+    }
+}
+
+/// Decides, once, whether a write may still commit: the request deadline
+/// ([`close`](Self::close)) and the writer ([`begin_commit`](Self::begin_commit)) race for it,
+/// and whichever comes first wins. A write that began committing is never abandoned, and a
+/// closed gate never lets a commit through, so an answer "timed out" always means "nothing
+/// stored".
+#[derive(Debug, Clone, Default)]
+pub struct WriteGate(Arc<AtomicU8>);
+
+const GATE_OPEN: u8 = 0;
+const GATE_COMMITTING: u8 = 1;
+const GATE_CLOSED: u8 = 2;
+
+impl WriteGate {
+    /// An open gate (a write under it may commit until it is closed).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The writer is about to commit: true if it may (the gate can then no longer be closed),
+    /// false if the gate was closed first (the writer must roll back).
+    pub fn begin_commit(&self) -> bool {
+        match self.0.compare_exchange(
+            GATE_OPEN,
+            GATE_COMMITTING,
+            Ordering::AcqRel,
+            Ordering::Acquire,
+        ) {
+            Ok(_) => true,
+            Err(state) => state == GATE_COMMITTING,
+        }
+    }
+
+    /// The deadline passed: true if the gate is now closed (no write under it will commit),
+    /// false if a commit has already begun (its outcome must be awaited and answered).
+    pub fn close(&self) -> bool {
+        match self
+            .0
+            .compare_exchange(GATE_OPEN, GATE_CLOSED, Ordering::AcqRel, Ordering::Acquire)
+        {
+            Ok(_) => true,
+            Err(state) => state == GATE_CLOSED,
+        }
+    }
 }
 
 /// The store: a pool of connections to one SQLite file.
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    path: Arc<PathBuf>,
+    gate: Option<WriteGate>,
 }
+
+/// Below this many free bytes on the database's file system, [`Store::check_writable`]
+/// reports the database as not writable (1 MiB).
+pub const MIN_FREE_BYTES: u64 = 1024 * 1024;
 
 /// How long a connection waits for another writer before failing.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
@@ -79,7 +177,66 @@ impl Store {
             .connect_with(options)
             .await?;
         migrator().run(&pool).await?;
-        Ok(Self { pool })
+        Ok(Self {
+            pool,
+            path: Arc::new(path.to_path_buf()),
+            gate: None,
+        })
+    }
+
+    /// This store with its long writes (telemetry, MCAP, ephemerides) and single-statement
+    /// writes under `gate`: they commit only if [`WriteGate::begin_commit`] allows it, and
+    /// fail with [`StoreError::DeadlinePassed`], storing nothing, otherwise.
+    pub fn gated(&self, gate: &WriteGate) -> Self {
+        Self {
+            gate: Some(gate.clone()),
+            ..self.clone()
+        }
+    }
+
+    /// Claims the right to commit under this store's gate (always granted without one).
+    pub(crate) fn begin_commit(&self) -> Result<(), StoreError> {
+        match &self.gate {
+            Some(gate) if !gate.begin_commit() => Err(StoreError::DeadlinePassed),
+            _ => Ok(()),
+        }
+    }
+
+    /// Whether the database can take a write now: a one-row upsert in `health_probe`
+    /// (a read-only file, a lock held too long or an I/O error fail it) and at least
+    /// [`MIN_FREE_BYTES`] free on the file system of the database (a full disk fails it even
+    /// when SQLite could still reuse space it already holds). The error says which.
+    pub async fn check_writable(&self) -> Result<(), StoreError> {
+        sqlx::query(
+            "INSERT INTO health_probe (id, checked_ns) VALUES (1, ?) \
+             ON CONFLICT (id) DO UPDATE SET checked_ns = excluded.checked_ns",
+        )
+        .bind(now().unix_ns())
+        .execute(&self.pool)
+        .await?;
+        if let Some(free) = self.free_bytes()
+            && free < MIN_FREE_BYTES
+        {
+            return Err(StoreError::Database(sqlx::Error::Io(std::io::Error::new(
+                std::io::ErrorKind::StorageFull,
+                format!(
+                    "the file system of {} has {free} bytes free (fewer than {MIN_FREE_BYTES})",
+                    self.path.display()
+                ),
+            ))));
+        }
+        Ok(())
+    }
+
+    /// Free bytes (for unprivileged users) on the file system that holds the database, when
+    /// the system says.
+    pub fn free_bytes(&self) -> Option<u64> {
+        let dir = match self.path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let stat = rustix::fs::statvfs(&dir).ok()?;
+        Some(stat.f_bavail.saturating_mul(stat.f_frsize))
     }
 
     /// Checks that the database answers.
@@ -116,6 +273,31 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         3,
         "tokens",
         include_str!("../../migrations/0003_tokens.sql"),
+    ),
+    (
+        4,
+        "job leases",
+        include_str!("../../migrations/0004_job_leases.sql"),
+    ),
+    (
+        5,
+        "health probe",
+        include_str!("../../migrations/0005_health_probe.sql"),
+    ),
+    (
+        9,
+        "typed versions",
+        include_str!("../../migrations/0009_typed_versions.sql"),
+    ),
+    (
+        10,
+        "telemetry aux",
+        include_str!("../../migrations/0010_telemetry_aux.sql"),
+    ),
+    (
+        11,
+        "indices and models",
+        include_str!("../../migrations/0011_indices_and_models.sql"),
     ),
 ];
 

@@ -1,8 +1,5 @@
 //! Satellites and their magnetometers (sensors).
 
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
-
 use super::{Store, StoreError, is_unique_violation, now};
 use crate::time::Epoch;
 
@@ -32,22 +29,44 @@ pub struct Sensor {
     pub created: Epoch,
 }
 
-fn satellite_from(row: &SqliteRow) -> Result<Satellite, StoreError> {
-    Ok(Satellite {
-        id: row.try_get("id")?,
-        name: row.try_get("name")?,
-        created: Epoch::from_unix_ns(row.try_get("created_ns")?),
-    })
+/// A `satellites` row.
+#[derive(sqlx::FromRow)]
+struct SatelliteRow {
+    id: String,
+    name: String,
+    created_ns: i64,
 }
 
-fn sensor_from(row: &SqliteRow) -> Result<Sensor, StoreError> {
-    Ok(Sensor {
-        key: row.try_get("key")?,
-        satellite_id: row.try_get("satellite_id")?,
-        id: row.try_get("id")?,
-        noise_sigma_nt: row.try_get("noise_sigma_nt")?,
-        created: Epoch::from_unix_ns(row.try_get("created_ns")?),
-    })
+impl From<SatelliteRow> for Satellite {
+    fn from(row: SatelliteRow) -> Self {
+        Satellite {
+            id: row.id,
+            name: row.name,
+            created: Epoch::from_unix_ns(row.created_ns),
+        }
+    }
+}
+
+/// A `sensors` row.
+#[derive(sqlx::FromRow)]
+struct SensorRow {
+    key: i64,
+    satellite_id: String,
+    id: String,
+    noise_sigma_nt: Option<f64>,
+    created_ns: i64,
+}
+
+impl From<SensorRow> for Sensor {
+    fn from(row: SensorRow) -> Self {
+        Sensor {
+            key: row.key,
+            satellite_id: row.satellite_id,
+            id: row.id,
+            noise_sigma_nt: row.noise_sigma_nt,
+            created: Epoch::from_unix_ns(row.created_ns),
+        }
+    }
 }
 
 impl Store {
@@ -76,22 +95,23 @@ impl Store {
 
     /// All satellites, newest first.
     pub async fn satellites(&self) -> Result<Vec<Satellite>, StoreError> {
-        let rows = sqlx::query(
+        let rows: Vec<SatelliteRow> = sqlx::query_as(
             "SELECT id, name, created_ns FROM satellites ORDER BY created_ns DESC, id DESC",
         )
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(satellite_from).collect()
+        Ok(rows.into_iter().map(Satellite::from).collect())
     }
 
     /// One satellite; `NotFound` if it does not exist.
     pub async fn satellite(&self, id: &str) -> Result<Satellite, StoreError> {
-        let row = sqlx::query("SELECT id, name, created_ns FROM satellites WHERE id = ?")
-            .bind(id)
-            .fetch_optional(self.pool())
-            .await?
-            .ok_or_else(|| StoreError::NotFound(format!("satellite {id:?}")))?;
-        satellite_from(&row)
+        let row: SatelliteRow =
+            sqlx::query_as("SELECT id, name, created_ns FROM satellites WHERE id = ?")
+                .bind(id)
+                .fetch_optional(self.pool())
+                .await?
+                .ok_or_else(|| StoreError::NotFound(format!("satellite {id:?}")))?;
+        Ok(row.into())
     }
 
     /// Creates a sensor of an existing satellite; `Conflict` if the id exists there.
@@ -131,24 +151,24 @@ impl Store {
     /// The sensors of a satellite, newest first; `NotFound` for an unknown satellite.
     pub async fn sensors(&self, satellite_id: &str) -> Result<Vec<Sensor>, StoreError> {
         self.satellite(satellite_id).await?;
-        let rows = sqlx::query(
+        let rows: Vec<SensorRow> = sqlx::query_as(
             "SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE satellite_id = ? ORDER BY created_ns DESC, key DESC",
         )
         .bind(satellite_id)
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(sensor_from).collect()
+        Ok(rows.into_iter().map(Sensor::from).collect())
     }
 
     /// One sensor; `NotFound` names the satellite or the sensor that is missing.
     pub async fn sensor(&self, satellite_id: &str, id: &str) -> Result<Sensor, StoreError> {
-        let row = sqlx::query("SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE satellite_id = ? AND id = ?")
+        let row: Option<SensorRow> = sqlx::query_as("SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE satellite_id = ? AND id = ?")
             .bind(satellite_id)
             .bind(id)
             .fetch_optional(self.pool())
             .await?;
         match row {
-            Some(row) => sensor_from(&row),
+            Some(row) => Ok(row.into()),
             None => {
                 self.satellite(satellite_id).await?;
                 Err(StoreError::NotFound(format!(
@@ -160,13 +180,13 @@ impl Store {
 
     /// The sensor with internal handle `key`.
     pub async fn sensor_by_key(&self, key: i64) -> Result<Sensor, StoreError> {
-        let row = sqlx::query(
+        let row: SensorRow = sqlx::query_as(
             "SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE key = ?",
         )
         .bind(key)
         .fetch_optional(self.pool())
         .await?
         .ok_or_else(|| StoreError::NotFound(format!("sensor #{key}")))?;
-        sensor_from(&row)
+        Ok(row.into())
     }
 }

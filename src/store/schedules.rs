@@ -1,6 +1,7 @@
 //! Recalibration schedules and their runs.
 //!
-//! A schedule names a sensor, a cron expression (UTC), a window length, the method and fit,
+//! A schedule names a sensor, a cron expression (UTC), a window length, the method, fit and
+//! flight-model options (passed to every job it queues),
 //! and optionally the fewest samples worth a calibration. Each due time gets exactly one run,
 //! enforced by the primary key (schedule, due time): either a queued job for the window
 //! `[due − window, due)`, inserted in the same transaction as the run, or a skipped run with
@@ -9,11 +10,8 @@
 use std::fmt;
 use std::str::FromStr;
 
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
-
 use super::jobs::insert_job_row;
-use super::{JobStatus, NewJob, Store, StoreError, decode};
+use super::{JobModel, JobStatus, NewJob, Store, StoreError, decode};
 use crate::time::{Epoch, NANOS_PER_SECOND};
 
 /// A schedule to create.
@@ -31,6 +29,8 @@ pub struct NewSchedule {
     pub fit: String,
     /// The fewest samples in the window for a job to be queued (at least 1 in any case).
     pub min_samples: Option<i64>,
+    /// The flight-model options of its jobs (`None`: the 9-parameter model).
+    pub model: Option<JobModel>,
 }
 
 /// A stored schedule (not deleted).
@@ -54,6 +54,8 @@ pub struct Schedule {
     pub fit: String,
     /// The fewest samples in the window for a job to be queued.
     pub min_samples: Option<i64>,
+    /// The flight-model options of its jobs (`None`: the 9-parameter model).
+    pub model: Option<JobModel>,
     /// Creation instant: due times are counted from here.
     pub created: Epoch,
     /// The latest due time that has a run (the scheduler resumes after it).
@@ -155,41 +157,75 @@ pub enum RunOutcome {
 }
 
 const SELECT: &str = "SELECT sc.id, s.satellite_id, s.id AS sensor_id, sc.sensor_key, sc.cron, sc.window_s, \
-    sc.method, sc.fit, sc.min_samples, sc.created_ns, \
+    sc.method, sc.fit, sc.min_samples, sc.model, sc.created_ns, \
     (SELECT MAX(r.due_ns) FROM schedule_runs r WHERE r.schedule_id = sc.id) AS last_due_ns \
     FROM schedules sc JOIN sensors s ON s.key = sc.sensor_key WHERE sc.deleted_ns IS NULL";
 
-fn schedule_from(row: &SqliteRow) -> Result<Schedule, StoreError> {
-    Ok(Schedule {
-        id: row.try_get("id")?,
-        satellite_id: row.try_get("satellite_id")?,
-        sensor_id: row.try_get("sensor_id")?,
-        sensor_key: row.try_get("sensor_key")?,
-        cron: row.try_get("cron")?,
-        window_s: row.try_get("window_s")?,
-        method: row.try_get("method")?,
-        fit: row.try_get("fit")?,
-        min_samples: row.try_get("min_samples")?,
-        created: Epoch::from_unix_ns(row.try_get("created_ns")?),
-        last_due: row
-            .try_get::<Option<i64>, _>("last_due_ns")?
-            .map(Epoch::from_unix_ns),
-    })
+/// A row of [`SELECT`].
+#[derive(sqlx::FromRow)]
+struct ScheduleRow {
+    id: String,
+    satellite_id: String,
+    sensor_id: String,
+    sensor_key: i64,
+    cron: String,
+    window_s: i64,
+    method: String,
+    fit: String,
+    min_samples: Option<i64>,
+    model: Option<String>,
+    created_ns: i64,
+    last_due_ns: Option<i64>,
 }
 
-fn run_from(row: &SqliteRow) -> Result<ScheduleRun, StoreError> {
-    Ok(ScheduleRun {
-        schedule_id: row.try_get("schedule_id")?,
-        due: Epoch::from_unix_ns(row.try_get("due_ns")?),
-        status: decode(&row.try_get::<String, _>("status")?, "run status")?,
-        job_id: row.try_get("job_id")?,
-        job_status: row
-            .try_get::<Option<String>, _>("job_status")?
-            .map(|s| decode(&s, "job status"))
-            .transpose()?,
-        reason: row.try_get("reason")?,
-        at: Epoch::from_unix_ns(row.try_get("at_ns")?),
-    })
+impl TryFrom<ScheduleRow> for Schedule {
+    type Error = StoreError;
+    fn try_from(row: ScheduleRow) -> Result<Self, StoreError> {
+        Ok(Schedule {
+            id: row.id,
+            satellite_id: row.satellite_id,
+            sensor_id: row.sensor_id,
+            sensor_key: row.sensor_key,
+            cron: row.cron,
+            window_s: row.window_s,
+            method: row.method,
+            fit: row.fit,
+            min_samples: row.min_samples,
+            model: JobModel::from_column(row.model, "schedule")?,
+            created: Epoch::from_unix_ns(row.created_ns),
+            last_due: row.last_due_ns.map(Epoch::from_unix_ns),
+        })
+    }
+}
+
+/// A `schedule_runs` row with its job's status.
+#[derive(sqlx::FromRow)]
+struct RunRow {
+    schedule_id: String,
+    due_ns: i64,
+    status: String,
+    job_id: Option<String>,
+    job_status: Option<String>,
+    reason: Option<String>,
+    at_ns: i64,
+}
+
+impl TryFrom<RunRow> for ScheduleRun {
+    type Error = StoreError;
+    fn try_from(row: RunRow) -> Result<Self, StoreError> {
+        Ok(ScheduleRun {
+            schedule_id: row.schedule_id,
+            due: Epoch::from_unix_ns(row.due_ns),
+            status: decode(&row.status, "run status")?,
+            job_id: row.job_id,
+            job_status: row
+                .job_status
+                .map(|s| decode(&s, "job status"))
+                .transpose()?,
+            reason: row.reason,
+            at: Epoch::from_unix_ns(row.at_ns),
+        })
+    }
 }
 
 /// Inserts a run unless its due time already has one; `true` when inserted.
@@ -229,7 +265,7 @@ impl Store {
     ) -> Result<Schedule, StoreError> {
         let id = uuid::Uuid::new_v4().to_string();
         sqlx::query(
-            "INSERT INTO schedules (id, sensor_key, cron, window_s, method, fit, min_samples, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO schedules (id, sensor_key, cron, window_s, method, fit, min_samples, model, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(schedule.sensor_key)
@@ -238,6 +274,7 @@ impl Store {
         .bind(&schedule.method)
         .bind(&schedule.fit)
         .bind(schedule.min_samples)
+        .bind(schedule.model.as_ref().map(JobModel::to_column).transpose()?)
         .bind(created.unix_ns())
         .execute(self.pool())
         .await?;
@@ -246,22 +283,23 @@ impl Store {
 
     /// The schedules that are not deleted, newest first.
     pub async fn schedules(&self) -> Result<Vec<Schedule>, StoreError> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<ScheduleRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "{SELECT} ORDER BY sc.created_ns DESC, sc.id DESC"
         )))
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(schedule_from).collect()
+        rows.into_iter().map(Schedule::try_from).collect()
     }
 
     /// One schedule (`NotFound` when unknown or deleted).
     pub async fn schedule(&self, id: &str) -> Result<Schedule, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!("{SELECT} AND sc.id = ?")))
-            .bind(id)
-            .fetch_optional(self.pool())
-            .await?
-            .ok_or_else(|| StoreError::NotFound(format!("schedule {id:?}")))?;
-        schedule_from(&row)
+        let row: ScheduleRow =
+            sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} AND sc.id = ?")))
+                .bind(id)
+                .fetch_optional(self.pool())
+                .await?
+                .ok_or_else(|| StoreError::NotFound(format!("schedule {id:?}")))?;
+        row.try_into()
     }
 
     /// Deletes a schedule as of `at`: it gets no further runs; its runs and jobs stay.
@@ -285,7 +323,7 @@ impl Store {
         schedule_id: &str,
         limit: i64,
     ) -> Result<Vec<ScheduleRun>, StoreError> {
-        let rows = sqlx::query(
+        let rows: Vec<RunRow> = sqlx::query_as(
             "SELECT r.schedule_id, r.due_ns, r.status, r.job_id, j.status AS job_status, r.reason, r.at_ns \
              FROM schedule_runs r LEFT JOIN jobs j ON j.id = r.job_id \
              WHERE r.schedule_id = ? ORDER BY r.due_ns DESC LIMIT ?",
@@ -294,7 +332,7 @@ impl Store {
         .bind(limit)
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(run_from).collect()
+        rows.into_iter().map(ScheduleRun::try_from).collect()
     }
 
     /// Records due time `due` of `schedule` at scheduler time `now`, exactly once: when the
@@ -341,6 +379,7 @@ impl Store {
             end,
             method: schedule.method.clone(),
             fit: schedule.fit.clone(),
+            model: schedule.model.clone(),
         };
         let job_id = insert_job_row(&mut *tx, &job, now).await?;
         if !insert_run(&mut *tx, &schedule.id, due, Some(&job_id), None, now).await? {

@@ -4,9 +4,6 @@
 use std::fmt;
 use std::str::FromStr;
 
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
-
 use super::ephemerides::sha256_hex;
 use super::{Store, StoreError, decode, is_unique_violation, now};
 use crate::time::Epoch;
@@ -87,15 +84,25 @@ pub struct Token {
     pub revoked: Option<Epoch>,
 }
 
-fn token_from(row: &SqliteRow) -> Result<Token, StoreError> {
-    Ok(Token {
-        name: row.try_get("name")?,
-        role: decode(&row.try_get::<String, _>("role")?, "role")?,
-        created: Epoch::from_unix_ns(row.try_get("created_ns")?),
-        revoked: row
-            .try_get::<Option<i64>, _>("revoked_ns")?
-            .map(Epoch::from_unix_ns),
-    })
+/// A `tokens` row (without the hash).
+#[derive(sqlx::FromRow)]
+struct TokenRow {
+    name: String,
+    role: String,
+    created_ns: i64,
+    revoked_ns: Option<i64>,
+}
+
+impl TryFrom<TokenRow> for Token {
+    type Error = StoreError;
+    fn try_from(row: TokenRow) -> Result<Self, StoreError> {
+        Ok(Token {
+            name: row.name,
+            role: decode(&row.role, "role")?,
+            created: Epoch::from_unix_ns(row.created_ns),
+            revoked: row.revoked_ns.map(Epoch::from_unix_ns),
+        })
+    }
 }
 
 /// A new secret: `mgc_` and 64 hex digits from the OS random source (244 random bits).
@@ -143,21 +150,21 @@ impl Store {
 
     /// The live (not revoked) token with this secret.
     pub async fn authenticate(&self, secret: &str) -> Result<Option<Token>, StoreError> {
-        let row = sqlx::query("SELECT name, role, created_ns, revoked_ns FROM tokens WHERE sha256 = ? AND revoked_ns IS NULL")
+        let row: Option<TokenRow> = sqlx::query_as("SELECT name, role, created_ns, revoked_ns FROM tokens WHERE sha256 = ? AND revoked_ns IS NULL")
             .bind(sha256_hex(secret.as_bytes()))
             .fetch_optional(self.pool())
             .await?;
-        row.as_ref().map(token_from).transpose()
+        row.map(Token::try_from).transpose()
     }
 
     /// All tokens, oldest first.
     pub async fn tokens(&self) -> Result<Vec<Token>, StoreError> {
-        let rows = sqlx::query(
+        let rows: Vec<TokenRow> = sqlx::query_as(
             "SELECT name, role, created_ns, revoked_ns FROM tokens ORDER BY created_ns, id",
         )
         .fetch_all(self.pool())
         .await?;
-        rows.iter().map(token_from).collect()
+        rows.into_iter().map(Token::try_from).collect()
     }
 
     /// Number of live tokens.
@@ -169,25 +176,45 @@ impl Store {
         )
     }
 
-    /// Revokes a token by name; `NotFound` if there is none, `Conflict` if already revoked.
+    /// Revokes a token by name; `NotFound` if there is none, `Conflict` if already revoked or
+    /// if it is the last live admin token (nobody could manage tokens any more).
     pub async fn revoke_token(&self, name: &str) -> Result<Token, StoreError> {
-        let done =
-            sqlx::query("UPDATE tokens SET revoked_ns = ? WHERE name = ? AND revoked_ns IS NULL")
-                .bind(now().unix_ns())
+        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
+        let row: TokenRow =
+            sqlx::query_as("SELECT name, role, created_ns, revoked_ns FROM tokens WHERE name = ?")
                 .bind(name)
-                .execute(self.pool())
-                .await?;
-        let row =
-            sqlx::query("SELECT name, role, created_ns, revoked_ns FROM tokens WHERE name = ?")
-                .bind(name)
-                .fetch_optional(self.pool())
+                .fetch_optional(&mut *tx)
                 .await?
                 .ok_or_else(|| StoreError::NotFound(format!("token {name:?}")))?;
-        if done.rows_affected() == 0 {
+        let token = Token::try_from(row)?;
+        if token.revoked.is_some() {
             return Err(StoreError::Conflict(format!(
                 "token {name:?} is already revoked"
             )));
         }
-        token_from(&row)
+        if token.role == Role::Admin {
+            let admins: i64 = sqlx::query_scalar(
+                "SELECT COUNT(*) FROM tokens WHERE role = 'admin' AND revoked_ns IS NULL",
+            )
+            .fetch_one(&mut *tx)
+            .await?;
+            if admins <= 1 {
+                return Err(StoreError::Conflict(format!(
+                    "token {name:?} is the last live admin token: create another admin token before revoking it"
+                )));
+            }
+        }
+        let revoked = now();
+        sqlx::query("UPDATE tokens SET revoked_ns = ? WHERE name = ? AND revoked_ns IS NULL")
+            .bind(revoked.unix_ns())
+            .bind(name)
+            .execute(&mut *tx)
+            .await?;
+        self.begin_commit()?;
+        tx.commit().await?;
+        Ok(Token {
+            revoked: Some(revoked),
+            ..token
+        })
     }
 }

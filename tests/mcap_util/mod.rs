@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 
 use magcal::store::Store;
 use magcal::telemetry::TelemetrySample;
-use magcal::telemetry::cdr::{MagneticFieldMsg, encode_magnetic_field};
+use magcal::telemetry::cdr::{
+    MagneticFieldMsg, TemperatureMsg, encode_magnetic_field, encode_temperature,
+};
 use magcal::time::Epoch;
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
@@ -43,6 +45,28 @@ pub fn ros2_channel(topic: &'static str) -> ChannelSpec {
         schema_data: schema_text(),
         message_encoding: "cdr",
     }
+}
+
+/// A ROS 2 `sensor_msgs/msg/Temperature` channel on `topic`.
+pub fn temperature_channel(topic: &'static str) -> ChannelSpec {
+    ChannelSpec {
+        topic,
+        schema_name: "sensor_msgs/msg/Temperature",
+        schema_encoding: "ros2msg",
+        schema_data: b"std_msgs/Header header\nfloat64 temperature\nfloat64 variance\n".to_vec(),
+        message_encoding: "cdr",
+    }
+}
+
+/// A CDR Temperature payload (°C).
+pub fn temperature_cdr(stamp_ns: i64, celsius: f64) -> Vec<u8> {
+    let msg = TemperatureMsg {
+        stamp_sec: i32::try_from(stamp_ns.div_euclid(1_000_000_000)).unwrap(),
+        stamp_nanosec: u32::try_from(stamp_ns.rem_euclid(1_000_000_000)).unwrap(),
+        temperature_c: celsius,
+        variance: 0.0,
+    };
+    encode_temperature(&msg, "hk")
 }
 
 /// A JSON channel on `topic` with an object JSON schema.

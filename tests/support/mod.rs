@@ -2,6 +2,9 @@
 //! in-process server on an ephemeral port with a real SQLite file, and a small HTTP client.
 #![allow(dead_code)]
 
+pub mod binary;
+pub mod service_process;
+
 use std::fmt::Write as _;
 use std::time::Duration;
 
@@ -10,7 +13,7 @@ use magcal::calibration::linalg;
 use magcal::geomag::igrf::Igrf14;
 use magcal::http::HttpConfig;
 use magcal::jobs::WorkerConfig;
-use magcal::orbit::Ephemeris;
+use magcal::orbit::{Ephemeris, Frame, Method, OemRecord, OemWriter, write_kvn};
 use magcal::reference::reference_field;
 use magcal::server::{self, ServiceConfig};
 use magcal::time::Epoch;
@@ -64,43 +67,31 @@ pub fn oem_text(start: Epoch, duration_s: f64) -> String {
     let margin = 600.0;
     let first = start.checked_add_ns(-(margin * 1e9) as i64).unwrap();
     let count = ((duration_s + 2.0 * margin) / 60.0).ceil() as i64 + 1;
-    let last = first.checked_add_ns((count - 1) * 60_000_000_000).unwrap();
-    let stamp = |e: Epoch| e.to_rfc3339().trim_end_matches('Z').to_string();
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "CCSDS_OEM_VERS = 2.0\nCREATION_DATE = 2026-05-31T00:00:00\nORIGINATOR = MAGCAL-TESTS\n"
-    );
-    let _ = writeln!(
-        s,
-        "META_START\nOBJECT_NAME = TESTSAT\nOBJECT_ID = 2026-001A\nCENTER_NAME = EARTH"
-    );
-    let _ = writeln!(
-        s,
-        "REF_FRAME = EME2000\nTIME_SYSTEM = UTC\nSTART_TIME = {}\nSTOP_TIME = {}",
-        stamp(first),
-        stamp(last)
-    );
-    let _ = writeln!(
-        s,
-        "INTERPOLATION = LAGRANGE\nINTERPOLATION_DEGREE = 7\nMETA_STOP\n"
-    );
-    for k in 0..count {
-        let e = first.checked_add_ns(k * 60_000_000_000).unwrap();
-        let (p, v) = state(e.seconds_since(start));
-        let _ = writeln!(
-            s,
-            "{} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9}",
-            stamp(e),
-            p[0],
-            p[1],
-            p[2],
-            v[0],
-            v[1],
-            v[2]
-        );
-    }
-    s
+    let states: Vec<OemRecord> = (0..count)
+        .map(|k| {
+            let epoch = first.checked_add_ns(k * 60_000_000_000).unwrap();
+            let (position_km, velocity_km_s) = state(epoch.seconds_since(start));
+            OemRecord {
+                epoch,
+                position_km,
+                velocity_km_s,
+            }
+        })
+        .collect();
+    write_kvn(&OemWriter {
+        comments: &[],
+        creation_date: Epoch::parse_rfc3339("2026-05-31T00:00:00Z").unwrap(),
+        originator: "MAGCAL-TESTS",
+        object_name: "TESTSAT",
+        object_id: "2026-001A",
+        frame: Frame::Eme2000,
+        interpolation: Method::Lagrange { degree: 7 },
+        states: &states,
+        time_decimals: 3,
+        position_decimals: 6,
+        velocity_decimals: 9,
+    })
+    .unwrap()
 }
 
 fn random_rotation(rng: &mut impl RngExt) -> [[f64; 3]; 3] {
@@ -208,13 +199,15 @@ impl TestServer {
             http: HttpConfig {
                 max_body_bytes,
                 request_timeout: Duration::from_secs(120),
+                max_readback_samples: magcal::http::DEFAULT_MAX_READBACK_SAMPLES,
             },
             workers: WorkerConfig {
                 workers,
                 poll_interval: Duration::from_millis(50),
-                earth_orientation: None,
+                ..WorkerConfig::default()
             },
             shutdown_grace: Duration::from_secs(20),
+            shutdown_timeout: Duration::from_secs(30),
         };
         let (tx, rx) = oneshot::channel::<()>();
         let shutdown = async {
@@ -382,6 +375,9 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
             "/api/v1/field?time=2026-01-01T00:00:00Z&lat=0&lon=0&alt_km=0",
             Some("viewer"),
         ),
+        (M::GET, "/api/v1/indices", Some("viewer")),
+        (M::GET, "/api/v1/indices/dst", Some("viewer")),
+        (M::POST, "/api/v1/indices/dst", Some("operator")),
         (M::GET, "/api/v1/jobs", Some("viewer")),
         (M::POST, "/api/v1/jobs", Some("operator")),
         (M::GET, "/api/v1/jobs/none", Some("viewer")),

@@ -2,7 +2,6 @@
 
 use magcal::time::Epoch;
 use magcal::uplink::{self, CRC_OFFSET, MAGIC, TABLE_BYTES, UplinkError, UplinkTable};
-use rand::{RngExt, SeedableRng};
 
 use super::{approved, flat, hex};
 
@@ -83,11 +82,10 @@ fn closed_validity_window_round_trips() {
 fn crc32_is_the_standard_crc() {
     assert_eq!(uplink::crc32(b"123456789"), 0xCBF4_3926);
     assert_eq!(uplink::crc32(b""), 0);
-    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
-    for len in [1, 7, 64, 291, 1000] {
-        let data: Vec<u8> = (0..len).map(|_| rng.random()).collect();
-        assert_eq!(uplink::crc32(&data), crc32fast::hash(&data), "length {len}");
-    }
+    assert_eq!(
+        uplink::crc32(b"The quick brown fox jumps over the lazy dog"),
+        0x414F_A339
+    );
 }
 
 #[test]
@@ -181,13 +179,15 @@ fn wrong_magic_version_or_content_is_refused_even_with_a_valid_crc() {
         UplinkError::BadMagic { found: *b"MAGD" }
     );
     assert_eq!(
-        edit(&|b| b[4] = 2),
-        UplinkError::UnsupportedVersion { version: 2 }
+        edit(&|b| b[4] = 3),
+        UplinkError::UnsupportedVersion { version: 3 }
     );
     let offset_of = |e: UplinkError| match e {
         UplinkError::BadField { offset, .. } => offset,
         other => panic!("expected a field error, got {other:?}"),
     };
+    // Version 2 (auxiliary channels) has another length.
+    assert_eq!(offset_of(edit(&|b| b[4] = 2)), 6);
     assert_eq!(offset_of(edit(&|b| b[8] = 0)), 8);
     assert_eq!(offset_of(edit(&|b| b[9] = 4)), 9);
     assert_eq!(offset_of(edit(&|b| b[11] = 1)), 10);

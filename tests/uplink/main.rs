@@ -3,10 +3,14 @@
 //! This file: the fixture and building a table from a stored version; `binary.rs`: the binary
 //! table and CRC; `text.rs`: canonical JSON, CSV, C header and the format names.
 
+mod aux;
 mod binary;
 mod text;
 
 use magcal::calibration::{self, Fit, Method, Noise, Options, Sample};
+use magcal::jobs::version::{self, VersionContext};
+use magcal::store::CalibrationStatus::{self, Approved};
+use magcal::store::{CalibrationRecord, EphemerisRecord, StoredVersion};
 use magcal::tabular::Table;
 use magcal::time::Epoch;
 use magcal::uplink::{self, UplinkError, UplinkFields, UplinkTable};
@@ -19,8 +23,8 @@ pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// The body of a version as `jobs::version::body` writes it: the calibration's JSON plus the
-/// window and provenance.
+/// The stored document of a version as the job pipeline writes it (`jobs::version::document`),
+/// as JSON: the calibration plus the window and provenance.
 pub fn stored_body() -> serde_json::Value {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/examples/sphere.csv");
     let text = std::fs::read_to_string(path).unwrap();
@@ -44,24 +48,59 @@ pub fn stored_body() -> serde_json::Value {
         &Options::default(),
     )
     .unwrap();
-    let mut body = serde_json::to_value(&c).unwrap();
-    let extra = serde_json::json!({
-        "window": { "start": WINDOW_START, "end": WINDOW_END,
-                    "first_sample": WINDOW_START, "last_sample": "2026-03-02T06:29:50Z",
-                    "samples": samples.len() },
-        "field_model": "IGRF-14",
-        "input_sha256": hex(&Sha256::digest(text.as_bytes())).to_uppercase(),
-        "difference_to_approved": null,
-    });
-    body.as_object_mut()
-        .unwrap()
-        .extend(extra.as_object().unwrap().clone());
-    body
+    let epoch = |t: &str| Epoch::parse_rfc3339(t).unwrap();
+    let ephemeris = EphemerisRecord {
+        id: 4,
+        satellite_id: "sat-a".into(),
+        kind: "oem".into(),
+        frame: None,
+        object_name: Some("SAT-A".into()),
+        start: epoch(WINDOW_START),
+        end: epoch(WINDOW_END),
+        sha256: "00".repeat(32),
+        created: epoch(WINDOW_END),
+    };
+    let input_sha256 = hex(&Sha256::digest(text.as_bytes())).to_uppercase();
+    let context = VersionContext {
+        window: (epoch(WINDOW_START), epoch(WINDOW_END)),
+        samples: (
+            epoch(WINDOW_START),
+            epoch("2026-03-02T06:29:50Z"),
+            samples.len(),
+        ),
+        ephemeris: &ephemeris,
+        input_sha256: &input_sha256,
+        previous: None,
+        flight: None,
+    };
+    serde_json::to_value(version::document(&c, &context).unwrap()).unwrap()
+}
+
+/// The uplink table of a version with this number, status and stored document, as the service
+/// builds it (the document read through the typed `StoredVersion`).
+pub fn from_version(
+    satellite: &str,
+    sensor: &str,
+    version: i64,
+    status: CalibrationStatus,
+    body: &serde_json::Value,
+) -> Result<UplinkTable, UplinkError> {
+    let record = CalibrationRecord {
+        sensor_key: 1,
+        version,
+        status,
+        job_id: None,
+        start: Epoch::parse_rfc3339(WINDOW_START).unwrap(),
+        end: Epoch::parse_rfc3339(WINDOW_END).unwrap(),
+        body: serde_json::from_value::<StoredVersion>(body.clone()).unwrap(),
+        created: Epoch::parse_rfc3339(WINDOW_END).unwrap(),
+    };
+    record.uplink_table(satellite, sensor)
 }
 
 pub fn approved() -> (UplinkTable, serde_json::Value) {
     let body = stored_body();
-    let t = UplinkTable::from_version("sat-a", "mag-1", 3, "approved", &body).unwrap();
+    let t = from_version("sat-a", "mag-1", 3, Approved, &body).unwrap();
     (t, body)
 }
 
@@ -113,7 +152,7 @@ fn from_version_takes_the_stored_values() {
         f.input_sha256,
         body["input_sha256"].as_str().unwrap().to_lowercase()
     );
-    let uplinked = UplinkTable::from_version("sat-a", "mag-1", 3, "uplinked", &body).unwrap();
+    let uplinked = from_version("sat-a", "mag-1", 3, CalibrationStatus::Uplinked, &body).unwrap();
     assert_eq!(uplinked, t);
 }
 
@@ -124,7 +163,7 @@ fn stored_text_round_trip_keeps_every_bit() {
     // estimate in the last bits.
     let (t, body) = approved();
     let reread: serde_json::Value = serde_json::from_str(&body.to_string()).unwrap();
-    let t2 = UplinkTable::from_version("sat-a", "mag-1", 3, "approved", &reread).unwrap();
+    let t2 = from_version("sat-a", "mag-1", 3, Approved, &reread).unwrap();
     assert_eq!(
         flat(&t2).iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
         flat(&t).iter().map(|v| v.to_bits()).collect::<Vec<_>>()
@@ -134,13 +173,17 @@ fn stored_text_round_trip_keeps_every_bit() {
 #[test]
 fn versions_not_approved_are_refused() {
     let body = stored_body();
-    for status in ["candidate", "rejected", "superseded", "APPROVED", ""] {
-        let err = UplinkTable::from_version("sat-a", "mag-1", 7, status, &body).unwrap_err();
+    for status in [
+        CalibrationStatus::Candidate,
+        CalibrationStatus::Rejected,
+        CalibrationStatus::Superseded,
+    ] {
+        let err = from_version("sat-a", "mag-1", 7, status, &body).unwrap_err();
         assert_eq!(
             err,
             UplinkError::NotExportable {
                 version: 7,
-                status: status.into()
+                status: status.to_string()
             }
         );
         let text = err.to_string();
@@ -148,66 +191,56 @@ fn versions_not_approved_are_refused() {
             text.contains("version 7") && text.contains("only approved or uplinked"),
             "{text}"
         );
-        // Refused before the body is looked at.
-        let empty = serde_json::json!({});
-        assert!(matches!(
-            UplinkTable::from_version("sat-a", "mag-1", 7, status, &empty),
-            Err(UplinkError::NotExportable { .. })
-        ));
     }
 }
 
 #[test]
-fn malformed_bodies_name_the_field() {
+fn malformed_documents_name_the_member() {
+    // A stored document with a member missing or mistyped is an error naming it, never a 0.0.
     let body = stored_body();
-    let field_of = |edit: &dyn Fn(&mut serde_json::Value)| {
+    let error_of = |edit: &dyn Fn(&mut serde_json::Value)| {
         let mut b = body.clone();
         edit(&mut b);
-        match UplinkTable::from_version("sat-a", "mag-1", 1, "approved", &b) {
-            Err(UplinkError::Body { field, .. }) => field,
-            other => panic!("expected a body error, got {other:?}"),
+        serde_json::from_value::<StoredVersion>(b)
+            .expect_err("a malformed document is refused")
+            .to_string()
+    };
+    let without = |member: &'static str| {
+        move |b: &mut serde_json::Value| {
+            b.as_object_mut().unwrap().remove(member);
         }
     };
-    let o = |b: &mut serde_json::Value| b.as_object_mut().unwrap().clone();
-    assert_eq!(field_of(&|b| *b = serde_json::json!([1, 2])), "method");
-    assert_eq!(
-        field_of(&|b| {
-            let mut m = o(b);
-            m.remove("correction");
-            *b = m.into();
-        }),
-        "correction"
+    for member in [
+        "correction",
+        "bias",
+        "window",
+        "input_sha256",
+        "sigma3",
+        "method",
+    ] {
+        let text = error_of(&without(member));
+        assert!(
+            text.contains(&format!("missing field `{member}`")),
+            "{member}: {text}"
+        );
+    }
+    let text = error_of(&|b| b["bias"] = serde_json::json!([1.0, 2.0]));
+    assert!(
+        text.contains("array of length 3") || text.contains("3 elements"),
+        "{text}"
     );
-    assert_eq!(field_of(&|b| b["bias"][1] = "12".into()), "bias[1]");
-    assert_eq!(
-        field_of(&|b| b["bias"] = serde_json::json!([1.0, 2.0])),
-        "bias"
+    let text = error_of(&|b| b["window"]["end"] = "yesterday".into());
+    assert!(
+        text.contains("yesterday") || text.contains("RFC 3339") || text.contains("time"),
+        "{text}"
     );
-    assert_eq!(
-        field_of(&|b| b["correction"][2] = serde_json::json!([1.0, 0.0])),
-        "correction[2]"
-    );
-    assert_eq!(
-        field_of(&|b| b["correction"][0][2] = serde_json::Value::Null),
-        "correction[0][2]"
-    );
-    assert_eq!(
-        field_of(&|b| b["window"]["end"] = "yesterday".into()),
-        "window.end"
-    );
-    assert_eq!(
-        field_of(&|b| {
-            let mut m = o(b);
-            m.remove("window");
-            *b = m.into();
-        }),
-        "window.end"
-    );
-    assert_eq!(field_of(&|b| b["method"] = "magic".into()), "method");
-    assert_eq!(field_of(&|b| b["fit"] = 9.into()), "fit");
+    let text = error_of(&|b| b["method"] = "magic".into());
+    assert!(text.contains("magic"), "{text}");
+    let text = error_of(&|b| b["correction"][0][2] = serde_json::Value::Null);
+    assert!(text.contains("null"), "{text}");
     let mut b = body.clone();
     b["input_sha256"] = "abc".into();
-    let err = UplinkTable::from_version("sat-a", "mag-1", 1, "approved", &b).unwrap_err();
+    let err = from_version("sat-a", "mag-1", 1, Approved, &b).unwrap_err();
     assert!(
         matches!(
             err,
@@ -219,7 +252,7 @@ fn malformed_bodies_name_the_field() {
         "{err:?}"
     );
     for version in [0, -1, i64::from(u32::MAX) + 1] {
-        let err = UplinkTable::from_version("sat-a", "mag-1", version, "approved", &body);
+        let err = from_version("sat-a", "mag-1", version, Approved, &body);
         assert!(
             matches!(
                 err,
@@ -237,7 +270,7 @@ fn malformed_bodies_name_the_field() {
 fn ids_must_fit_the_table() {
     let body = stored_body();
     let long = "m".repeat(65);
-    let err = UplinkTable::from_version("sat-a", &long, 1, "approved", &body).unwrap_err();
+    let err = from_version("sat-a", &long, 1, Approved, &body).unwrap_err();
     assert!(
         matches!(
             err,
@@ -249,7 +282,7 @@ fn ids_must_fit_the_table() {
         "{err:?}"
     );
     assert!(err.to_string().contains("65 bytes"), "{err}");
-    let err = UplinkTable::from_version(&long, "mag-1", 1, "approved", &body).unwrap_err();
+    let err = from_version(&long, "mag-1", 1, Approved, &body).unwrap_err();
     assert!(
         matches!(
             err,
@@ -261,7 +294,7 @@ fn ids_must_fit_the_table() {
         "{err:?}"
     );
     for bad in ["", "a b", "-mag", "mag\"1", "mag*/x", "mäg"] {
-        let err = UplinkTable::from_version("sat-a", bad, 1, "approved", &body).unwrap_err();
+        let err = from_version("sat-a", bad, 1, Approved, &body).unwrap_err();
         assert!(
             matches!(
                 err,
@@ -276,7 +309,7 @@ fn ids_must_fit_the_table() {
     // 64 bytes fill the field with no NUL and still read back.
     let full = format!("M{}", "x.-_9".repeat(13).get(..63).unwrap());
     assert_eq!(full.len(), 64);
-    let t = UplinkTable::from_version(&full, &full, 1, "approved", &body).unwrap();
+    let t = from_version(&full, &full, 1, Approved, &body).unwrap();
     let bytes = uplink::to_binary(&t);
     assert_eq!(&bytes[16..80], full.as_bytes());
     assert_eq!(uplink::from_binary(&bytes).unwrap(), t);

@@ -11,7 +11,14 @@ use super::{WINDOW_END, approved, body_numbers, flat, hex};
 fn canonical_json_is_stable_sorted_and_hashed() {
     let (t, body) = approved();
     let json = uplink::to_canonical_json(&t);
-    let again = UplinkTable::from_version("sat-a", "mag-1", 3, "approved", &body.clone()).unwrap();
+    let again = super::from_version(
+        "sat-a",
+        "mag-1",
+        3,
+        magcal::store::CalibrationStatus::Approved,
+        &body.clone(),
+    )
+    .unwrap();
     assert_eq!(
         uplink::to_canonical_json(&again).as_bytes(),
         json.as_bytes()

@@ -1,0 +1,465 @@
+//! The flight result: covariance (Fisher or Newey–West), residual diagnostics, correlations
+//! with unmodelled quantities, and warnings.
+
+use crate::calibration::diagnostics::{
+    self as serial, CorrelationTarget, CovarianceSource, Diagnostics, NeweyWest,
+    ResidualCorrelation,
+};
+use crate::calibration::linalg::Vec3;
+use crate::calibration::model::PARAMETER_NAMES;
+use crate::calibration::quality::{self, ChiSquare, Warning, WarningCode};
+use crate::calibration::result::{NoiseReport, ResidualRms, SampleCounts};
+use crate::calibration::{Calibration, Method, Options, linalg};
+
+use super::dense::{self, Matrix};
+use rayon::prelude::*;
+
+use super::model::{CHUNK, Fit, Prepared, Terms, chunks, for_each_term};
+use super::prepare::channel;
+use super::types::{
+    AuxEstimate, AuxScaleEstimate, ExternalEstimate, ExternalModel, ExternalSigma3,
+    FlightCalibration, FlightData, ModelOptions, Selection,
+};
+
+/// The |correlation| above which residuals count as correlated with a quantity: 0.1, or
+/// 5/√N for small N (white residuals give correlations ~ N(0, 1/N)).
+pub fn correlation_threshold(samples: usize) -> f64 {
+    f64::max(0.1, 5.0 / (samples.max(1) as f64).sqrt())
+}
+
+/// Names of the full parameter vector.
+fn names(prep: &Prepared, model: &ModelOptions) -> Vec<String> {
+    let mut out: Vec<String> = PARAMETER_NAMES[..prep.base]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for a in &model.aux {
+        out.extend((1..=3).map(|i| format!("c_{}_{i}", a.name)));
+    }
+    for s in &model.aux_scale {
+        out.extend((1..=3).map(|i| format!("s_{s}_{i}")));
+    }
+    match model.external {
+        ExternalModel::None => {}
+        ExternalModel::Constant => out.extend((1..=3).map(|i| format!("e_{i}"))),
+        ExternalModel::Index => out.push("q".into()),
+    }
+    out
+}
+
+fn to_rows(m: &Matrix) -> Vec<Vec<f64>> {
+    (0..m.n)
+        .map(|i| (0..m.n).map(|j| m.at(i, j)).collect())
+        .collect()
+}
+
+fn block9(m: &Matrix, base: usize) -> [[f64; 9]; 9] {
+    let mut out = [[0.0; 9]; 9];
+    for i in 0..base {
+        for j in 0..base {
+            out[i][j] = m.at(i, j);
+        }
+    }
+    out
+}
+
+/// The time-ordered normalised residuals e_k, the directions u_k and the original index of
+/// each included sample, computed in parallel chunks.
+fn residual_series(
+    prep: &Prepared,
+    included: &[bool],
+    fit: &Fit,
+    used: usize,
+) -> (Vec<f64>, Vec<Vec3>, Vec<usize>) {
+    type Part = (Vec<f64>, Vec<Vec3>, Vec<usize>);
+    let parts: Vec<Part> = chunks(prep.len())
+        .map(|range| {
+            let mut part: Part = Default::default();
+            for_each_term(prep, included, &fit.theta, fit.s2, range, |k, ek, _, u| {
+                part.0.push(ek);
+                part.1.push(u);
+                part.2.push(prep.original[k]);
+            });
+            part
+        })
+        .collect();
+    let (mut e, mut dirs, mut index) = (
+        Vec::with_capacity(used),
+        Vec::with_capacity(used),
+        Vec::with_capacity(used),
+    );
+    for (pe, pd, pi) in parts {
+        e.extend(pe);
+        dirs.extend(pd);
+        index.extend(pi);
+    }
+    (e, dirs, index)
+}
+
+/// The Newey–West long-run covariance S of the score terms with bandwidth `lags`, in
+/// parallel chunks: each chunk primes its window with the `lags` included samples before it
+/// (so the windows are those of one serial pass), the last one drains the trailing windows,
+/// and the raw sums are added in chunk order.
+pub(crate) fn newey_west(
+    prep: &Prepared,
+    included: &[bool],
+    theta: &[f64],
+    s2: f64,
+    lags: usize,
+) -> Matrix {
+    let n = prep.dim();
+    let last = prep.len().div_ceil(CHUNK).saturating_sub(1);
+    let parts: Vec<Matrix> = chunks(prep.len())
+        .enumerate()
+        .map(|(c, range)| {
+            let mut nw = NeweyWest::new(n, lags);
+            let mut terms = Terms::new(prep, theta, s2);
+            let before: Vec<usize> = (0..range.start)
+                .rev()
+                .filter(|&k| included[k])
+                .take(lags)
+                .collect();
+            for &k in before.iter().rev() {
+                if let Some((_, psi, _)) = terms.at(k) {
+                    nw.prime(psi);
+                }
+            }
+            for k in range.filter(|&k| included[k]) {
+                if let Some((_, psi, _)) = terms.at(k) {
+                    nw.push(psi);
+                }
+            }
+            if c == last {
+                nw.drain();
+            }
+            nw.into_sum()
+        })
+        .collect();
+    let mut sum = Matrix::zeros(n);
+    for part in &parts {
+        sum.data
+            .iter_mut()
+            .zip(&part.data)
+            .for_each(|(s, p)| *s += p);
+    }
+    NeweyWest::scale_sum(sum, lags)
+}
+
+/// Builds the result from the converged fit.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn assemble(
+    data: &FlightData,
+    model: &ModelOptions,
+    options: &Options,
+    prep: &Prepared,
+    included: &[bool],
+    fit: Fit,
+    noise_unknown: bool,
+    selection: Selection,
+    base: &Calibration,
+    mut warnings: Vec<Warning>,
+) -> FlightCalibration {
+    let n = prep.dim();
+    let used = included.iter().filter(|i| **i).count();
+    // Residual series and Newey–West in scaled units.
+    let (e, dirs, index) = residual_series(prep, included, &fit, used);
+    let lag1 = serial::lag1_autocorrelation(&e);
+    let lags = serial::newey_west_lags(e.len(), lag1);
+    let long_run = newey_west(prep, included, &fit.theta, fit.s2, lags);
+    let sandwich = serial::sandwich(&fit.covariance, &long_run);
+    let threshold = serial::correlated_threshold(e.len());
+    let correlated = lag1 > threshold;
+    let unit = |i: usize| prep.unit(i);
+    let fisher = fit.covariance.scaled(unit);
+    let newey_west = sandwich.scaled(unit);
+    let reported = if correlated {
+        serial::conservative(&fisher, &newey_west)
+    } else {
+        fisher.clone()
+    };
+    let values: Vec<f64> = fit
+        .theta
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v * unit(i))
+        .collect();
+    let sigma3_full: Vec<f64> = (0..n)
+        .map(|i| 3.0 * reported.at(i, i).max(0.0).sqrt())
+        .collect();
+    // (b, D)
+    let mut p9 = [0.0; 9];
+    p9[..prep.base].copy_from_slice(&values[..prep.base]);
+    let params = crate::calibration::Params::from_p::<9>(&p9);
+    let mut sigma3 = [0.0; 9];
+    sigma3[..prep.base].copy_from_slice(&sigma3_full[..prep.base]);
+    let three = |at: usize| -> ([f64; 3], [f64; 3]) {
+        (
+            [values[at], values[at + 1], values[at + 2]],
+            [sigma3_full[at], sigma3_full[at + 1], sigma3_full[at + 2]],
+        )
+    };
+    let mut at = prep.base;
+    let aux = model
+        .aux
+        .iter()
+        .map(|a| {
+            let (v, s) = three(at);
+            at += 3;
+            AuxEstimate {
+                name: a.name.clone(),
+                reference: a.reference,
+                bias_nt_per_unit: v,
+                sigma3: s,
+            }
+        })
+        .collect();
+    let aux_scale = model
+        .aux_scale
+        .iter()
+        .map(|name| {
+            let (v, s) = three(at);
+            at += 3;
+            AuxScaleEstimate {
+                name: name.clone(),
+                reference: model
+                    .aux
+                    .iter()
+                    .find(|a| &a.name == name)
+                    .map_or(0.0, |a| a.reference),
+                scale_per_unit: v,
+                sigma3: s,
+            }
+        })
+        .collect();
+    let external = match model.external {
+        ExternalModel::None => ExternalEstimate {
+            model: ExternalModel::None,
+            scale: None,
+            vector_nt: None,
+            sigma3: None,
+        },
+        ExternalModel::Constant => {
+            let (v, s) = three(at);
+            ExternalEstimate {
+                model: ExternalModel::Constant,
+                scale: None,
+                vector_nt: Some(v),
+                sigma3: Some(ExternalSigma3::Vector(s)),
+            }
+        }
+        ExternalModel::Index => ExternalEstimate {
+            model: ExternalModel::Index,
+            scale: Some(values[at]),
+            vector_nt: None,
+            sigma3: Some(ExternalSigma3::Scale(sigma3_full[at])),
+        },
+    };
+    // Residual sums in caller units.
+    let h0 = prep.h0;
+    let (mut before, mut after) = (0.0, 0.0);
+    let s = fit.s2.sqrt();
+    for (&ek, &k) in e.iter().zip(&index) {
+        let smp = &data.samples[k];
+        before += (linalg::norm3(&smp.measured) - smp.reference_magnitude).powi(2);
+        // e_k = (d − s²/R')/s; d ≈ e s + s²/R' with R' ≈ R.
+        let d = ek * s + fit.s2 * h0 / smp.reference_magnitude;
+        after += (d * h0).powi(2);
+    }
+    let count = used.max(1) as f64;
+    let chi_value: f64 = e.iter().map(|v| v * v).sum();
+    let chi_square = (!noise_unknown).then(|| ChiSquare::new(chi_value, used.saturating_sub(n)));
+    // Correlations with what the model does not contain.
+    let correlations = correlations(data, model, &e, &dirs, &index);
+    let (condition_number, vectors) = dense::equilibrated_condition(&fit.information);
+    let param_names = names(prep, model);
+    if condition_number > quality::ILL_CONDITIONED {
+        let weakest: Vec<&str> = (0..n)
+            .filter(|&i| vectors.at(i, 0).abs() >= 0.3)
+            .map(|i| param_names[i].as_str())
+            .collect();
+        warnings.push(Warning::ill_conditioned(condition_number, &weakest));
+    }
+    let p9v = params.to_p9();
+    for i in 0..prep.base {
+        if sigma3[i] > p9v[i].abs() {
+            warnings.push(Warning::not_significant(
+                PARAMETER_NAMES[i],
+                p9v[i],
+                sigma3[i],
+            ));
+        }
+    }
+    if used < 10 * n {
+        warnings.push(Warning::few_samples(used, n));
+    }
+    let (eig, _) = linalg::symmetric_eigen(&params.correction());
+    if eig[0] < 0.1 {
+        warnings.push(Warning::nearly_singular_correction(eig[0]));
+    }
+    if let Some(c) = chi_square.filter(|c| !c.consistent) {
+        warnings.push(Warning::poor_fit(&c));
+    }
+    let rejected = selection.used - used;
+    if rejected * 20 > selection.used {
+        warnings.push(Warning::many_rejected(rejected, selection.used));
+    }
+    if correlated {
+        warnings.push(serial::correlated_warning(lag1, used, threshold));
+    }
+    for c in &correlations {
+        let strongest = c.coefficient.abs().max(c.bias_signature.unwrap_or(0.0));
+        if strongest > c.threshold {
+            warnings.push(correlate_warning(c));
+        }
+    }
+    let diagnostics = Diagnostics {
+        residual_lag1: lag1,
+        effective_samples: serial::effective_samples(used, lag1),
+        correlated_threshold: threshold,
+        newey_west_lags: lags,
+        covariance_reported: if correlated {
+            CovarianceSource::NeweyWest
+        } else {
+            CovarianceSource::Fisher
+        },
+        covariance_fisher: block9(&fisher, prep.base),
+        covariance_newey_west: block9(&newey_west, prep.base),
+        correlations,
+    };
+    let mut rejected_indices: Vec<usize> = prep
+        .original
+        .iter()
+        .zip(included)
+        .filter(|(_, inc)| !**inc)
+        .map(|(k, _)| *k)
+        .collect();
+    rejected_indices.sort_unstable();
+    let calibration = Calibration {
+        method: Method::Consistent,
+        fit: options.fit,
+        estimated: PARAMETER_NAMES[..prep.base].to_vec(),
+        bias: params.b,
+        d: params.d,
+        correction: params.correction(),
+        covariance: block9(&reported, prep.base),
+        sigma3,
+        iterations: fit.iterations,
+        eta_history: fit.eta_history.clone(),
+        converged: true,
+        condition_number,
+        noise: NoiseReport {
+            sigma: Some(s * h0),
+            estimated: noise_unknown,
+        },
+        residual_rms: ResidualRms {
+            before: (before / count).sqrt(),
+            after: (after / count).sqrt(),
+        },
+        chi_square,
+        samples: SampleCounts {
+            total: data.samples.len(),
+            used,
+            rejected,
+        },
+        rejected_indices,
+        centered_step: base.centered_step,
+        direction_spread_deg: base.direction_spread_deg,
+        diagnostics,
+        warnings,
+    };
+    FlightCalibration {
+        calibration,
+        aux,
+        aux_scale,
+        external,
+        selection,
+        parameter_names: param_names,
+        covariance_full: to_rows(&reported),
+        covariance_full_newey_west: to_rows(&newey_west),
+    }
+}
+
+fn correlations(
+    data: &FlightData,
+    model: &ModelOptions,
+    e: &[f64],
+    dirs: &[Vec3],
+    index: &[usize],
+) -> Vec<ResidualCorrelation> {
+    let threshold = correlation_threshold(e.len());
+    let mut out = Vec::new();
+    for c in &data.channels {
+        let modelled = model.aux.iter().any(|a| a.name == c.name)
+            || model.mask_channel.as_deref() == Some(c.name.as_str());
+        if modelled {
+            continue;
+        }
+        let Some(values) = channel(data, &c.name) else {
+            continue;
+        };
+        let x: Vec<f64> = index.iter().map(|&k| values[k]).collect();
+        let mean = x.iter().sum::<f64>() / x.len().max(1) as f64;
+        let signature = (0..3)
+            .map(|i| {
+                let ux: Vec<f64> = dirs
+                    .iter()
+                    .zip(&x)
+                    .map(|(u, v)| u[i] * (v - mean))
+                    .collect();
+                serial::correlation(e, &ux).abs()
+            })
+            .fold(0.0, f64::max);
+        out.push(ResidualCorrelation {
+            with: c.name.clone(),
+            target: CorrelationTarget::Channel,
+            coefficient: serial::correlation(e, &x),
+            bias_signature: Some(signature),
+            threshold,
+        });
+    }
+    if let Some(lat) = &data.magnetic_latitude_deg {
+        let x: Vec<f64> = index.iter().map(|&k| lat[k].abs()).collect();
+        out.push(ResidualCorrelation {
+            with: "magnetic_latitude".into(),
+            target: CorrelationTarget::MagneticLatitude,
+            coefficient: serial::correlation(e, &x),
+            bias_signature: None,
+            threshold,
+        });
+    }
+    let t: Vec<f64> = if data.time_s.is_empty() {
+        index.iter().map(|&k| k as f64).collect()
+    } else {
+        index.iter().map(|&k| data.time_s[k]).collect()
+    };
+    out.push(ResidualCorrelation {
+        with: "time".into(),
+        target: CorrelationTarget::Time,
+        coefficient: serial::correlation(e, &t),
+        bias_signature: None,
+        threshold,
+    });
+    out
+}
+
+fn correlate_warning(c: &ResidualCorrelation) -> Warning {
+    let strength = match c.bias_signature {
+        Some(sig) => format!("correlation {:.3}, bias signature {sig:.3}", c.coefficient),
+        None => format!("correlation {:.3}", c.coefficient),
+    };
+    let message = match c.target {
+        CorrelationTarget::Channel => format!(
+            "residuals correlate with channel {:?} ({strength}, threshold {:.3}): model it with the aux option (--aux {}[=REF])",
+            c.with, c.threshold, c.with
+        ),
+        CorrelationTarget::MagneticLatitude => format!(
+            "residuals correlate with |magnetic latitude| ({strength}, threshold {:.3}): model the external field (external index or constant) or cut high latitudes with max_magnetic_latitude_deg",
+            c.threshold
+        ),
+        CorrelationTarget::Time => format!(
+            "residuals correlate with time ({strength}, threshold {:.3}): a drifting bias or a time-varying external field; model it with external index (or constant) or an aux channel that follows the drift",
+            c.threshold
+        ),
+    };
+    Warning::new(WarningCode::ResidualsCorrelateWith, message)
+}

@@ -1,0 +1,658 @@
+//! The extended model, its Jacobian and the corrected-score iteration.
+//!
+//! Parameter vector θ (scaled by h0 = sqrt(mean |R_k|²) like the 9-parameter estimators):
+//! `[p (3, 6 or 9 of b0, D0) | c_j (3 per aux channel) | s_j (3 per aux_scale channel) | e (3)
+//! or q (1)]`. Per sample, with Δx_j = x_jk − x_j,ref:
+//!
+//! ```text
+//! D_k = D0 + Σ diag(s_j) Δx_j,   a_k = (I + D_k) B_k − b0 − Σ c_j Δx_j,   ρ_k = |a_k|, u = a/ρ
+//! R'_k = |R_k| + R̂_k·e   or   |R_k| + q I_k (R̂_k·ẑ)
+//! r_k = ρ_k − R'_k − s²/R'_k                                  (isotropic noise s²)
+//! J_k = ∂(ρ_k − R'_k)/∂θ:  b0: −u;  D0_ii: u_i B_i;  D0_ij: u_i B_j + u_j B_i;
+//!       c_j: −u Δx_j;  s_j,i: u_i B_i Δx_j;  e: −R̂_k;  q: −I_k (R̂_k·ẑ)
+//! ```
+//!
+//! The estimating equation is `g(θ) = Σ J_k r_k / s² − Σ c_k = 0`. The shift s²/R' removes the
+//! lengthening of a_k by the two tangential noise components. The second correction c_k
+//! removes the correlation between the noise in B_k inside J_k and the radial noise u·ε_k:
+//! at the truth B_k = (I + D_k)⁻¹(h_k + b_k + ε_k), so E[B_k,j (u·ε_k)] = s² (G_k u)_j with
+//! G_k = (I + D_k)⁻¹. Every row of J that multiplies B_k picks this up: with M = u (G_k u)ᵀ,
+//! the D0 rows get `M_ii` and `M_ij + M_ji`, and the s_j rows `Δx_j M_ii` (the scale terms
+//! multiply B_k exactly like D_ii, times the noise-free Δx_j). The bias, c_j and external rows
+//! do not contain B_k and need no correction. The iteration is Fisher scoring with
+//! H = Σ J_k J_kᵀ / s², P = H⁻¹ at the solution.
+
+use std::ops::Range;
+
+use rayon::prelude::*;
+
+use crate::calibration::linalg::{self, Mat3, Vec3};
+use crate::calibration::quality::Warning;
+use crate::calibration::{self as cal, CalibrationError, Method, Noise, Options};
+
+use super::dense::{Cholesky, Matrix};
+use super::diagnostics as diag;
+use super::types::{ExternalModel, FlightCalibration, FlightData, FlightError, ModelOptions};
+
+/// The prepared, selected and scaled problem.
+pub(crate) struct Prepared {
+    /// Original index of each selected sample.
+    pub original: Vec<usize>,
+    /// Scaled B_k.
+    pub b: Vec<Vec3>,
+    /// Scaled |R_k|.
+    pub r: Vec<f64>,
+    /// R̂_k (constant external model only).
+    pub rhat: Vec<Vec3>,
+    /// Scaled I_k (R̂_k·ẑ) (index model only).
+    pub ext: Vec<f64>,
+    /// Δx of each aux channel (bias model), per selected sample.
+    pub aux: Vec<Vec<f64>>,
+    /// Δx of each aux_scale channel.
+    pub scale: Vec<Vec<f64>>,
+    /// The external model.
+    pub external: ExternalModel,
+    /// Estimated entries of (b0, D0): 3, 6 or 9.
+    pub base: usize,
+    /// The field scale h0.
+    pub h0: f64,
+}
+
+impl Prepared {
+    /// Length of θ.
+    pub fn dim(&self) -> usize {
+        self.base
+            + 3 * self.aux.len()
+            + 3 * self.scale.len()
+            + match self.external {
+                ExternalModel::None => 0,
+                ExternalModel::Constant => 3,
+                ExternalModel::Index => 1,
+            }
+    }
+
+    /// Number of selected samples.
+    pub fn len(&self) -> usize {
+        self.b.len()
+    }
+
+    /// Unit factor of θ_i to caller units (h0 for field-valued entries, 1 otherwise).
+    pub fn unit(&self, i: usize) -> f64 {
+        let aux_end = self.base + 3 * self.aux.len();
+        let scale_end = aux_end + 3 * self.scale.len();
+        let field = i < 3
+            || (i >= self.base && i < aux_end)
+            || (i >= scale_end && self.external == ExternalModel::Constant);
+        if field { self.h0 } else { 1.0 }
+    }
+}
+
+/// Unpacked θ.
+struct Theta {
+    b0: Vec3,
+    d0: Mat3,
+    c: Vec<Vec3>,
+    s: Vec<Vec3>,
+    e: Vec3,
+    q: f64,
+    /// (I + D0)⁻¹ when no scale term makes it vary per sample.
+    g: Option<Mat3>,
+}
+
+fn unpack(prep: &Prepared, theta: &[f64]) -> Theta {
+    let mut p9 = [0.0; 9];
+    p9[..prep.base].copy_from_slice(&theta[..prep.base]);
+    let base = cal::Params::from_p::<9>(&p9);
+    let mut at = prep.base;
+    let mut take3 = || {
+        let v = [theta[at], theta[at + 1], theta[at + 2]];
+        at += 3;
+        v
+    };
+    let c = (0..prep.aux.len()).map(|_| take3()).collect();
+    let s = (0..prep.scale.len()).map(|_| take3()).collect();
+    let (e, q) = match prep.external {
+        ExternalModel::None => ([0.0; 3], 0.0),
+        ExternalModel::Constant => (take3(), 0.0),
+        ExternalModel::Index => ([0.0; 3], theta[at]),
+    };
+    let g = if prep.scale.is_empty() {
+        linalg::invert(&base.correction())
+    } else {
+        None
+    };
+    Theta {
+        b0: base.b,
+        d0: base.d,
+        c,
+        s,
+        e,
+        q,
+        g,
+    }
+}
+
+/// One sample at θ: the residual d = ρ − R', R', u, and J (written into `j`), and the
+/// corrected-score term (written into `corr`, if given).
+#[inline(always)]
+fn eval_sample(
+    prep: &Prepared,
+    t: &Theta,
+    k: usize,
+    j: &mut [f64],
+    corr: Option<&mut [f64]>,
+) -> Option<(f64, f64)> {
+    let bk = prep.b[k];
+    let mut d = t.d0;
+    for (sj, dx) in t.s.iter().zip(&prep.scale) {
+        for i in 0..3 {
+            d[i][i] += sj[i] * dx[k];
+        }
+    }
+    let mut bias = t.b0;
+    for (cj, dx) in t.c.iter().zip(&prep.aux) {
+        for i in 0..3 {
+            bias[i] += cj[i] * dx[k];
+        }
+    }
+    let a: Vec3 = std::array::from_fn(|i| bk[i] + linalg::dot(&d[i], &bk) - bias[i]);
+    let rho = linalg::norm3(&a);
+    if !(rho > 0.0) {
+        return None;
+    }
+    let u = a.map(|v| v / rho);
+    let (rp, ext_row) = match prep.external {
+        ExternalModel::None => (prep.r[k], 0.0),
+        ExternalModel::Constant => (prep.r[k] + linalg::dot(&prep.rhat[k], &t.e), 0.0),
+        ExternalModel::Index => (prep.r[k] + t.q * prep.ext[k], prep.ext[k]),
+    };
+    let full = [
+        -u[0],
+        -u[1],
+        -u[2],
+        u[0] * bk[0],
+        u[1] * bk[1],
+        u[2] * bk[2],
+        u[0] * bk[1] + u[1] * bk[0],
+        u[0] * bk[2] + u[2] * bk[0],
+        u[1] * bk[2] + u[2] * bk[1],
+    ];
+    copy_head(j, &full, prep.base);
+    let mut at = prep.base;
+    for dx in &prep.aux {
+        for i in 0..3 {
+            j[at + i] = -u[i] * dx[k];
+        }
+        at += 3;
+    }
+    for dx in &prep.scale {
+        for i in 0..3 {
+            j[at + i] = u[i] * bk[i] * dx[k];
+        }
+        at += 3;
+    }
+    match prep.external {
+        ExternalModel::None => {}
+        ExternalModel::Constant => {
+            for i in 0..3 {
+                j[at + i] = -prep.rhat[k][i];
+            }
+        }
+        ExternalModel::Index => j[at] = -ext_row,
+    }
+    if let Some(c) = corr {
+        // (I + D_k)⁻¹: the same for every sample unless a scale term varies it.
+        let g = match &t.g {
+            Some(g) => *g,
+            None => {
+                let mut cm = d;
+                for i in 0..3 {
+                    cm[i][i] += 1.0;
+                }
+                linalg::invert(&cm)?
+            }
+        };
+        let w = linalg::mat_vec(&g, &u);
+        let m = |i: usize, l: usize| u[i] * w[l];
+        let fullc = [
+            0.0,
+            0.0,
+            0.0,
+            m(0, 0),
+            m(1, 1),
+            m(2, 2),
+            m(0, 1) + m(1, 0),
+            m(0, 2) + m(2, 0),
+            m(1, 2) + m(2, 1),
+        ];
+        copy_head(c, &fullc, prep.base);
+        let mut at = prep.base;
+        c[at..].iter_mut().for_each(|v| *v = 0.0);
+        at += 3 * prep.aux.len();
+        for dx in &prep.scale {
+            for i in 0..3 {
+                c[at + i] = dx[k] * m(i, i);
+            }
+            at += 3;
+        }
+    }
+    Some((rho - rp, rp))
+}
+
+/// `dst[..len] = src[..len]` for the three possible lengths of (b0, D0), with constant
+/// lengths so that the copy is inlined (a `memcpy` call per sample costs a tenth of a pass).
+#[inline(always)]
+fn copy_head(dst: &mut [f64], src: &[f64; 9], len: usize) {
+    match len {
+        9 => dst[..9].copy_from_slice(src),
+        6 => dst[..6].copy_from_slice(&src[..6]),
+        _ => dst[..3].copy_from_slice(&src[..3]),
+    }
+}
+
+/// The residual ρ_k − R'_k and R'_k of one sample at θ, and its Jacobian row (for tests).
+#[cfg(test)]
+pub(crate) fn residual_and_jacobian(
+    prep: &Prepared,
+    theta: &[f64],
+    k: usize,
+) -> Option<(f64, Vec<f64>)> {
+    let t = unpack(prep, theta);
+    let mut j = vec![0.0; prep.dim()];
+    eval_sample(prep, &t, k, &mut j, None).map(|(d, _)| (d, j))
+}
+
+/// Samples per chunk of a parallel pass. Fixed, so that the chunk sums, added in chunk order,
+/// and with them every result, do not depend on the number of threads.
+pub(crate) const CHUNK: usize = 1 << 15;
+
+/// The sample ranges of the chunks of a pass over `len` samples.
+pub(crate) fn chunks(len: usize) -> impl IndexedParallelIterator<Item = Range<usize>> {
+    (0..len.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(move |c| c * CHUNK..((c + 1) * CHUNK).min(len))
+}
+
+/// Sums of one pass at θ over the included samples.
+struct Pass {
+    h: Matrix,
+    jd: Vec<f64>,
+    jq: Vec<f64>,
+    c: Vec<f64>,
+    d2: f64,
+    dq: f64,
+    q2: f64,
+    count: usize,
+}
+
+impl Pass {
+    fn zeros(n: usize) -> Self {
+        Self {
+            h: Matrix::zeros(n),
+            jd: vec![0.0; n],
+            jq: vec![0.0; n],
+            c: vec![0.0; n],
+            d2: 0.0,
+            dq: 0.0,
+            q2: 0.0,
+            count: 0,
+        }
+    }
+
+    fn add(&mut self, other: &Pass) {
+        let sum = |a: &mut [f64], b: &[f64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+        sum(&mut self.h.data, &other.h.data);
+        sum(&mut self.jd, &other.jd);
+        sum(&mut self.jq, &other.jq);
+        sum(&mut self.c, &other.c);
+        self.d2 += other.d2;
+        self.dq += other.dq;
+        self.q2 += other.q2;
+        self.count += other.count;
+    }
+}
+
+/// The sums of the included samples of `range` (upper triangle of H only).
+fn pass_over(
+    prep: &Prepared,
+    t: &Theta,
+    included: &[bool],
+    range: Range<usize>,
+) -> Result<Pass, CalibrationError> {
+    let n = prep.dim();
+    let mut pass = Pass::zeros(n);
+    let mut j = vec![0.0; n];
+    let mut ck = vec![0.0; n];
+    for k in range {
+        if !included[k] {
+            continue;
+        }
+        let (d, rp) = eval_sample(prep, t, k, &mut j, Some(&mut ck)).ok_or(
+            CalibrationError::NotPositiveDefinite {
+                stage: "flight model (a calibrated sample is zero)",
+            },
+        )?;
+        let inv_r = 1.0 / rp;
+        for a in 0..n {
+            let ja = j[a];
+            let row = &mut pass.h.data[a * n..(a + 1) * n];
+            for (cell, jb) in row[a..].iter_mut().zip(&j[a..]) {
+                *cell += ja * jb;
+            }
+            pass.jd[a] += ja * d;
+            pass.jq[a] += ja * inv_r;
+            pass.c[a] += ck[a];
+        }
+        pass.d2 += d * d;
+        pass.dq += d * inv_r;
+        pass.q2 += inv_r * inv_r;
+        pass.count += 1;
+    }
+    Ok(pass)
+}
+
+/// One pass at θ over the included samples, in parallel chunks.
+fn run_pass(prep: &Prepared, included: &[bool], theta: &[f64]) -> Result<Pass, CalibrationError> {
+    let t = unpack(prep, theta);
+    let parts: Vec<Result<Pass, CalibrationError>> = chunks(prep.len())
+        .map(|range| pass_over(prep, &t, included, range))
+        .collect();
+    let mut pass = Pass::zeros(prep.dim());
+    for part in parts {
+        pass.add(&part?);
+    }
+    pass.h.mirror_upper();
+    Ok(pass)
+}
+
+fn estimate_s2(pass: &Pass, n: usize, previous: f64) -> f64 {
+    let dof = pass.count.saturating_sub(n).max(1) as f64;
+    let mut s2 = previous.max(0.0);
+    for _ in 0..5 {
+        s2 = ((pass.d2 - 2.0 * s2 * pass.dq + s2 * s2 * pass.q2) / dof).max(1e-18);
+    }
+    s2
+}
+
+/// The converged fit on one sample set.
+pub(crate) struct Fit {
+    pub theta: Vec<f64>,
+    /// Fisher information (scaled units).
+    pub information: Matrix,
+    pub covariance: Matrix,
+    pub s2: f64,
+    pub iterations: usize,
+    pub eta_history: Vec<f64>,
+}
+
+/// Fisher scoring on the corrected score from `start`.
+pub(crate) fn iterate(
+    prep: &Prepared,
+    included: &[bool],
+    start: &[f64],
+    s2_start: f64,
+    estimate_noise: bool,
+    options: &Options,
+) -> Result<Fit, CalibrationError> {
+    let n = prep.dim();
+    let mut theta = start.to_vec();
+    let mut s2 = s2_start;
+    let mut eta_history = Vec::new();
+    for iteration in 1..=options.max_iterations {
+        let pass = run_pass(prep, included, &theta)?;
+        if pass.count < n + usize::from(estimate_noise) {
+            return Err(CalibrationError::TooFewSamples {
+                samples: pass.count,
+                parameters: n,
+            });
+        }
+        if estimate_noise {
+            s2 = estimate_s2(&pass, n, s2);
+        }
+        let mut h = pass.h.clone();
+        h.data.iter_mut().for_each(|v| *v /= s2);
+        let g: Vec<f64> = (0..n)
+            .map(|i| (pass.jd[i] - s2 * pass.jq[i]) / s2 - pass.c[i])
+            .collect();
+        let chol = Cholesky::factor(&h).ok_or_else(|| CalibrationError::SingularInformation {
+            what: "Fisher information of the flight model".into(),
+        })?;
+        let step: Vec<f64> = chol.solve(&g).iter().map(|v| -v).collect();
+        let eta = h.quad_form(&step);
+        if !eta.is_finite() {
+            return Err(CalibrationError::NotConverged {
+                iterations: iteration,
+                eta,
+                max_iterations: options.max_iterations,
+            });
+        }
+        let mut lambda = 1.0;
+        let mut next = theta.clone();
+        let mut admissible = false;
+        for _ in 0..40 {
+            next.iter_mut()
+                .zip(theta.iter().zip(&step))
+                .for_each(|(x, (t, s))| *x = t + lambda * s);
+            if unpack_params(prep, &next).is_admissible() {
+                admissible = true;
+                break;
+            }
+            lambda *= 0.5;
+        }
+        if !admissible {
+            return Err(CalibrationError::NotPositiveDefinite {
+                stage: "flight model step (no admissible step length)",
+            });
+        }
+        theta = next;
+        eta_history.push(eta);
+        let tiny = step
+            .iter()
+            .zip(&theta)
+            .all(|(s, t)| s.abs() <= 1e-13 * t.abs().max(1e-300));
+        if eta < options.tolerance || tiny {
+            return Ok(Fit {
+                theta,
+                covariance: chol.inverse(),
+                information: h,
+                s2,
+                iterations: iteration,
+                eta_history,
+            });
+        }
+    }
+    Err(CalibrationError::NotConverged {
+        iterations: options.max_iterations,
+        eta: eta_history.last().copied().unwrap_or(f64::NAN),
+        max_iterations: options.max_iterations,
+    })
+}
+
+fn unpack_params(prep: &Prepared, theta: &[f64]) -> cal::Params {
+    let mut p9 = [0.0; 9];
+    p9[..prep.base].copy_from_slice(&theta[..prep.base]);
+    cal::Params::from_p::<9>(&p9)
+}
+
+/// The per-sample terms at θ for the diagnostics: see [`Terms::at`].
+pub(crate) struct Terms<'a> {
+    prep: &'a Prepared,
+    t: Theta,
+    s2: f64,
+    j: Vec<f64>,
+    c: Vec<f64>,
+    psi: Vec<f64>,
+}
+
+impl<'a> Terms<'a> {
+    /// The terms of `prep` at θ = `theta` with noise variance `s2` (scaled units).
+    pub fn new(prep: &'a Prepared, theta: &[f64], s2: f64) -> Self {
+        let n = prep.dim();
+        Self {
+            prep,
+            t: unpack(prep, theta),
+            s2,
+            j: vec![0.0; n],
+            c: vec![0.0; n],
+            psi: vec![0.0; n],
+        }
+    }
+
+    /// Sample k: the normalised residual e_k = r_k/s, the score term ψ_k = J_k r_k/s² − c_k
+    /// and u_k; `None` when the calibrated sample is zero.
+    pub fn at(&mut self, k: usize) -> Option<(f64, &[f64], Vec3)> {
+        let (d, rp) = eval_sample(self.prep, &self.t, k, &mut self.j, Some(&mut self.c))?;
+        let s2 = self.s2;
+        let r = d - s2 / rp;
+        for ((p, j), c) in self.psi.iter_mut().zip(&self.j).zip(&self.c) {
+            *p = j * r / s2 - c;
+        }
+        // u_k is −J's bias part when the bias is estimated (always: base ≥ 3).
+        let u = [-self.j[0], -self.j[1], -self.j[2]];
+        Some((r / s2.sqrt(), &self.psi, u))
+    }
+}
+
+/// Per-sample normalised residual r_k/s, the score term ψ_k = J_k r_k/s² − c_k, and u_k, for
+/// the diagnostics; calls `f(k, e_k, ψ_k, u_k)` for each included sample of `range` in order.
+pub(crate) fn for_each_term(
+    prep: &Prepared,
+    included: &[bool],
+    theta: &[f64],
+    s2: f64,
+    range: Range<usize>,
+    mut f: impl FnMut(usize, f64, &[f64], Vec3),
+) {
+    let mut terms = Terms::new(prep, theta, s2);
+    for k in range {
+        if !included[k] {
+            continue;
+        }
+        if let Some((e, psi, u)) = terms.at(k) {
+            f(k, e, psi, u);
+        }
+    }
+}
+
+/// Whether each sample's normalised residual at θ is within `threshold` (robust rounds); in
+/// parallel chunks.
+fn within(prep: &Prepared, theta: &[f64], s2: f64, threshold: f64) -> Vec<bool> {
+    let all = vec![true; prep.len()];
+    let parts: Vec<Vec<bool>> = chunks(prep.len())
+        .map(|range| {
+            let mut kept = vec![false; range.len()];
+            let start = range.start;
+            for_each_term(prep, &all, theta, s2, range, |k, e, _, _| {
+                kept[k - start] = e.abs() <= threshold;
+            });
+            kept
+        })
+        .collect();
+    parts.concat()
+}
+
+/// Samples of the subsample that the start of a large problem is fitted on.
+const START_SAMPLES: usize = 65_536;
+
+/// Calibrates with the flight model of `model` on `data`.
+///
+/// Steps: validate the data and the options (missing, non-finite, constant or collinear
+/// channels are errors naming them); select the samples (latitude cut, mask); the start: the
+/// 9-parameter consistent fit (extra terms zero), then the extended model, both on an evenly
+/// spaced subsample of at most 65,536 selected samples (the `centered_step` and
+/// `direction_spread_deg` diagnostics come from this 9-parameter fit); Fisher
+/// scoring on the corrected score of the extended model, with outlier rejection rounds when
+/// `options.robust` is set and σ re-estimated in every pass when `noise` is unknown; then the
+/// diagnostics and warnings on the time-ordered residuals. `options.method` is ignored (the
+/// estimator is always the consistent one); `options.fit` chooses the (b, D) entries.
+/// `Noise::PerSample` is not supported by the extended model (an error).
+pub fn calibrate_flight(
+    data: &FlightData,
+    noise: Noise<'_>,
+    options: &Options,
+    model: &ModelOptions,
+) -> Result<FlightCalibration, FlightError> {
+    let (prep, selection, mut warnings) = super::prepare::prepare(data, model, options.fit)?;
+    let noise_unknown = match noise {
+        Noise::Isotropic { sigma } if sigma > 0.0 && sigma.is_finite() => false,
+        Noise::Isotropic { sigma } => {
+            return Err(CalibrationError::InvalidNoise(format!(
+                "noise sigma must be positive and finite, got {sigma}"
+            ))
+            .into());
+        }
+        Noise::Unknown => true,
+        Noise::PerSample(_) => {
+            return Err(CalibrationError::InvalidNoise(
+                "per-sample covariances are not supported by the flight model".into(),
+            )
+            .into());
+        }
+    };
+    // The start: the 9-parameter fit, then the extended model, on an evenly spaced subsample
+    // (all samples when there are few), so that the full passes start next to the solution.
+    let stride = prep.len().div_ceil(START_SAMPLES).max(1);
+    let start_subset: Vec<bool> = (0..prep.len()).map(|k| k % stride == 0).collect();
+    let selected: Vec<cal::Sample> = prep
+        .original
+        .iter()
+        .step_by(stride)
+        .map(|&k| data.samples[k])
+        .collect();
+    let base_options = Options {
+        method: Method::Consistent,
+        ..*options
+    };
+    let base = cal::calibrate(&selected, noise, &base_options)?;
+    let h0 = prep.h0;
+    let mut start = vec![0.0; prep.dim()];
+    let p9 = base.parameters();
+    for i in 0..prep.base {
+        start[i] = if i < 3 { p9[i] / h0 } else { p9[i] };
+    }
+    let s2_start = match noise {
+        Noise::Isotropic { sigma } => (sigma / h0).powi(2),
+        _ => base.noise.sigma.map_or(1e-6, |s| (s / h0).powi(2)),
+    };
+    if stride > 1 {
+        let coarse = iterate(
+            &prep,
+            &start_subset,
+            &start,
+            s2_start,
+            noise_unknown,
+            options,
+        )?;
+        start = coarse.theta;
+    }
+    let mut included = vec![true; prep.len()];
+    let mut fit = iterate(&prep, &included, &start, s2_start, noise_unknown, options)?;
+    let mut unsettled = None;
+    if let Some(robust) = options.robust {
+        unsettled = Some(robust.max_rounds);
+        for _ in 0..robust.max_rounds {
+            let kept = within(&prep, &fit.theta, fit.s2, robust.threshold_sigma);
+            if kept == included {
+                unsettled = None;
+                break;
+            }
+            included = kept;
+            fit = iterate(&prep, &included, &fit.theta, fit.s2, noise_unknown, options)?;
+        }
+    }
+    if let Some(rounds) = unsettled {
+        warnings.push(Warning::rejection_unsettled(rounds));
+    }
+    Ok(diag::assemble(
+        data,
+        model,
+        options,
+        &prep,
+        &included,
+        fit,
+        noise_unknown,
+        selection,
+        &base,
+        warnings,
+    ))
+}

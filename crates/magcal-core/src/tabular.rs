@@ -1,0 +1,301 @@
+//! A strict reader for headed CSV tables of numbers and times.
+//!
+//! Every CSV input of magcal (calibration samples, field points, times, state vectors,
+//! telemetry) is a header line followed by comma-separated records. This module does the part
+//! they share: it finds columns by name, splits records, parses cells, and reports every
+//! problem with the 1-based line number and the column name, so a user can find the cell.
+//!
+//! Rules: fields are trimmed; blank lines and lines starting with `#` are skipped; quoting is
+//! not supported (a quoted number is reported as not a number); a record must have exactly as
+//! many fields as the header. Column names match case-sensitively after trimming. A line may be
+//! at most [`MAX_LINE_BYTES`] long.
+
+#![warn(clippy::string_slice, clippy::indexing_slicing)]
+
+use std::collections::HashSet;
+use std::fmt;
+
+use crate::time::Epoch;
+
+/// The longest line accepted, bytes (64 KiB): far beyond any real header or record, and a bound
+/// on the memory one line can take while it is split.
+pub const MAX_LINE_BYTES: usize = 64 << 10;
+
+/// A problem in a CSV input, with its 1-based line number and, where known, the column.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct CsvError {
+    /// 1-based line number (0 when the input has no lines at all).
+    pub line: usize,
+    /// The column name, when the problem is in one cell or a missing column.
+    pub column: Option<String>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for CsvError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (&self.column, self.line) {
+            (Some(c), 0) => write!(f, "column {c:?}: {}", self.message),
+            (Some(c), line) => write!(f, "line {line}, column {c:?}: {}", self.message),
+            (None, 0) => f.write_str(&self.message),
+            (None, line) => write!(f, "line {line}: {}", self.message),
+        }
+    }
+}
+
+impl CsvError {
+    /// An error about a whole line.
+    pub fn at_line(line: usize, message: impl Into<String>) -> Self {
+        Self {
+            line,
+            column: None,
+            message: message.into(),
+        }
+    }
+
+    /// An error about one cell.
+    pub fn at_cell(line: usize, column: &str, message: impl Into<String>) -> Self {
+        Self {
+            line,
+            column: Some(column.to_string()),
+            message: message.into(),
+        }
+    }
+}
+
+/// The header of a table: column names in order.
+#[derive(Debug, Clone)]
+pub struct Header {
+    names: Vec<String>,
+    line: usize,
+}
+
+impl Header {
+    /// Parses a header line (`line` is its 1-based number, used in errors).
+    ///
+    /// Duplicate names are found in one pass (a hash set), so a long header costs linear time.
+    pub fn parse(text: &str, line: usize) -> Result<Self, CsvError> {
+        check_line_length(text, line)?;
+        let names: Vec<String> = text.split(',').map(|s| s.trim().to_string()).collect();
+        if names.iter().any(|n| n.is_empty()) {
+            return Err(CsvError::at_line(line, "header has an empty column name"));
+        }
+        let mut seen = HashSet::with_capacity(names.len());
+        if let Some(n) = names.iter().find(|n| !seen.insert(n.as_str())) {
+            return Err(CsvError::at_cell(
+                line,
+                n,
+                "column appears twice in the header",
+            ));
+        }
+        Ok(Self { names, line })
+    }
+
+    /// Column names in order.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Index of a column, if present.
+    pub fn position(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    /// Index of a column that must be present.
+    pub fn require(&self, name: &str) -> Result<usize, CsvError> {
+        self.position(name).ok_or_else(|| {
+            CsvError::at_cell(
+                self.line,
+                name,
+                format!(
+                    "required column is missing (header has: {})",
+                    self.names.join(",")
+                ),
+            )
+        })
+    }
+
+    /// Splits one record and checks its field count.
+    pub fn record<'a>(&'a self, text: &'a str, line: usize) -> Result<Record<'a>, CsvError> {
+        check_line_length(text, line)?;
+        let fields: Vec<&str> = text.split(',').map(str::trim).collect();
+        if fields.len() != self.names.len() {
+            return Err(CsvError::at_line(
+                line,
+                format!(
+                    "expected {} fields, found {}",
+                    self.names.len(),
+                    fields.len()
+                ),
+            ));
+        }
+        Ok(Record {
+            header: self,
+            fields,
+            line,
+        })
+    }
+}
+
+/// One record (data line) of a table.
+#[derive(Debug)]
+pub struct Record<'a> {
+    header: &'a Header,
+    fields: Vec<&'a str>,
+    line: usize,
+}
+
+impl<'a> Record<'a> {
+    /// 1-based line number of the record.
+    pub fn line(&self) -> usize {
+        self.line
+    }
+
+    /// The raw (trimmed) text of column `index` (empty when the header has no such column).
+    pub fn text(&self, index: usize) -> &'a str {
+        self.fields.get(index).copied().unwrap_or("")
+    }
+
+    /// All fields in header order.
+    pub fn fields(&self) -> &[&'a str] {
+        &self.fields
+    }
+
+    /// Column `index` as a finite `f64`; NaN, infinities and non-numbers are errors.
+    pub fn finite(&self, index: usize) -> Result<f64, CsvError> {
+        let (text, name) = self.cell(index)?;
+        let value: f64 = text
+            .parse()
+            .map_err(|_| CsvError::at_cell(self.line, name, format!("{text:?} is not a number")))?;
+        if !value.is_finite() {
+            return Err(CsvError::at_cell(
+                self.line,
+                name,
+                format!("{text:?} is not finite"),
+            ));
+        }
+        Ok(value)
+    }
+
+    /// Column `index` as an RFC 3339 UTC instant.
+    pub fn epoch(&self, index: usize) -> Result<Epoch, CsvError> {
+        let (text, name) = self.cell(index)?;
+        Epoch::parse_rfc3339(text).map_err(|e| CsvError::at_cell(self.line, name, e.to_string()))
+    }
+
+    /// The text and column name of column `index`; an index the header does not have is an
+    /// error naming the line (a caller bug, never a panic).
+    fn cell(&self, index: usize) -> Result<(&'a str, &'a str), CsvError> {
+        match (self.fields.get(index), self.header.names.get(index)) {
+            (Some(text), Some(name)) => Ok((text, name)),
+            _ => Err(CsvError::at_line(
+                self.line,
+                format!("no column {index} in a {}-column table", self.fields.len()),
+            )),
+        }
+    }
+}
+
+/// A whole table held as text: the header and an iterator over its records.
+#[derive(Debug)]
+pub struct Table<'a> {
+    header: Header,
+    body: Vec<(usize, &'a str)>,
+}
+
+impl<'a> Table<'a> {
+    /// Reads the header of `text`; records are split lazily by [`Table::records`].
+    pub fn parse(text: &'a str) -> Result<Self, CsvError> {
+        let mut lines = content_lines(text);
+        let Some((header_line, header_text)) = lines.next() else {
+            return Err(CsvError::at_line(0, "empty input: expected a header line"));
+        };
+        let header = Header::parse(header_text, header_line)?;
+        Ok(Self {
+            header,
+            body: lines.collect(),
+        })
+    }
+
+    /// The header.
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+
+    /// Number of records (data lines).
+    pub fn len(&self) -> usize {
+        self.body.len()
+    }
+
+    /// Whether the table has no records.
+    pub fn is_empty(&self) -> bool {
+        self.body.is_empty()
+    }
+
+    /// The records in order, each checked for its field count.
+    pub fn records(&self) -> impl Iterator<Item = Result<Record<'_>, CsvError>> {
+        self.body
+            .iter()
+            .map(|&(line, text)| self.header.record(text, line))
+    }
+}
+
+/// An error naming `line` when `text` is longer than [`MAX_LINE_BYTES`].
+pub fn check_line_length(text: &str, line: usize) -> Result<(), CsvError> {
+    if text.len() > MAX_LINE_BYTES {
+        return Err(CsvError::at_line(
+            line,
+            format!(
+                "line is {} bytes long, more than the limit of {MAX_LINE_BYTES} bytes",
+                text.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Non-blank, non-comment lines of `text` with their 1-based numbers; `\r\n` is accepted.
+pub fn content_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    text.split('\n').enumerate().filter_map(|(i, raw)| {
+        let line = raw.strip_suffix('\r').unwrap_or(raw);
+        let t = line.trim();
+        (!t.is_empty() && !t.starts_with('#')).then_some((i + 1, line))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_columns_by_name() {
+        let t = Table::parse("# comment\ntime, a ,b\r\n\n2026-01-01T00:00:00Z,1.5,-2e3\n").unwrap();
+        let a = t.header().require("a").unwrap();
+        let rec = t.records().next().unwrap().unwrap();
+        assert_eq!(rec.line(), 4);
+        assert_eq!(rec.finite(a).unwrap(), 1.5);
+        assert_eq!(rec.epoch(0).unwrap().unix_ns(), 1_767_225_600_000_000_000);
+    }
+
+    #[test]
+    fn errors_name_line_and_column() {
+        let t = Table::parse("a,b\n1,2\n3,x\n4,nan\n5\n").unwrap();
+        let recs: Vec<_> = t.records().collect();
+        let r2 = recs[1].as_ref().unwrap();
+        let e = r2.finite(1).unwrap_err();
+        assert_eq!(e.to_string(), "line 3, column \"b\": \"x\" is not a number");
+        let e = recs[2].as_ref().unwrap().finite(1).unwrap_err();
+        assert_eq!((e.line, e.column.as_deref()), (4, Some("b")));
+        assert!(
+            recs[3]
+                .as_ref()
+                .unwrap_err()
+                .to_string()
+                .starts_with("line 5:")
+        );
+        let e = t.header().require("c").unwrap_err();
+        assert_eq!((e.line, e.column.as_deref()), (1, Some("c")));
+        assert!(Table::parse("").is_err());
+        assert!(Table::parse("a,a\n").is_err());
+    }
+}

@@ -1,0 +1,240 @@
+//! The stored document of a calibration version: its schema, owned by the store.
+//!
+//! [`StoredVersion`] is what a job writes (`jobs::version` builds it from the calibration and
+//! its provenance), what the HTTP views show (flattened beside the version's record columns),
+//! what the uplink export reads and what the next version is compared with. It is one typed
+//! struct so that none of them reads the JSON by field-path strings, and reading a document
+//! with a missing member is an error naming it, never a silent 0.0.
+//!
+//! Units: field values in nT (b, residuals, σ), D dimensionless, instants as RFC 3339 UTC text.
+//! Parameter order everywhere: `b1, b2, b3, D11, D22, D33, D12, D13, D23`.
+//! `model` (the flight model) is optional and absent for 9-parameter versions, so the documents
+//! written before it read back unchanged.
+//! Databases written before this schema are upgraded by migration 0009 (warnings, which were
+//! plain sentences, become `{code, message}` objects); everything else already had this shape.
+
+use std::collections::BTreeMap;
+
+use crate::calibration::diagnostics::Diagnostics;
+use crate::calibration::flight::{AuxEstimate, AuxScaleEstimate, ExternalEstimate, Selection};
+use crate::calibration::{
+    CenteredStatus, ChiSquare, Fit, Method, NoiseReport, ResidualRms, SampleCounts, Warning,
+};
+use crate::orbit::{EphemerisKind, Frame};
+use crate::store::JobModel;
+use crate::time::Epoch;
+
+/// The schema of a stored calibration version (the `body` column, JSON).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct StoredVersion {
+    /// The estimator used.
+    pub method: Method,
+    /// The fit kind (which parameters were estimated).
+    pub fit: Fit,
+    /// Names of the estimated parameters, a prefix of the parameter order.
+    pub estimated: Vec<String>,
+    /// Bias b, nT, sensor frame: calibrated = (I + D)·B − b.
+    pub bias: [f64; 3],
+    /// Symmetric D, dimensionless.
+    pub d: [[f64; 3]; 3],
+    /// The correction matrix I + D.
+    pub correction: [[f64; 3]; 3],
+    /// Covariance of the nine parameters (zeros where not estimated): nT² for b×b, nT for
+    /// b×D, 1 for D×D.
+    pub covariance: [[f64; 9]; 9],
+    /// 3σ bounds of the nine parameters (zeros where not estimated).
+    pub sigma3: [f64; 9],
+    /// Iterations of the final iterative step (0 for `centered`).
+    pub iterations: usize,
+    /// η = ΔᵀFΔ of each step of the final iteration.
+    pub eta_history: Vec<f64>,
+    /// Whether the fit converged (always true in a stored version).
+    pub converged: bool,
+    /// Equilibrated condition number of the Fisher information of the parameters.
+    pub condition_number: f64,
+    /// The noise level used.
+    pub noise: NoiseReport,
+    /// RMS of the scalar residual before and after calibration, nT.
+    pub residual_rms: ResidualRms,
+    /// Goodness of fit; `null` when σ was estimated from the same residuals.
+    pub chi_square: Option<ChiSquare>,
+    /// Samples given, used and rejected.
+    pub samples: SampleCounts,
+    /// 0-based indices (in the window) of the samples rejected as outliers; omitted when none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rejected_indices: Vec<usize>,
+    /// What the centered step could see.
+    pub centered_step: CenteredStatus,
+    /// 95th-percentile angle of the calibrated field directions from their mean, degrees.
+    pub direction_spread_deg: f64,
+    /// Serial correlation of the time-ordered residuals, the Newey–West covariance beside the
+    /// Fisher one, and which of them `covariance` reports; `null` for versions computed before
+    /// these diagnostics existed.
+    pub diagnostics: Option<Diagnostics>,
+    /// What an operator must know before trusting the numbers: `{code, message}`.
+    pub warnings: Vec<Warning>,
+    /// The job's window and the samples in it.
+    pub window: VersionWindow,
+    /// The reference field model, e.g. `IGRF-14`.
+    pub field_model: String,
+    /// The ephemeris the reference field was computed along.
+    pub ephemeris: EphemerisUsed,
+    /// `magcal <version>` of the software that computed it.
+    pub software_version: String,
+    /// SHA-256 (hex) of the input samples (see `docs/formats.md#input-sha-256`).
+    pub input_sha256: String,
+    /// Per-parameter difference to the version in force when this one was computed.
+    pub difference_to_approved: Option<Difference>,
+    /// The flight model of the job and its extra parameters; absent for the 9-parameter model
+    /// (and for every version computed before the flight model existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<VersionModel>,
+}
+
+/// The flight model of a version: the job's options, the index series used, the extra
+/// parameters by name with σ and 3σ, the data selection and the full covariance.
+///
+/// `bias` of the version is b0, the bias at the `aux` channels' reference values; on board the
+/// bias at channel values x is `b0 + Σ_j c_j (x_j − reference_j)` (`aux[j].bias_nt_per_unit`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct VersionModel {
+    /// The options of the job, as submitted (or taken from its schedule).
+    pub options: JobModel,
+    /// The index series of `external` `index:NAME`, as read when the job ran.
+    pub index: Option<IndexUsed>,
+    /// Bias coefficients c_j of the `aux` channels (nT per channel unit, sensor axes), with
+    /// their reference values and 3σ, in option order.
+    pub aux: Vec<AuxEstimate>,
+    /// Diagonal scale coefficients s_j of the `aux_scale` channels (per channel unit), in
+    /// option order.
+    pub aux_scale: Vec<AuxScaleEstimate>,
+    /// The estimated external field: `scale` q of the index model or `vector_nt` (ECEF, nT)
+    /// of the constant one, with 3σ.
+    pub external: ExternalEstimate,
+    /// Samples used and excluded by the latitude cut and the mask.
+    pub selection: Selection,
+    /// The parameters beyond the nine of (b, D), by name (`c_<channel>_1..3`,
+    /// `s_<channel>_1..3`, `e_1..3` or `q`), with σ and 3σ from `covariance_full`.
+    pub parameters: Vec<NamedParameter>,
+    /// Names of the full parameter vector: the nine of (b, D), then the extra ones.
+    pub parameter_names: Vec<String>,
+    /// Reported covariance of the full parameter vector (the (b, D) block is `covariance`).
+    pub covariance_full: Vec<Vec<f64>>,
+    /// Newey–West covariance of the full parameter vector.
+    pub covariance_full_newey_west: Vec<Vec<f64>>,
+}
+
+/// The index series a version's external field was computed with.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct IndexUsed {
+    /// The name it is stored under.
+    pub name: String,
+    /// Its value column in the uploaded CSV.
+    pub value_column: String,
+    /// SHA-256 (hex) of the uploaded CSV.
+    pub sha256: String,
+    /// First instant of the series.
+    #[schema(value_type = String, format = DateTime)]
+    pub start: Epoch,
+    /// Last instant of the series.
+    #[schema(value_type = String, format = DateTime)]
+    pub end: Epoch,
+}
+
+/// One estimated parameter by name.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct NamedParameter {
+    /// The parameter's name.
+    pub name: String,
+    /// The estimate (nT per channel unit for `c_…`, per channel unit for `s_…`, nT for `e_…`,
+    /// dimensionless for `q`).
+    pub value: f64,
+    /// Its standard deviation, from the reported covariance.
+    pub sigma: f64,
+    /// 3σ.
+    pub sigma3: f64,
+}
+
+/// The window of the job that computed a version.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
+pub struct VersionWindow {
+    /// Window start (inclusive).
+    #[schema(value_type = String, format = DateTime)]
+    pub start: Epoch,
+    /// Window end (exclusive).
+    #[schema(value_type = String, format = DateTime)]
+    pub end: Epoch,
+    /// First sample instant.
+    #[schema(value_type = String, format = DateTime)]
+    pub first_sample: Epoch,
+    /// Last sample instant.
+    #[schema(value_type = String, format = DateTime)]
+    pub last_sample: Epoch,
+    /// Samples in the window.
+    pub samples: usize,
+}
+
+/// The ephemeris a version's reference field was computed along.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct EphemerisUsed {
+    /// Store id of the upload.
+    pub id: i64,
+    /// Its form.
+    pub kind: EphemerisKind,
+    /// The frame stated with it (state-vector CSV), if any.
+    pub frame: Option<Frame>,
+    /// OBJECT_NAME or the TLE title, if any.
+    pub object_name: Option<String>,
+    /// SHA-256 (hex) of the uploaded text.
+    pub sha256: String,
+}
+
+/// Difference of a version to the version in force when it was computed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct Difference {
+    /// The version compared with.
+    pub version: i64,
+    /// Per parameter (by name): Δ = new − old and Δ/σ with σ = sqrt(σ_new² + σ_old²).
+    pub parameters: BTreeMap<String, ParameterDifference>,
+    /// The largest |Δ/σ| over the parameters both versions estimated.
+    pub max_abs_sigma_units: f64,
+}
+
+/// One parameter's difference to the version in force.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct ParameterDifference {
+    /// New minus old (nT for b, dimensionless for D).
+    pub delta: f64,
+    /// Δ/σ (0 when neither version estimated the parameter).
+    pub sigma_units: f64,
+}
+
+impl StoredVersion {
+    /// The nine parameters in order: b1, b2, b3, D11, D22, D33, D12, D13, D23.
+    pub fn parameters(&self) -> [f64; 9] {
+        let d = &self.d;
+        [
+            self.bias[0],
+            self.bias[1],
+            self.bias[2],
+            d[0][0],
+            d[1][1],
+            d[2][2],
+            d[0][1],
+            d[0][2],
+            d[1][2],
+        ]
+    }
+
+    /// Reads a stored document; a missing or mistyped member is an error naming it.
+    pub fn from_json(text: &str) -> Result<Self, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+
+    /// The document as stored.
+    pub fn to_json(&self) -> Result<String, serde_json::Error> {
+        serde_json::to_string(self)
+    }
+}
