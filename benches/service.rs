@@ -5,7 +5,7 @@
 //!
 //! Run: `cargo bench --bench service` (about a minute; set MAGCAL_BENCH_SAMPLES to change N).
 
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/it/support/mod.rs"]
 mod support;
 
 use std::time::{Duration, Instant};

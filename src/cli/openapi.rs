@@ -2,7 +2,7 @@
 //! `openapi/openapi.json`), generated from the code without starting a server.
 //!
 //! Regenerate the committed file with `cargo run --release -- openapi > openapi/openapi.json`
-//! or write it directly with `--output`; `tests/openapi.rs` fails when the two differ.
+//! or write it directly with `--output`; `tests/it/openapi.rs` fails when the two differ.
 
 use std::io::Write as _;
 use std::path::PathBuf;

@@ -10,7 +10,7 @@
 //! authorization middleware enforces), the
 //! responses that the layers can give on any route, the canonical serialisation
 //! ([`to_json`]), and the `GET /openapi.json` route. The committed `openapi/openapi.json` is
-//! `magcal openapi` output; `tests/openapi.rs` fails when it differs from what the code
+//! `magcal openapi` output; `tests/it/openapi.rs` fails when it differs from what the code
 //! generates.
 
 use std::sync::OnceLock;

@@ -2,8 +2,8 @@
 //! a JSON topic, joined to the magnetometer samples nearest in time within the tolerance; the
 //! report counts the samples without a match; over HTTP the channels are stored and read back.
 
-mod mcap_util;
-mod support;
+use crate::mcap_util;
+use crate::support;
 
 use std::io::Cursor;
 

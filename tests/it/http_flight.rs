@@ -6,7 +6,7 @@
 //! CSV is a 400 with nothing stored; invalid model options are 422; a schedule carries its
 //! model to the jobs it queues.
 
-mod support;
+use crate::support;
 
 use std::time::Duration;
 

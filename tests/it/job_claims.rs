@@ -28,7 +28,8 @@ async fn store_with_job() -> (tempfile::TempDir, Store, String, i64) {
 
 fn calibration(sensor_key: i64) -> NewCalibration {
     // Any well-formed stored document will do: the one of the store-v0 fixture's version 1.
-    let body: StoredVersion = serde_json::from_str(include_str!("data/store-v0/v1.json")).unwrap();
+    let body: StoredVersion =
+        serde_json::from_str(include_str!("../data/store-v0/v1.json")).unwrap();
     NewCalibration {
         sensor_key,
         start: Epoch::from_unix_ns(0),

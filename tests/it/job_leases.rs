@@ -8,7 +8,7 @@
 //! Long jobs come from `MAGCAL_TEST_STAGE_DELAY_MS`, faults from `MAGCAL_TEST_ABORT_SENSOR` and
 //! `MAGCAL_TEST_PANIC_SENSOR` (read by the job pipeline only).
 
-mod support;
+use crate::support;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -189,7 +189,11 @@ async fn supervise(
 ) -> (Service, serde_json::Value, serde_json::Value, usize) {
     let mut aborts = 0;
     let deadline = Instant::now() + Duration::from_secs(300);
-    let finished = |j: &serde_json::Value| j["status"] != "queued" && j["status"] != "running";
+    // A job view with a final status; an error answer (a read that ran out of memory beside
+    // the big job answers 500) is asked again.
+    let finished = |j: &serde_json::Value| {
+        j["status"].is_string() && j["status"] != "queued" && j["status"] != "running"
+    };
     loop {
         assert!(Instant::now() < deadline, "jobs not done; {aborts} aborts");
         let mut service = spawn();

@@ -3,7 +3,7 @@
 //! random layouts are imported identically: the same instants and the tesla values × 10⁹,
 //! bit for bit.
 
-mod mcap_util;
+use crate::mcap_util;
 
 use std::io::Cursor;
 

@@ -338,8 +338,8 @@ async fn admin_token(database: &std::path::Path) -> String {
 }
 
 /// Every route of the API (method, a concrete path, the role it needs; `None`: public): the
-/// authorization matrix of `tests/http_ops.rs`, and the route list the OpenAPI document must
-/// cover exactly (`tests/openapi.rs`).
+/// authorization matrix of `tests/it/http_ops.rs`, and the route list the OpenAPI document must
+/// cover exactly (`tests/it/openapi.rs`).
 pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
     use reqwest::Method as M;
     let s = "/api/v1/satellites/sat/sensors/mag";

@@ -2,7 +2,7 @@
 //! past the end, unknown encapsulations. Each is an error naming the channel and message index
 //! (or the file byte reached), and nothing is stored, through the library and the CLI binary.
 
-mod mcap_util;
+use crate::mcap_util;
 
 use std::io::Cursor;
 use std::path::Path;

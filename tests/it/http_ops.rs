@@ -1,7 +1,7 @@
 //! Operations over HTTP: the authorization matrix (every route × every role and no token),
 //! metrics, the uplink export round trip, and MCAP import through the API.
 
-mod support;
+use crate::support;
 
 use std::time::Duration;
 

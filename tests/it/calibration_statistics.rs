@@ -2,7 +2,7 @@
 //! Monte Carlo NEES (`docs/estimators.md#nees`), TWOSTEP's bias against `consistent`,
 //! constant |R|, poor geometry, outliers, unknown and per-sample noise. All runs are seeded.
 
-mod common;
+use crate::common;
 
 use common::{cone_fields, golden_truth, paper_truth, rng, simulate, sphere_fields, unit_vector};
 use magcal::calibration::linalg::{self, Mat};

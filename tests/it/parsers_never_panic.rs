@@ -112,8 +112,8 @@ fn assert_orbit_error_located(e: &OrbitError) {
     }
 }
 
-const OEM: &str = include_str!("data/ephemeris/sample_oem.txt");
-const OEM_XML: &str = include_str!("data/ephemeris/sample_oem.xml");
+const OEM: &str = include_str!("../data/ephemeris/sample_oem.txt");
+const OEM_XML: &str = include_str!("../data/ephemeris/sample_oem.xml");
 const TELEMETRY: &str = "time,bx_nt,by_nt,bz_nt\n2026-06-01T00:00:00Z,7269.016,2819.758,26588.308\n\
      2026-06-01T00:00:10Z,4667.759,5460.360,26774.553\n2026-06-01T00:00:20+01:00,1,2,3\n";
 const NDJSON: &str = "{\"time\":\"2026-06-01T00:00:00Z\",\"b_nt\":[1,2,3]}\n\n\

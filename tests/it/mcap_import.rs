@@ -3,7 +3,7 @@
 //! summary, big-endian CDR, several channels with a topic mapping, JSON channels of each
 //! accepted shape, non-magnetometer channels skipped with the reason, provenance records.
 
-mod mcap_util;
+use crate::mcap_util;
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;

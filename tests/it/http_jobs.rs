@@ -1,7 +1,7 @@
 //! Jobs on the worker pool: two sensors calibrated in parallel, and cancellation of a queued and
 //! of a running job (no version results from either).
 
-mod support;
+use crate::support;
 
 use std::time::Duration;
 

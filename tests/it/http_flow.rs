@@ -2,7 +2,7 @@
 //! telemetry and OEM ingest, a job, its version within 3 sigma of the truth, the lifecycle with
 //! its audit trail, and a second version compared with the approved one.
 
-mod support;
+use crate::support;
 
 use std::time::Duration;
 

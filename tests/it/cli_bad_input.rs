@@ -4,7 +4,7 @@
 //! UTF-8, and an MCAP file whose header declares a 4 GiB string, read under a tight
 //! address-space limit.
 
-mod mcap_util;
+use crate::mcap_util;
 
 use std::path::Path;
 use std::process::{Command, Output};

@@ -5,7 +5,7 @@ use magcal::orbit::{Ephemeris, Frame, Method, OrbitError, Span};
 use magcal::time::Epoch;
 use magcal::timescale::{TaiInstant, TimeScale};
 
-const SAMPLE: &str = include_str!("data/ephemeris/sample_oem.txt");
+const SAMPLE: &str = include_str!("../data/ephemeris/sample_oem.txt");
 
 fn utc(text: &str) -> Epoch {
     Epoch::parse_rfc3339(text).unwrap()

@@ -2,7 +2,7 @@
 //! (two segments, a covariance block, accelerations), the CLI and HTTP take it, and malformed
 //! XML is an error naming the line and the element.
 
-mod support;
+use crate::support;
 
 use magcal::orbit::{Ephemeris, EphemerisKind, OrbitError, oem};
 
@@ -113,8 +113,8 @@ fn two_segment_kvn() -> String {
 
 #[test]
 fn the_xml_sample_reads_as_the_kvn_sample() {
-    let kvn = oem::parse(include_str!("data/ephemeris/sample_oem.txt")).unwrap();
-    let xml = oem::parse(include_str!("data/ephemeris/sample_oem.xml")).unwrap();
+    let kvn = oem::parse(include_str!("../data/ephemeris/sample_oem.txt")).unwrap();
+    let xml = oem::parse(include_str!("../data/ephemeris/sample_oem.xml")).unwrap();
     assert_eq!(xml.segments[0].metadata, kvn.segments[0].metadata);
     let states = |o: &oem::Oem| -> Vec<_> {
         o.segments[0]

@@ -1,7 +1,7 @@
 //! Crash recovery with the real binary: a job running when the process is killed with SIGKILL is
 //! taken up again after a restart (once its lease expired), and exactly one version results.
 
-mod support;
+use crate::support;
 
 use std::time::{Duration, Instant};
 

@@ -2,7 +2,7 @@
 //! (drift), it is structurally sound OpenAPI 3.1, it documents exactly the routes of the
 //! authorization matrix with the roles they need, and a running server serves it.
 
-mod support;
+use crate::support;
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -337,7 +337,7 @@ fn document_covers_exactly_the_routes_of_the_authorization_matrix() {
     for (path, method, _) in &ops {
         assert!(
             exercised.contains(&(path.clone(), method.clone())),
-            "{} {path} is in the document but not in the authorization matrix (tests/support)",
+            "{} {path} is in the document but not in the authorization matrix (tests/it/support)",
             method.to_uppercase()
         );
     }

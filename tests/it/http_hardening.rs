@@ -2,7 +2,7 @@
 //! answers under a request timeout, a full disk, shutdown with a stalled upload, and the small
 //! contract rules (last admin token, conflicts, start > end, long names, read-back paging).
 
-mod support;
+use crate::support;
 
 use std::io::{Read as _, Write as _};
 use std::net::TcpStream;
@@ -39,25 +39,19 @@ fn csv(n: usize, t0_s: u64, value: f64) -> String {
     s
 }
 
-/// Samples stored in `[start, end)`, counted by one CSV read-back (the server must allow
-/// that many per read-back).
-async fn stored_csv(server: &Binary, path: &str, start: &str, end: &str) -> usize {
-    let r = server
-        .client
-        .get(format!(
-            "{}{path}?start={start}&end={end}&format=csv",
-            server.api
-        ))
-        .send()
+/// Samples in the telemetry table of `database`, counted by a connection of the test (not
+/// through the server: under a 1 s request timeout a read-back of a million samples can time
+/// out itself).
+async fn stored_rows(database: &std::path::Path) -> usize {
+    use sqlx::Connection as _;
+    let url = format!("sqlite://{}?mode=ro", database.display());
+    let mut conn = sqlx::SqliteConnection::connect(&url).await.unwrap();
+    let (count,): (i64,) = sqlx::query_as("SELECT COUNT(*) FROM telemetry")
+        .fetch_one(&mut conn)
         .await
-        .expect("an answer");
-    assert_eq!(r.status().as_u16(), 200);
-    assert!(
-        r.headers().get("x-next-start").is_none(),
-        "more than one page"
-    );
-    let text = r.text().await.unwrap();
-    text.lines().count() - 1
+        .unwrap();
+    conn.close().await.unwrap();
+    usize::try_from(count).unwrap()
 }
 
 /// Samples stored in `[start, end)`, counted by reading back page by page.
@@ -153,19 +147,12 @@ async fn panic_prone_time_strings_get_a_json_4xx_on_every_route_that_takes_a_tim
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn under_a_one_second_timeout_a_408_never_leaves_data_and_a_200_stores_everything() {
     let dir = tempfile::tempdir().unwrap();
-    let server = Binary::start(
-        &dir.path().join("magcal.db"),
-        &[
-            "--request-timeout-s",
-            "1",
-            "--max-readback-samples",
-            "2000000",
-        ],
-    );
+    let database = dir.path().join("magcal.db");
+    let server = Binary::start(&database, &["--request-timeout-s", "1"]);
     server.create_sensor("sat", "mag").await;
     let path = "/satellites/sat/sensors/mag/telemetry";
     let (mut ok, mut timed_out) = (0, 0);
-    let mut t0 = 0u64;
+    let (mut t0, mut expected) = (0u64, 0usize);
     // Batches that grow until several straddle the deadline, two at a time so that they
     // compete for the database, each in its own time range.
     let mut n = 20_000usize;
@@ -177,24 +164,25 @@ async fn under_a_one_second_timeout_a_408_never_leaves_data_and_a_200_stores_eve
             server.post_body(path, "text/csv", body)
         });
         let answers = futures_util::future::join_all(sends).await;
-        for ((start, count), (status, v)) in batches.iter().zip(answers) {
-            let from = epoch(*start);
-            let to = epoch(start + *count as u64);
-            let found = stored_csv(&server, path, &from, &to).await;
+        let mut statuses = Vec::new();
+        for ((_, count), (status, v)) in batches.iter().zip(answers) {
             match status {
                 200 => {
                     ok += 1;
                     assert_eq!(v["stored"], *count, "{v}");
-                    assert_eq!(found, *count, "a 200 stored only {found} of {count}");
+                    expected += count;
                 }
                 408 => {
                     timed_out += 1;
                     assert_eq!(v["error"]["code"], "request_timeout", "{v}");
-                    assert_eq!(found, 0, "a 408 left {found} of {count} samples stored");
                 }
                 other => panic!("batch of {count}: unexpected {other} {v}"),
             }
+            statuses.push((count, status));
         }
+        // Every 200 stored all of its batch and every 408 nothing (the batches do not overlap).
+        let found = stored_rows(&database).await;
+        assert_eq!(found, expected, "stored rows after batches {statuses:?}");
         n *= 2;
     }
     eprintln!("{ok} batches answered 200, {timed_out} answered 408");

@@ -4,7 +4,7 @@
 //! the uplink exports are byte-identical, and a new job compares itself with the migrated
 //! version in force.
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 use std::time::Duration;

@@ -1,7 +1,7 @@
 //! `magcal calibrate` end to end: the built binary on the golden cases, both reference column
 //! forms, the JSON layout, and bad input (exit code 2, one line naming line and column).
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Output};

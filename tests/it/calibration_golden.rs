@@ -2,7 +2,7 @@
 //! TWOSTEP and consistent estimates and sigmas in the reference configuration "H" (and "B0"),
 //! to the tolerances of the golden README.
 
-mod common;
+use crate::common;
 
 use common::{golden_expected, golden_samples, nums};
 use magcal::calibration::{

@@ -7,7 +7,7 @@ use magcal::geomag::FieldModel;
 use magcal::geomag::igrf::Igrf14;
 use magcal::time::Epoch;
 
-const SAMPLE: &str = include_str!("data/ephemeris/sample_oem.txt");
+const SAMPLE: &str = include_str!("../data/ephemeris/sample_oem.txt");
 const HEADER: &str = "time,x_km,y_km,z_km,lat_deg,lon_deg,alt_km,rx_nt,ry_nt,rz_nt,r_nt";
 
 struct Dir(tempfile::TempDir);

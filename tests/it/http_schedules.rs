@@ -2,7 +2,7 @@
 //! runs, delete (204, then 404), the roles (viewer reads, operator writes), and the rejections
 //! (bad cron 422, unknown sensor 404, bad window or minimum 422, unknown field 400).
 
-mod support;
+use crate::support;
 
 use magcal::jobs::cron::next_due;
 use magcal::time::Epoch;

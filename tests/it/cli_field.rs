@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use magcal::cli::field::OUTPUT_COLUMNS;
 use magcal::tabular::Table;
 
-const VECTORS: &str = include_str!("data/igrf/vectors_dev.csv");
+const VECTORS: &str = include_str!("../data/igrf/vectors_dev.csv");
 
 fn run(dir: &Path, name: &str, input: &str, extra: &[&str]) -> Output {
     let path = dir.join(name);

@@ -3,7 +3,7 @@
 //! a 400 naming the line and channel with nothing stored; a repeated instant with other channel
 //! values is a conflict (the first sample kept). And the store API the job pipeline reads.
 
-mod support;
+use crate::support;
 
 use magcal::store::Store;
 use magcal::time::Epoch;

@@ -1,7 +1,7 @@
 //! Telemetry ingest over HTTP: formats, duplicates, all-or-nothing on a late malformed line,
 //! and the error statuses (404, 413, 415) with JSON bodies; plus read-back by window.
 
-mod support;
+use crate::support;
 
 use serde_json::json;
 use support::TestServer;

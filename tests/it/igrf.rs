@@ -6,8 +6,8 @@ use magcal::geomag::{FieldError, FieldModel, Igrf14};
 use magcal::tabular::{Record, Table};
 use magcal::time::Epoch;
 
-const OFFICIAL: &str = include_str!("data/igrf/official_testvalues.csv");
-const VECTORS: &str = include_str!("data/igrf/vectors_dev.csv");
+const OFFICIAL: &str = include_str!("../data/igrf/official_testvalues.csv");
+const VECTORS: &str = include_str!("../data/igrf/vectors_dev.csv");
 
 /// Rows of a CSV as (record accessor by column name).
 fn rows(text: &str) -> Vec<Vec<(String, String)>> {
