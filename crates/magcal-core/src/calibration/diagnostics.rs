@@ -210,7 +210,9 @@ impl NeweyWest {
         sum
     }
 
-    /// S = Σ W Wᵀ / (L+1), after draining the trailing windows.
+    /// S = Σ W Wᵀ / (L+1), after draining the trailing windows: the one serial pass that the
+    /// chunked passes are tested against.
+    #[cfg(test)]
     pub fn finish(mut self) -> Matrix {
         self.drain();
         let lags = self.lags;

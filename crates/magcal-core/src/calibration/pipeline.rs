@@ -20,6 +20,8 @@ use super::result::{Calibration, NoiseReport, ResidualRms, SampleCounts};
 use super::robust;
 use super::twostep::{self, TwoStepSolution};
 use super::{CalibrationError, Method, Noise, Options, Sample};
+use rayon::prelude::*;
+use std::ops::Range;
 
 /// The outcome of stage one on a fixed sample set.
 struct StageOne<const N: usize> {
@@ -470,8 +472,64 @@ struct Serial<const N: usize> {
     conservative: Mat<N>,
 }
 
+/// Samples per chunk of the parallel diagnostics passes.
+const DIAGNOSTICS_CHUNK: usize = 1 << 15;
+
+/// The sample ranges of the chunks of a parallel pass over `len` samples.
+fn diagnostics_chunks(len: usize) -> impl IndexedParallelIterator<Item = Range<usize>> {
+    (0..len.div_ceil(DIAGNOSTICS_CHUNK))
+        .into_par_iter()
+        .map(move |c| c * DIAGNOSTICS_CHUNK..((c + 1) * DIAGNOSTICS_CHUNK).min(len))
+}
+
+/// The Newey–West long-run covariance S (bandwidth `lags`) of the scores `psi(k)` of the
+/// included samples, in time order, computed in parallel chunks: each chunk primes its window
+/// with the `lags` included samples before it (so the windows are those of one serial pass),
+/// the last one drains the trailing windows, and the raw sums are added in chunk order.
+fn long_run_covariance<const N: usize>(
+    included: &[bool],
+    lags: usize,
+    psi: impl Fn(usize) -> [f64; N] + Sync,
+) -> Matrix {
+    let len = included.len();
+    let last = len.div_ceil(DIAGNOSTICS_CHUNK).saturating_sub(1);
+    let parts: Vec<Matrix> = diagnostics_chunks(len)
+        .enumerate()
+        .map(|(c, range)| {
+            let mut nw = NeweyWest::new(N, lags);
+            let before: Vec<usize> = (0..range.start)
+                .rev()
+                .filter(|&k| included[k])
+                .take(lags)
+                .collect();
+            for &k in before.iter().rev() {
+                nw.prime(&psi(k));
+            }
+            for k in range.filter(|&k| included[k]) {
+                nw.push(&psi(k));
+            }
+            if c == last {
+                nw.drain();
+            }
+            nw.into_sum()
+        })
+        .collect();
+    let mut sum = Matrix::zeros(N);
+    for part in &parts {
+        sum.data
+            .iter_mut()
+            .zip(&part.data)
+            .for_each(|(s, p)| *s += p);
+    }
+    NeweyWest::scale_sum(sum, lags)
+}
+
 /// Lag-1 autocorrelation of the normalised residuals and the Newey–West covariance of p,
 /// from the per-sample terms ψ_k = J_k r_k / v_k − c_k of the corrected score.
+///
+/// Two passes in parallel chunks (the residuals, then the long-run covariance): each chunk of
+/// the second pass primes its window with the L included samples before it, so the windows
+/// are those of one pass in time order, and the raw sums are added in chunk order.
 fn serial_diagnostics<const N: usize>(
     problem: &Problem<'_>,
     included: &[bool],
@@ -480,24 +538,17 @@ fn serial_diagnostics<const N: usize>(
 ) -> Serial<N> {
     let corr = params.correction();
     let g = linalg::invert(&corr).unwrap_or(linalg::IDENTITY3);
-    let terms = |k: usize, b: &[f64; 3], r: f64| {
-        let a = params.apply(b);
+    let terms = |k: usize| {
+        let (b, r) = problem.sample(k);
+        let a = params.apply(&b);
         let rho = linalg::norm3(&a).max(f64::MIN_POSITIVE);
         let u = a.map(|v| v / rho);
         let (v, trace) = problem.radial_moments(k, &u);
         let resid = rho - r - (trace - v) / (2.0 * r);
-        (u, v, resid)
+        (b, u, v, resid)
     };
-    let mut e = Vec::with_capacity(included.len());
-    problem.for_each_included(included, |k, b, r| {
-        let (_, v, resid) = terms(k, &b, r);
-        e.push(resid / v.sqrt());
-    });
-    let lag1 = diagnostics::lag1_autocorrelation(&e);
-    let lags = diagnostics::newey_west_lags(e.len(), lag1);
-    let mut nw = NeweyWest::new(N, lags);
-    problem.for_each_included(included, |k, b, r| {
-        let (u, v, resid) = terms(k, &b, r);
+    let psi = |k: usize| -> [f64; N] {
+        let (b, u, v, resid) = terms(k);
         let j = consistent::jacobian_row::<N>(&u, &b);
         let w = linalg::mat_vec(&g, &linalg::mat_vec(&problem.covariance(k), &u));
         let m = |i: usize, l: usize| u[i] * w[l];
@@ -512,10 +563,20 @@ fn serial_diagnostics<const N: usize>(
             m(0, 2) + m(2, 0),
             m(1, 2) + m(2, 1),
         ];
-        let psi: [f64; N] = std::array::from_fn(|i| (j[i] * resid - c[i]) / v);
-        nw.push(&psi);
-    });
-    let s = nw.finish();
+        std::array::from_fn(|i| (j[i] * resid - c[i]) / v)
+    };
+    let included = &included[..problem.samples.len().min(included.len())];
+    let e: Vec<f64> = diagnostics_chunks(included.len())
+        .flat_map_iter(|range| {
+            range.filter(|&k| included[k]).map(|k| {
+                let (_, _, v, resid) = terms(k);
+                resid / v.sqrt()
+            })
+        })
+        .collect();
+    let lag1 = diagnostics::lag1_autocorrelation(&e);
+    let lags = diagnostics::newey_west_lags(e.len(), lag1);
+    let s = long_run_covariance::<N>(included, lags, psi);
     let mut p = Matrix::zeros(N);
     for i in 0..N {
         for jj in 0..N {
@@ -532,5 +593,39 @@ fn serial_diagnostics<const N: usize>(
         lags,
         newey_west: to_mat(&sandwich),
         conservative: to_mat(&conservative),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The chunked long-run covariance is the serial one: chunk boundaries, excluded samples
+    /// on both sides of a boundary and the trailing windows included.
+    #[test]
+    fn chunked_newey_west_equals_one_serial_pass() {
+        let len = 2 * DIAGNOSTICS_CHUNK + 1234;
+        let boundary = DIAGNOSTICS_CHUNK;
+        let included: Vec<bool> = (0..len)
+            .map(|k| k % 5 != 2 && !(boundary - 7..boundary + 3).contains(&k))
+            .collect();
+        let psi = |k: usize| -> [f64; 3] {
+            let x = k as f64;
+            [
+                (x * 0.37).sin(),
+                (x * 0.011).cos() + 0.2,
+                ((k * 7919) % 101) as f64 / 50.0 - 1.0,
+            ]
+        };
+        let lags = 13;
+        let mut serial = NeweyWest::new(3, lags);
+        for k in (0..len).filter(|&k| included[k]) {
+            serial.push(&psi(k));
+        }
+        let serial = serial.finish();
+        let chunked = long_run_covariance::<3>(&included, lags, psi);
+        for (a, b) in serial.data.iter().zip(&chunked.data) {
+            assert!((a - b).abs() <= 1e-9 * a.abs().max(1e-12), "{a} vs {b}");
+        }
     }
 }
