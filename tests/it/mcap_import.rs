@@ -568,3 +568,107 @@ fn topic_mapping_syntax() {
         "\"header\""
     );
 }
+
+/// `n` ROS 2 messages 10 ms apart in log time whose header stamp is `stamp(i)`.
+fn ros2_with_stamps(n: usize, stamp: impl Fn(i64) -> i64) -> Vec<u8> {
+    let t0 = 1_700_000_000_000_000_000_i64;
+    let messages: Vec<MsgSpec> = (0..n as i64)
+        .map(|i| MsgSpec {
+            channel: 0,
+            log_time: (t0 + i * 10_000_000) as u64,
+            data: mag_cdr(
+                stamp(i),
+                [2e-5 + i as f64 * 1e-9, -1e-5, 4.5e-5],
+                "mag",
+                false,
+            ),
+        })
+        .collect();
+    write_mcap(ros2_options(None), &[ros2_channel("/mag")], &messages)
+}
+
+#[test]
+fn header_stamps_that_do_not_move_are_refused_with_the_log_time_suggested() {
+    let t0 = 1_700_000_000_000_000_000_i64;
+    let n = 500;
+    // A driver that never sets the stamp (all zero), and one that updates it only every
+    // fifth message (4 of 5 repeat the previous one).
+    for (what, bytes) in [
+        ("zero stamps", ros2_with_stamps(n, |_| 0)),
+        (
+            "stale stamps",
+            ros2_with_stamps(n, |i| t0 + (i / 5) * 50_000_000),
+        ),
+    ] {
+        let err = read(&bytes, &McapOptions::default()).unwrap_err();
+        let text = err.to_string();
+        assert!(
+            matches!(err, McapError::StampsRepeat { .. }),
+            "{what}: {err:?}"
+        );
+        assert!(
+            text.contains("\"/mag\"") && text.contains("time_source=log"),
+            "{what}: {text}"
+        );
+        assert!(text.contains(&format!("of {n} messages")), "{what}: {text}");
+        // The log time gives every sample, exactly.
+        let log = read(&bytes, &with_time(TimeSource::LogTime)).unwrap();
+        let times: Vec<i64> = log.channels[0]
+            .samples
+            .iter()
+            .map(|s| s.time.unix_ns())
+            .collect();
+        let want: Vec<i64> = (0..n as i64).map(|i| t0 + i * 10_000_000).collect();
+        assert_eq!(times, want, "{what}");
+    }
+    // At most a tenth repeated (a few stuck stamps in a good recording) still imports by
+    // header stamp; one more is refused.
+    let every_tenth = ros2_with_stamps(n, |i| t0 + (i - i64::from(i % 10 == 9)) * 10_000_000);
+    assert_eq!(
+        read(&every_tenth, &McapOptions::default())
+            .unwrap()
+            .channels[0]
+            .samples
+            .len(),
+        n
+    );
+    let one_more = ros2_with_stamps(n, |i| {
+        t0 + (i - i64::from(i % 10 == 9 || i == 4)) * 10_000_000
+    });
+    assert!(matches!(
+        read(&one_more, &McapOptions::default()),
+        Err(McapError::StampsRepeat {
+            stuck: 51,
+            messages: 500,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn json_t_ns_as_a_decimal_string_is_read_exactly() {
+    let bytes = json_file(&[
+        r#"{"t_ns": "1700000000000000001", "b_nt": [1, 2, 3]}"#,
+        r#"{"t_ns": 1700000000000000002, "b_nt": [4, 5, 6]}"#,
+    ]);
+    let c = read(&bytes, &McapOptions::default()).unwrap();
+    let times: Vec<i64> = c.channels[0]
+        .samples
+        .iter()
+        .map(|s| s.time.unix_ns())
+        .collect();
+    assert_eq!(
+        times,
+        [1_700_000_000_000_000_001, 1_700_000_000_000_000_002]
+    );
+    let err = read(
+        &json_file(&[r#"{"t_ns": "17e17", "b_nt": [1, 2, 3]}"#]),
+        &McapOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("t_ns \"17e17\"") && err.contains("message 0"),
+        "{err}"
+    );
+}

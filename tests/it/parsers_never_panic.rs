@@ -193,6 +193,7 @@ fn assert_mcap_error_located(e: &McapError) {
         | McapError::TooLarge { .. } => assert!(shown.contains("byte"), "{shown}"),
         McapError::Message { .. } => assert!(shown.contains("message "), "{shown}"),
         McapError::Channel { .. } => assert!(shown.contains("(id "), "{shown}"),
+        McapError::StampsRepeat { .. } => assert!(shown.contains("on topic "), "{shown}"),
         // Whole-file verdicts: nothing more local to name.
         McapError::Statistics(_)
         | McapError::NoMagnetometer { .. }

@@ -463,6 +463,19 @@ pub enum McapError {
         /// The channels skipped: (topic, reason).
         skipped: Vec<(String, String)>,
     },
+    /// More than a tenth of a channel's header stamps are zero or repeat the previous one
+    /// while the log times differ: the stamps do not tell the sample times.
+    #[error(
+        "{stuck} of {messages} messages on topic {topic:?} have a header stamp that is zero or repeats the previous one while their log times differ: the recorder's stamps are not the sample times; import with time_source=log (CLI: --time-source log)"
+    )]
+    StampsRepeat {
+        /// The topic.
+        topic: String,
+        /// Messages with a zero or repeated stamp.
+        stuck: u64,
+        /// Messages of the channel with a sample.
+        messages: u64,
+    },
     /// Several topics carry magnetometer data and no mapping says which sensor each is.
     #[error("the file has magnetometer data on several topics ({}); map each topic to a sensor (TOPIC=SENSOR)", .topics.join(", "))]
     SeveralTopics {

@@ -2,7 +2,8 @@
 //!
 //! Accepted message shapes: a JSON object with
 //! - a time, one of (first present wins): `t_ns` (integer ns since the Unix epoch, UTC; read
-//!   as an integer, never through `f64`), `time` (RFC 3339 UTC string), or a ROS-style
+//!   as an integer, never through `f64`; a JSON number or a decimal string, protobuf's JSON form
+//!   of a 64-bit integer), `time` (RFC 3339 UTC string), or a ROS-style
 //!   `header.stamp` object `{sec, nanosec}` (`nsec` is accepted for `nanosec`). The time is
 //!   only required when the header time source is used;
 //! - a field, exactly one of: `b_nt` (or `b_nT`) `[x, y, z]` in nT, or `magnetic_field`
@@ -17,8 +18,44 @@ use serde::Deserialize;
 /// Nanotesla per tesla.
 const NT_PER_T: f64 = 1e9;
 
+/// `t_ns` as a JSON integer or a decimal string (`"1700000000000000001"`, optionally signed).
+fn integer_or_decimal_string<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Option<i64>, D::Error> {
+    let Some(value) = Option::<serde_json::Value>::deserialize(deserializer)? else {
+        return Ok(None);
+    };
+    ns_of(&value).map(Some).map_err(serde::de::Error::custom)
+}
+
+/// `t_ns` from a JSON value: an integer, or a decimal string.
+fn ns_of(value: &serde_json::Value) -> Result<i64, String> {
+    match value {
+        serde_json::Value::String(text) => decimal_ns(text),
+        serde_json::Value::Number(n) if n.is_f64() => Err(format!(
+            "t_ns {n} is a floating point number, not an integer number of ns"
+        )),
+        other => other
+            .as_i64()
+            .ok_or_else(|| format!("t_ns {other} is not an integer number of ns")),
+    }
+}
+
+/// A decimal string of integer ns: digits with an optional sign, nothing else.
+fn decimal_ns(text: &str) -> Result<i64, String> {
+    let digits = text.strip_prefix(['-', '+']).unwrap_or(text);
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return Err(format!(
+            "t_ns {text:?} is not a decimal integer number of ns"
+        ));
+    }
+    text.parse::<i64>()
+        .map_err(|_| format!("t_ns {text:?} is out of the range of 64-bit ns"))
+}
+
 #[derive(Deserialize)]
 struct Message {
+    #[serde(default, deserialize_with = "integer_or_decimal_string")]
     t_ns: Option<i64>,
     time: Option<String>,
     header: Option<Header>,
@@ -121,10 +158,7 @@ fn stamp_ns(sec: i64, nanosec: u32) -> Result<i64, String> {
 /// then `time`, then `header.stamp`); `None` when it has none.
 pub(super) fn time_of(v: &serde_json::Value) -> Result<Option<i64>, String> {
     if let Some(t) = v.get("t_ns") {
-        return t
-            .as_i64()
-            .map(Some)
-            .ok_or_else(|| format!("t_ns {t} is not an integer number of ns"));
+        return ns_of(t).map(Some);
     }
     if let Some(t) = v.get("time") {
         let text = t
@@ -185,6 +219,25 @@ mod tests {
         );
         assert_eq!(time_of(&v(r#"{"temp": 1}"#)), Ok(None));
         assert!(time_of(&v(r#"{"t_ns": 1.5}"#)).is_err());
+        // protobuf's JSON form of a 64-bit integer: a decimal string.
+        assert_eq!(
+            time_of(&v(r#"{"t_ns": "1700000000000000001"}"#)),
+            Ok(Some(1_700_000_000_000_000_001))
+        );
+        assert_eq!(time_of(&v(r#"{"t_ns": "-5"}"#)), Ok(Some(-5)));
+        for bad in [
+            r#""1.5""#,
+            r#""""#,
+            r#""12a""#,
+            r#""99999999999999999999""#,
+            r#"" 1""#,
+        ] {
+            let err = time_of(&v(&format!(r#"{{"t_ns": {bad}}}"#))).unwrap_err();
+            assert!(err.contains("t_ns"), "{bad}: {err}");
+        }
+        let s = decode(br#"{"t_ns": "1700000000000000001", "b_nt": [1, 2, 3]}"#).unwrap();
+        assert_eq!(s.time_ns, Some(1_700_000_000_000_000_001));
+        assert!(decode(br#"{"t_ns": "1e9", "b_nt": [1, 2, 3]}"#).is_err());
         assert!(
             time_of(&v(
                 r#"{"header": {"stamp": {"sec": 1, "nanosec": 1000000000}}}"#

@@ -143,6 +143,41 @@ struct Channel {
     samples: Vec<TelemetrySample>,
     /// The auxiliary mappings (indices of [`McapOptions::aux`]) that read this channel.
     aux: Vec<usize>,
+    /// Header stamps that do not move while the log time does.
+    stamps: StampCheck,
+}
+
+/// The fewest samples of a channel on which the header-stamp check judges.
+const STAMP_CHECK_MIN_SAMPLES: u64 = 10;
+
+/// Counts the samples of a channel whose header stamp is zero, or equals the previous
+/// sample's while the log time differs: the sign of a driver that never sets `header.stamp`
+/// (streaming, no memory per sample).
+#[derive(Debug, Default)]
+struct StampCheck {
+    samples: u64,
+    stuck: u64,
+    /// The previous sample's (stamp, log time).
+    last: Option<(i64, u64)>,
+}
+
+impl StampCheck {
+    fn add(&mut self, stamp_ns: i64, log_time: u64) {
+        self.samples += 1;
+        let repeats = self
+            .last
+            .is_some_and(|(stamp, log)| stamp == stamp_ns && log != log_time);
+        if stamp_ns == 0 || repeats {
+            self.stuck += 1;
+        }
+        self.last = Some((stamp_ns, log_time));
+    }
+
+    /// Whether more than a tenth of the samples are stuck, on a channel of at least
+    /// [`STAMP_CHECK_MIN_SAMPLES`] samples (a ratio over a handful of messages says nothing).
+    fn fails(&self) -> bool {
+        self.samples >= STAMP_CHECK_MIN_SAMPLES && self.stuck.saturating_mul(10) > self.samples
+    }
 }
 
 struct State<'o> {
@@ -368,6 +403,7 @@ impl<'o> State<'o> {
             messages: 0,
             samples: Vec::new(),
             aux,
+            stamps: StampCheck::default(),
         });
         Ok(())
     }
@@ -429,6 +465,9 @@ impl<'o> State<'o> {
                 detail,
             })?;
         if let Some(s) = sample {
+            if time_source == TimeSource::HeaderStamp {
+                ch.stamps.add(s.time.unix_ns(), log_time);
+            }
             ch.samples.push(s);
         }
         self.last = Some((c, index));
@@ -496,6 +535,13 @@ impl<'o> State<'o> {
                     });
                 }
             }
+        }
+        if let Some(c) = self.channels.iter().find(|c| c.stamps.fails()) {
+            return Err(McapError::StampsRepeat {
+                topic: c.topic.clone(),
+                stuck: c.stamps.stuck,
+                messages: c.stamps.samples,
+            });
         }
         let topics: Vec<&str> = self.channels.iter().map(|c| c.topic.as_str()).collect();
         let join = self.aux.finish(&self.options.aux, &topics)?;
