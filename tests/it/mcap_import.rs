@@ -672,3 +672,66 @@ fn json_t_ns_as_a_decimal_string_is_read_exactly() {
         "{err}"
     );
 }
+
+#[test]
+fn a_file_compressed_as_a_whole_reads_as_the_plain_file() {
+    let (n, t0) = (300, 1_700_000_000_000_000_000_i64);
+    for options in [ros2_options(None), ros2_options(Some(Compression::Lz4))] {
+        let plain = write_mcap(options, &[ros2_channel("/mag")], &ros2_series(n, t0, false));
+        let whole = zstd::encode_all(plain.as_slice(), 3).unwrap();
+        assert_ne!(whole, plain);
+        let c = read(&whole, &McapOptions::default()).unwrap();
+        assert_eq!(c.channels[0].samples, ros2_series_expected(n, t0));
+        // A truncated compressed file is an error, not a shorter import.
+        let cut = whole.get(..whole.len() - 7).unwrap();
+        assert!(read(cut, &McapOptions::default()).is_err());
+    }
+}
+
+#[test]
+fn messages_compressed_one_by_one_read_exactly_and_bad_frames_are_named() {
+    let (n, t0) = (200, 1_700_000_000_000_000_000_i64);
+    // rosbag2's `compression_mode: message`: every payload is its own zstd frame.
+    let compressed: Vec<MsgSpec> = ros2_series(n, t0, false)
+        .into_iter()
+        .map(|m| MsgSpec {
+            data: zstd::encode_all(m.data.as_slice(), 3).unwrap(),
+            ..m
+        })
+        .collect();
+    let bytes = write_mcap(ros2_options(None), &[ros2_channel("/mag")], &compressed);
+    let c = read(&bytes, &McapOptions::default()).unwrap();
+    assert_eq!(c.channels[0].samples, ros2_series_expected(n, t0));
+
+    // A frame that does not decompress, at message 3.
+    let mut bad = compressed.clone();
+    let frame = &mut bad[3].data;
+    let len = frame.len();
+    frame.truncate(len - 4);
+    let e = read(
+        &write_mcap(ros2_options(None), &[ros2_channel("/mag")], &bad),
+        &McapOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("message 3") && e.contains("zstd"), "{e}");
+
+    // A frame that inflates past the record limit is refused, not inflated.
+    let bomb = zstd::encode_all(vec![0u8; 4 << 20].as_slice(), 19).unwrap();
+    let mut big = compressed;
+    big[0].data = bomb;
+    let options = McapOptions {
+        max_record_bytes: 1 << 20,
+        ..McapOptions::default()
+    };
+    let e = read(
+        &write_mcap(ros2_options(None), &[ros2_channel("/mag")], &big),
+        &options,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("message 0") && e.contains("max_record_bytes"),
+        "{e}"
+    );
+}

@@ -81,6 +81,7 @@ pub fn json_channel(topic: &'static str) -> ChannelSpec {
 }
 
 /// One message of a fixture: the channel (index into the specs), log time, payload.
+#[derive(Clone)]
 pub struct MsgSpec {
     pub channel: usize,
     pub log_time: u64,

@@ -38,6 +38,7 @@ mod records;
 
 use std::collections::BTreeMap;
 use std::fmt;
+use std::io::Read as _;
 use std::str::FromStr;
 
 use serde::Serialize;
@@ -523,8 +524,32 @@ fn skipped_list(skipped: &[(String, String)]) -> String {
 
 /// Reads a whole MCAP stream and decodes its magnetometer channels (see the module doc).
 pub fn read_mcap<R: std::io::Read>(
-    reader: R,
+    mut reader: R,
     options: &McapOptions,
 ) -> Result<McapContents, McapError> {
-    reader::read(reader, options)
+    let mut head = [0u8; 4];
+    let mut got = 0;
+    while got < head.len() {
+        match reader.read(head.get_mut(got..).unwrap_or_default()) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(source) => return Err(McapError::Io { source, offset: 0 }),
+        }
+    }
+    let head = head.get(..got).unwrap_or_default();
+    let whole = std::io::Cursor::new(head.to_vec()).chain(reader);
+    if head == ZSTD_MAGIC {
+        // A file compressed as a whole (`.mcap.zstd`, as rosbag2's `compression_mode: file`
+        // writes it): read through a streaming decoder; offsets in errors are then offsets in
+        // the decompressed stream.
+        let decoder = zstd::stream::read::Decoder::new(whole)
+            .map_err(|source| McapError::Io { source, offset: 0 })?;
+        reader::read(decoder, options)
+    } else {
+        reader::read(whole, options)
+    }
 }
+
+/// The first four bytes of a zstd frame (RFC 8878: 0xFD2FB528, little endian).
+pub(crate) const ZSTD_MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];

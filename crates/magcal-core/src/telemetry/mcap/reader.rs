@@ -147,6 +147,24 @@ struct Channel {
     stamps: StampCheck,
 }
 
+/// A message payload compressed as one zstd frame, inflated; at most `limit` bytes.
+fn inflate_message(payload: &[u8], limit: usize) -> Result<Vec<u8>, String> {
+    let decoder = zstd::stream::read::Decoder::with_buffer(payload)
+        .map_err(|e| format!("zstd-compressed message: {e}"))?;
+    let mut out = Vec::with_capacity(payload.len().saturating_mul(4).min(limit));
+    let cap = u64::try_from(limit).unwrap_or(u64::MAX).saturating_add(1);
+    decoder
+        .take(cap)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("zstd-compressed message: {e}"))?;
+    if out.len() > limit {
+        return Err(format!(
+            "zstd-compressed message inflates to more than {limit} bytes (max_record_bytes)"
+        ));
+    }
+    Ok(out)
+}
+
 /// The fewest samples of a channel on which the header-stamp check judges.
 const STAMP_CHECK_MIN_SAMPLES: u64 = 10;
 
@@ -449,6 +467,26 @@ impl<'o> State<'o> {
         };
         let index = ch.messages;
         ch.messages += 1;
+        let inflated;
+        let read_here = !matches!(ch.kind, Kind::Skipped(_)) || !ch.aux.is_empty();
+        let payload = if read_here && payload.starts_with(&super::ZSTD_MAGIC) {
+            // rosbag2's `compression_mode: message`: each payload is one zstd frame.
+            inflated =
+                inflate_message(payload, self.options.max_record_bytes).map_err(|detail| {
+                    McapError::Message {
+                        at: MessageRef {
+                            topic: ch.topic.clone(),
+                            channel_id,
+                            index,
+                        },
+                        log_time,
+                        detail,
+                    }
+                })?;
+            inflated.as_slice()
+        } else {
+            payload
+        };
         let sample = decode(ch, payload, log_time, time_source)
             .and_then(|s| {
                 self.aux
