@@ -4,7 +4,9 @@
 //! [--topic TOPIC[=SENSOR] ...] [--time-source header|log] [--aux TOPIC[:FIELD]=CHANNEL ...]
 //! [--aux-tolerance-s S] [--format text|json]` reads an MCAP
 //! file streaming ([`crate::telemetry::mcap`]), then stores every imported channel in one
-//! transaction (`Store::import_mcap`): all or nothing. Without `--topic`, the file's one
+//! transaction (`Store::import_mcap`): all or nothing. `FILE` may be a rosbag2 folder: its
+//! files, in `metadata.yaml` order ([`crate::telemetry::rosbag2`]), are read first and then
+//! stored in one transaction (`Store::import_mcap_files`). Without `--topic`, the file's one
 //! magnetometer topic goes to `--sensor`; with `--topic`, only the listed topics are imported,
 //! each into its sensor (`--sensor` when none is given). The answer lists, per channel, the
 //! samples imported, the duplicates and, for a skipped channel, the reason, plus the time source
@@ -26,6 +28,7 @@ use crate::telemetry::mcap::{
     AuxMapping, McapImportReport, McapOptions, TimeSource, TopicMapping, TopicSelection,
     parse_tolerance_s, read_mcap,
 };
+use crate::telemetry::rosbag2;
 
 /// Arguments of `magcal import`.
 #[derive(Debug, clap::Args)]
@@ -46,7 +49,8 @@ pub enum ImportKind {
 /// Arguments of `magcal import mcap`.
 #[derive(Debug, clap::Args)]
 pub struct McapArgs {
-    /// The MCAP file.
+    /// The MCAP file (`.mcap`, or `.mcap.zstd` compressed as a whole), or a rosbag2 folder
+    /// (`metadata.yaml` and its files, read in recording order in one transaction).
     pub file: PathBuf,
     /// The satellite id.
     #[arg(long)]
@@ -138,33 +142,104 @@ fn run_mcap(args: &McapArgs) -> Result<(), CliError> {
         }
         Ok::<_, CliError>(store)
     })?;
-    let path = args.file.display();
-    let file = std::fs::File::open(&args.file)
-        .map_err(|e| CliError::BadInput(format!("{path}: cannot open: {e}")))?;
-    let contents = read_mcap(BufReader::with_capacity(1 << 16, file), &options)
-        .map_err(|e| CliError::BadInput(format!("{path}: {e}")))?;
-    let report = runtime.block_on(async {
-        let report = store
-            .import_mcap(&args.satellite, &args.sensor, &contents)
+    let files = input_files(&args.file)?;
+    let mut contents = Vec::with_capacity(files.len());
+    for (_, path) in &files {
+        let shown = path.display();
+        let file = std::fs::File::open(path)
+            .map_err(|e| CliError::BadInput(format!("{shown}: cannot open: {e}")))?;
+        let read = read_mcap(BufReader::with_capacity(1 << 16, file), &options)
+            .map_err(|e| CliError::BadInput(format!("{shown}: {e}")))?;
+        contents.push(read);
+    }
+    let reports = runtime.block_on(async {
+        let reports = store
+            .import_mcap_files(&args.satellite, &args.sensor, &contents)
             .await
             .map_err(store_error);
         store.close().await;
-        report
+        reports
     })?;
-    let text = match args.format {
-        TextOrJson::Json => {
-            let mut t = serde_json::to_string_pretty(&report)
-                .map_err(|e| CliError::Failed(format!("cannot encode the report: {e}")))?;
-            t.push('\n');
-            t
+    let text = if args.file.is_dir() {
+        folder_output(args, &files, &reports)?
+    } else {
+        let report = reports
+            .first()
+            .ok_or_else(|| CliError::Failed("no report of the import".into()))?;
+        match args.format {
+            TextOrJson::Json => json_text(report)?,
+            TextOrJson::Text => report_text(report, &args.satellite),
         }
-        TextOrJson::Text => report_text(&report, &args.satellite),
     };
     let mut stdout = std::io::stdout().lock();
     stdout
         .write_all(text.as_bytes())
         .and_then(|()| stdout.flush())
         .map_err(|e| CliError::Failed(format!("cannot write the output: {e}")))
+}
+
+/// The MCAP files to read: the file itself, or the storage files of a rosbag2 folder in the
+/// order of its `metadata.yaml`, as (name, path).
+fn input_files(path: &std::path::Path) -> Result<Vec<(String, PathBuf)>, CliError> {
+    if !path.is_dir() {
+        return Ok(vec![(path.display().to_string(), path.to_path_buf())]);
+    }
+    let metadata = path.join("metadata.yaml");
+    let text = std::fs::read_to_string(&metadata).map_err(|e| {
+        CliError::BadInput(format!(
+            "{}: not a rosbag2 folder: cannot read metadata.yaml: {e}",
+            path.display()
+        ))
+    })?;
+    let names = rosbag2::bag_files(&text)
+        .map_err(|e| CliError::BadInput(format!("{}: {e}", metadata.display())))?;
+    Ok(names
+        .into_iter()
+        .map(|name| {
+            let file = path.join(&name);
+            (name, file)
+        })
+        .collect())
+}
+
+/// The answer for a rosbag2 folder: one report per file, in recording order.
+fn folder_output(
+    args: &McapArgs,
+    files: &[(String, PathBuf)],
+    reports: &[McapImportReport],
+) -> Result<String, CliError> {
+    match args.format {
+        TextOrJson::Json => {
+            let files: Vec<serde_json::Value> = files
+                .iter()
+                .zip(reports)
+                .map(|((name, _), report)| serde_json::json!({"file": name, "report": report}))
+                .collect();
+            json_text(
+                &serde_json::json!({"folder": args.file.display().to_string(), "files": files}),
+            )
+        }
+        TextOrJson::Text => {
+            let mut out = format!(
+                "rosbag2 folder {}: {} files, one transaction\n",
+                args.file.display(),
+                files.len()
+            );
+            for ((name, _), report) in files.iter().zip(reports) {
+                let _ = writeln!(out, "file {name}:");
+                out.push_str(&report_text(report, &args.satellite));
+            }
+            Ok(out)
+        }
+    }
+}
+
+/// Pretty JSON with a final newline.
+fn json_text(value: &impl serde::Serialize) -> Result<String, CliError> {
+    let mut t = serde_json::to_string_pretty(value)
+        .map_err(|e| CliError::Failed(format!("cannot encode the report: {e}")))?;
+    t.push('\n');
+    Ok(t)
 }
 
 /// The human-readable report.

@@ -16,30 +16,56 @@ impl Store {
         default_sensor: &str,
         contents: &McapContents,
     ) -> Result<McapImportReport, StoreError> {
+        let mut reports = self
+            .import_mcap_files(satellite_id, default_sensor, std::slice::from_ref(contents))
+            .await?;
+        reports
+            .pop()
+            .ok_or_else(|| StoreError::Corrupt("an import of one file gave no report".into()))
+    }
+
+    /// Stores the imported channels of several MCAP files (the files of a rosbag2 folder, in
+    /// recording order) in one transaction: all or nothing. Duplicates across the files are
+    /// counted as within one file (a later file's instant that an earlier one stored is a
+    /// duplicate or a conflict). One report per file, in the same order.
+    pub async fn import_mcap_files(
+        &self,
+        satellite_id: &str,
+        default_sensor: &str,
+        files: &[McapContents],
+    ) -> Result<Vec<McapImportReport>, StoreError> {
         let mut keys: Vec<(&str, i64)> = Vec::new();
-        for id in std::iter::once(default_sensor).chain(contents.sensor_ids(default_sensor)) {
-            if !keys.iter().any(|(k, _)| *k == id) {
-                keys.push((id, self.sensor(satellite_id, id).await?.key));
+        for contents in files {
+            for id in std::iter::once(default_sensor).chain(contents.sensor_ids(default_sensor)) {
+                if !keys.iter().any(|(k, _)| *k == id) {
+                    keys.push((id, self.sensor(satellite_id, id).await?.key));
+                }
             }
         }
-        let batches: Vec<(i64, &[TelemetrySample], &AuxColumns)> = contents
-            .batches(default_sensor)
-            .into_iter()
-            .map(|(id, samples, aux)| {
+        let mut batches: Vec<(i64, &[TelemetrySample], &AuxColumns)> = Vec::new();
+        let mut per_file = Vec::with_capacity(files.len());
+        for contents in files {
+            let file_batches = contents.batches(default_sensor);
+            per_file.push(file_batches.len());
+            for (id, samples, aux) in file_batches {
                 let key = keys.iter().find(|(k, _)| *k == id).map(|(_, key)| *key);
-                key.map(|key| (key, samples, aux))
-                    .ok_or_else(|| StoreError::NotFound(format!("sensor {id:?}")))
-            })
-            .collect::<Result<_, _>>()?;
+                let key = key.ok_or_else(|| StoreError::NotFound(format!("sensor {id:?}")))?;
+                batches.push((key, samples, aux));
+            }
+        }
         let counts = self.insert_telemetry_many(&batches).await?;
-        let counts: Vec<StoredCounts> = counts
+        let mut counts = counts.iter().map(|c| StoredCounts {
+            imported: c.stored,
+            duplicates: c.duplicates,
+            conflicts: c.conflicts,
+        });
+        Ok(files
             .iter()
-            .map(|c| StoredCounts {
-                imported: c.stored,
-                duplicates: c.duplicates,
-                conflicts: c.conflicts,
+            .zip(per_file)
+            .map(|(contents, n)| {
+                let file_counts: Vec<StoredCounts> = counts.by_ref().take(n).collect();
+                contents.report(default_sensor, &file_counts)
             })
-            .collect();
-        Ok(contents.report(default_sensor, &counts))
+            .collect())
     }
 }

@@ -32,6 +32,7 @@ mod mcap_aux;
 mod mcap_errors;
 mod mcap_import;
 mod mcap_property;
+mod mcap_rosbag2;
 mod openapi;
 mod orbit_frames;
 mod orbit_interpolation;

@@ -14,6 +14,7 @@ pub mod cdr;
 pub mod csv;
 pub mod json;
 pub mod mcap;
+pub mod rosbag2;
 
 pub use aux::{AuxColumns, TelemetryBatch};
 
