@@ -459,6 +459,22 @@ proptest! {
             assert_mcap_error_located(&e);
         }
     }
+    #[test]
+    fn rosbag2_metadata_never_panics_and_names_the_line(
+        text in prop_oneof![
+            hostile_text(80),
+            mutated("rosbag2_bagfile_information:\n  relative_file_paths:\n    - a_0.mcap\n    - 'a_1.mcap'\n  files: []\n"),
+        ]
+    ) {
+        use magcal::telemetry::rosbag2::{Rosbag2Error, bag_files};
+        match bag_files(&text) {
+            Ok(files) => prop_assert!(files.iter().all(|f| !f.is_empty() && !f.contains(".."))),
+            Err(Rosbag2Error::NoFileList) => prop_assert!(!text.contains("relative_file_paths:")
+                || text.lines().all(|l| l.trim_start().strip_prefix("relative_file_paths:").is_none_or(|r| !r.trim().is_empty()))),
+            Err(e) => prop_assert!(e.to_string().contains("line "), "{}", e),
+        }
+    }
+
 }
 
 fn cdr_seed() -> Vec<u8> {
