@@ -468,7 +468,14 @@ proptest! {
     ) {
         use magcal::telemetry::rosbag2::{Rosbag2Error, bag_files};
         match bag_files(&text) {
-            Ok(files) => prop_assert!(files.iter().all(|f| !f.is_empty() && !f.contains(".."))),
+            Ok(files) => {
+                let inside = |f: &String| {
+                    !f.is_empty()
+                        && !f.starts_with('/')
+                        && f.split(['/', '\\']).all(|part| part != "..")
+                };
+                prop_assert!(files.iter().all(inside), "{:?}", files);
+            }
             Err(Rosbag2Error::NoFileList) => prop_assert!(!text.contains("relative_file_paths:")
                 || text.lines().all(|l| l.trim_start().strip_prefix("relative_file_paths:").is_none_or(|r| !r.trim().is_empty()))),
             Err(e) => prop_assert!(e.to_string().contains("line "), "{}", e),
