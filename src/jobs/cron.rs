@@ -333,6 +333,8 @@ mod tests {
 
     #[test]
     fn an_expression_that_never_matches_is_never_due() {
+        let never: CronSchedule = "0 0 30 2 *".parse().unwrap();
+        assert_eq!(never.latest_at_or_before(t("2026-06-01T00:00:00Z")), None);
         let e = next_due("0 0 30 2 *", t("2026-06-01T00:00:00Z")).unwrap_err();
         assert!(matches!(e, CronError::NeverDue { .. }), "{e:?}");
         assert!(
