@@ -172,3 +172,39 @@ fn a_bad_rosbag2_folder_stores_nothing_and_says_why() {
     });
     assert!(stored.is_empty(), "{} samples stored", stored.len());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_http_the_files_of_a_folder_are_posted_in_turn_with_duplicates_across_them() {
+    let server = crate::support::TestServer::start(1, 64 * 1024 * 1024).await;
+    server.create_sensor("sat", "mag", None).await;
+    let path = "/satellites/sat/sensors/mag/telemetry/mcap";
+    // The two files of the folder test: per-message zstd, then file zstd with 50 overlapping.
+    let f0 = write_mcap(
+        ros2_options(None),
+        &[ros2_channel("/mag")],
+        &part(0, 300, true),
+    );
+    let f1 = write_mcap(
+        ros2_options(Some(Compression::Lz4)),
+        &[ros2_channel("/mag")],
+        &part(250, 350, false),
+    );
+    let f1 = zstd::encode_all(f1.as_slice(), 3).unwrap();
+    let mut answers = Vec::new();
+    for body in [f0, f1] {
+        let (s, r) = server
+            .post_body(path, "application/octet-stream", body)
+            .await;
+        assert_eq!(s, 200, "{r}");
+        answers.push((
+            r["channels"][0]["imported"].clone(),
+            r["channels"][0]["duplicates"].clone(),
+        ));
+    }
+    assert_eq!(answers, [(300.into(), 0.into()), (300.into(), 50.into())]);
+    let (s, v) = server
+        .get("/satellites/sat/sensors/mag/telemetry?start=2023-11-14T00:00:00Z&end=2023-11-15T00:00:00Z")
+        .await;
+    assert_eq!(s, 200, "{v}");
+    assert_eq!(v.as_array().map(Vec::len), Some(600));
+}
