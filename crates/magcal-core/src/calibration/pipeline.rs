@@ -12,6 +12,7 @@ use super::centered::{self, CenteredSolution, CenteredStatus};
 use super::consistent;
 use super::diagnostics::{self, CovarianceSource, Diagnostics, NeweyWest};
 use super::flight::dense::Matrix;
+use super::flight::model::{CHUNK, chunks};
 use super::linalg::{self, EquilibratedCholesky, Mat};
 use super::model::{self, PARAMETER_NAMES, Params};
 use super::problem::{Problem, ScaledNoise};
@@ -21,7 +22,6 @@ use super::robust;
 use super::twostep::{self, TwoStepSolution};
 use super::{CalibrationError, Method, Noise, Options, Sample};
 use rayon::prelude::*;
-use std::ops::Range;
 
 /// The outcome of stage one on a fixed sample set.
 struct StageOne<const N: usize> {
@@ -472,16 +472,6 @@ struct Serial<const N: usize> {
     conservative: Mat<N>,
 }
 
-/// Samples per chunk of the parallel diagnostics passes.
-const DIAGNOSTICS_CHUNK: usize = 1 << 15;
-
-/// The sample ranges of the chunks of a parallel pass over `len` samples.
-fn diagnostics_chunks(len: usize) -> impl IndexedParallelIterator<Item = Range<usize>> {
-    (0..len.div_ceil(DIAGNOSTICS_CHUNK))
-        .into_par_iter()
-        .map(move |c| c * DIAGNOSTICS_CHUNK..((c + 1) * DIAGNOSTICS_CHUNK).min(len))
-}
-
 /// The Newey–West long-run covariance S (bandwidth `lags`) of the scores `psi(k)` of the
 /// included samples, in time order, computed in parallel chunks: each chunk primes its window
 /// with the `lags` included samples before it (so the windows are those of one serial pass),
@@ -492,8 +482,8 @@ fn long_run_covariance<const N: usize>(
     psi: impl Fn(usize) -> [f64; N] + Sync,
 ) -> Matrix {
     let len = included.len();
-    let last = len.div_ceil(DIAGNOSTICS_CHUNK).saturating_sub(1);
-    let parts: Vec<Matrix> = diagnostics_chunks(len)
+    let last = len.div_ceil(CHUNK).saturating_sub(1);
+    let parts: Vec<Matrix> = chunks(len)
         .enumerate()
         .map(|(c, range)| {
             let mut nw = NeweyWest::new(N, lags);
@@ -566,7 +556,7 @@ fn serial_diagnostics<const N: usize>(
         std::array::from_fn(|i| (j[i] * resid - c[i]) / v)
     };
     let included = &included[..problem.samples.len().min(included.len())];
-    let e: Vec<f64> = diagnostics_chunks(included.len())
+    let e: Vec<f64> = chunks(included.len())
         .flat_map_iter(|range| {
             range.filter(|&k| included[k]).map(|k| {
                 let (_, _, v, resid) = terms(k);
@@ -604,8 +594,8 @@ mod tests {
     /// on both sides of a boundary and the trailing windows included.
     #[test]
     fn chunked_newey_west_equals_one_serial_pass() {
-        let len = 2 * DIAGNOSTICS_CHUNK + 1234;
-        let boundary = DIAGNOSTICS_CHUNK;
+        let len = 2 * CHUNK + 1234;
+        let boundary = CHUNK;
         let included: Vec<bool> = (0..len)
             .map(|k| k % 5 != 2 && !(boundary - 7..boundary + 3).contains(&k))
             .collect();

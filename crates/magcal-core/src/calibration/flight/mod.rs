@@ -27,7 +27,7 @@ pub(crate) mod dense;
 mod diagnostics;
 mod geometry;
 mod index;
-mod model;
+pub(crate) mod model;
 mod prepare;
 mod types;
 
