@@ -19,6 +19,7 @@
 //! O(N n²) whatever L is.
 
 use super::flight::dense::Matrix;
+use super::gram::RowGram;
 use super::quality::{Warning, WarningCode};
 
 /// Serial-correlation diagnostics of a calibration's time-ordered residuals.
@@ -135,8 +136,8 @@ pub(crate) struct NeweyWest {
     /// Σ of the scores in the ring.
     window: Vec<f64>,
     pushed: usize,
-    /// Σ W Wᵀ (upper triangle used).
-    sum: Matrix,
+    /// Σ W Wᵀ (upper triangle), blocked.
+    sum: RowGram,
 }
 
 impl NeweyWest {
@@ -148,19 +149,12 @@ impl NeweyWest {
             ring: vec![0.0; dim * (lags + 1)],
             window: vec![0.0; dim],
             pushed: 0,
-            sum: Matrix::zeros(dim),
+            sum: RowGram::new(dim),
         }
     }
 
     fn add_window(&mut self) {
-        let n = self.dim;
-        for i in 0..n {
-            let wi = self.window[i];
-            let row = &mut self.sum.data[i * n..(i + 1) * n];
-            for (cell, wj) in row[i..].iter_mut().zip(&self.window[i..]) {
-                *cell += wi * wj;
-            }
-        }
+        self.sum.push(&self.window);
     }
 
     /// Adds the score of the next sample in time order.
@@ -199,7 +193,10 @@ impl NeweyWest {
 
     /// The raw Σ W Wᵀ (upper triangle) of the windows counted so far.
     pub fn into_sum(self) -> Matrix {
-        self.sum
+        Matrix {
+            n: self.dim,
+            data: self.sum.finish(),
+        }
     }
 
     /// S = Σ W Wᵀ / (L+1) from raw sums (of [`NeweyWest::into_sum`], added over chunks).
@@ -216,7 +213,7 @@ impl NeweyWest {
     pub fn finish(mut self) -> Matrix {
         self.drain();
         let lags = self.lags;
-        Self::scale_sum(self.sum, lags)
+        Self::scale_sum(self.into_sum(), lags)
     }
 }
 

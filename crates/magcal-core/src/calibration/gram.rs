@@ -9,8 +9,10 @@
 //! reduction written with those instructions is chosen at run time; elsewhere a portable one
 //! runs (the build itself targets plain x86-64).
 //!
-//! Rows always have [`COLS`] = 11 entries: up to nine parameter columns (zero-padded for the
-//! smaller fits) and two scalar columns at [`SCALAR_A`] and [`SCALAR_B`].
+//! [`Gram`] rows always have [`COLS`] = 11 entries: up to nine parameter columns (zero-padded
+//! for the smaller fits) and two scalar columns at [`SCALAR_A`] and [`SCALAR_B`]. [`RowGram`]
+//! takes unit-weight rows of a width chosen at run time (the flight model's extended parameter
+//! vector and its Newey–West windows); both share the block reductions.
 
 /// Samples per block.
 pub(crate) const BLOCK: usize = 64;
@@ -77,35 +79,88 @@ impl Gram {
     }
 
     fn flush(&mut self) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                unsafe { x86::reduce_avx2_fma(&self.x, &self.w, &mut self.sum) };
-                self.len = 0;
-                return;
-            }
-        }
-        reduce_portable(&self.x, &self.w, &mut self.sum);
+        reduce(&self.x, &self.w, self.sum.as_flattened_mut());
         self.len = 0;
     }
 }
 
+/// Accumulates `Σ x_k x_kᵀ` over rows of a width fixed at construction (unit weights).
+pub(crate) struct RowGram {
+    len: usize,
+    x: Vec<[f64; BLOCK]>,
+    w: [f64; BLOCK],
+    sum: Vec<f64>,
+}
+
+impl RowGram {
+    /// An empty accumulator for rows of `cols` entries.
+    pub(crate) fn new(cols: usize) -> Self {
+        Self {
+            len: 0,
+            x: vec![[0.0; BLOCK]; cols],
+            w: [1.0; BLOCK],
+            sum: vec![0.0; cols * cols],
+        }
+    }
+
+    /// Adds `row rowᵀ`; `row` has the accumulator's width.
+    #[inline(always)]
+    pub(crate) fn push(&mut self, row: &[f64]) {
+        let k = self.len;
+        for (col, v) in self.x.iter_mut().zip(row) {
+            col[k] = *v;
+        }
+        self.len += 1;
+        if self.len == BLOCK {
+            reduce(&self.x, &self.w, &mut self.sum);
+            self.len = 0;
+        }
+    }
+
+    /// The accumulated matrix, `cols × cols` row-major, upper triangle only (the lower one is
+    /// zero).
+    pub(crate) fn finish(mut self) -> Vec<f64> {
+        if self.len > 0 {
+            let len = self.len;
+            for col in self.x.iter_mut() {
+                col[len..].fill(0.0);
+            }
+            reduce(&self.x, &self.w, &mut self.sum);
+        }
+        self.sum
+    }
+}
+
+/// Adds the weighted block `Σ_k w_k x_k x_kᵀ` (upper triangle) to `sum`, a `x.len()`-square
+/// row-major matrix, with the fastest reduction this CPU has.
+fn reduce(x: &[[f64; BLOCK]], w: &[f64; BLOCK], sum: &mut [f64]) {
+    debug_assert_eq!(sum.len(), x.len() * x.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            unsafe { x86::reduce_avx2_fma(x, w, sum) };
+            return;
+        }
+    }
+    reduce_portable(x, w, sum);
+}
+
 /// The portable block reduction.
-fn reduce_portable(x: &[[f64; BLOCK]; COLS], w: &[f64; BLOCK], sum: &mut GramMatrix) {
+fn reduce_portable(x: &[[f64; BLOCK]], w: &[f64; BLOCK], sum: &mut [f64]) {
     const LANES: usize = 4;
-    for i in 0..COLS {
+    let cols = x.len();
+    for i in 0..cols {
         let wx: [f64; BLOCK] = std::array::from_fn(|k| w[k] * x[i][k]);
-        for j in i..COLS {
+        for j in i..cols {
             let mut acc = [0.0; LANES];
             for (a, b) in wx.chunks_exact(LANES).zip(x[j].chunks_exact(LANES)) {
                 for l in 0..LANES {
                     acc[l] += a[l] * b[l];
                 }
             }
-            sum[i][j] += acc.iter().sum::<f64>();
+            sum[i * cols + j] += acc.iter().sum::<f64>();
         }
     }
 }
@@ -117,29 +172,26 @@ mod x86 {
         _mm256_storeu_pd,
     };
 
-    use super::{BLOCK, COLS, GramMatrix};
+    use super::BLOCK;
 
     /// The block reduction with 4-wide fused multiply-adds.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn reduce_avx2_fma(
-        x: &[[f64; BLOCK]; COLS],
-        w: &[f64; BLOCK],
-        sum: &mut GramMatrix,
-    ) {
+    pub(super) fn reduce_avx2_fma(x: &[[f64; BLOCK]], w: &[f64; BLOCK], sum: &mut [f64]) {
+        let cols = x.len();
         let load = |a: &[f64; BLOCK], k: usize| -> __m256d {
             debug_assert!(k + 4 <= BLOCK);
             // SAFETY: k + 4 <= BLOCK (k steps by 4 below BLOCK, a multiple of 4), so the four
             // doubles read are inside `a`; unaligned loads have no alignment requirement.
             unsafe { _mm256_loadu_pd(a.as_ptr().add(k)) }
         };
-        for i in 0..COLS {
+        for i in 0..cols {
             let mut wx = [0.0; BLOCK];
             for k in (0..BLOCK).step_by(4) {
                 let v = _mm256_mul_pd(load(w, k), load(&x[i], k));
                 // SAFETY: as for the loads, the four doubles written are inside `wx`.
                 unsafe { _mm256_storeu_pd(wx.as_mut_ptr().add(k), v) };
             }
-            for j in i..COLS {
+            for j in i..cols {
                 let (mut a0, mut a1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
                 for k in (0..BLOCK).step_by(8) {
                     a0 = _mm256_fmadd_pd(load(&wx, k), load(&x[j], k), a0);
@@ -148,7 +200,7 @@ mod x86 {
                 let mut lanes = [0.0; 4];
                 // SAFETY: `lanes` holds exactly four doubles.
                 unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), _mm256_add_pd(a0, a1)) };
-                sum[i][j] += lanes.iter().sum::<f64>();
+                sum[i * cols + j] += lanes.iter().sum::<f64>();
             }
         }
     }
@@ -196,8 +248,31 @@ mod tests {
             std::array::from_fn(|c| std::array::from_fn(|k| (k + c) as f64 * 0.5));
         let w: [f64; BLOCK] = std::array::from_fn(|k| 1.0 + k as f64 * 0.01);
         let mut sum = [[0.0; COLS]; COLS];
-        reduce_portable(&x, &w, &mut sum);
+        reduce_portable(&x, &w, sum.as_flattened_mut());
         let expected: f64 = (0..BLOCK).map(|k| w[k] * x[2][k] * x[5][k]).sum();
         assert!((sum[2][5] - expected).abs() < 1e-9 * expected);
+    }
+
+    #[test]
+    fn row_gram_matches_the_direct_sum() {
+        for (cols, n) in [(1, 5), (4, 64), (13, 200), (20, 129)] {
+            let mut g = RowGram::new(cols);
+            let mut direct = vec![0.0; cols * cols];
+            for k in 0..n {
+                let row: Vec<f64> = (0..cols)
+                    .map(|c| ((k * (c + 2)) as f64 * 0.29).cos() - c as f64)
+                    .collect();
+                g.push(&row);
+                for i in 0..cols {
+                    for j in i..cols {
+                        direct[i * cols + j] += row[i] * row[j];
+                    }
+                }
+            }
+            let m = g.finish();
+            for (a, b) in m.iter().zip(&direct) {
+                assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{cols}×{n}");
+            }
+        }
     }
 }

@@ -14,7 +14,7 @@ use crate::calibration::{Calibration, Method, Options, linalg};
 use super::dense::{self, Matrix};
 use rayon::prelude::*;
 
-use super::model::{CHUNK, Fit, Prepared, Terms, chunks, for_each_term};
+use super::model::{CHUNK, Fit, Prepared, Terms, chunks, for_each_residual};
 use super::prepare::channel;
 use super::types::{
     AuxEstimate, AuxScaleEstimate, ExternalEstimate, ExternalModel, ExternalSigma3,
@@ -75,7 +75,7 @@ fn residual_series(
     let parts: Vec<Part> = chunks(prep.len())
         .map(|range| {
             let mut part: Part = Default::default();
-            for_each_term(prep, included, &fit.theta, fit.s2, range, |k, ek, _, u| {
+            for_each_residual(prep, included, &fit.theta, fit.s2, range, |k, ek, u| {
                 part.0.push(ek);
                 part.1.push(u);
                 part.2.push(prep.original[k]);

@@ -26,6 +26,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
+use crate::calibration::gram::RowGram;
 use crate::calibration::linalg::{self, Mat3, Vec3};
 use crate::calibration::quality::Warning;
 use crate::calibration::{self as cal, CalibrationError, Method, Noise, Options};
@@ -166,18 +167,16 @@ fn eval_sample(
         ExternalModel::Constant => (prep.r[k] + linalg::dot(&prep.rhat[k], &t.e), 0.0),
         ExternalModel::Index => (prep.r[k] + t.q * prep.ext[k], prep.ext[k]),
     };
-    let full = [
-        -u[0],
-        -u[1],
-        -u[2],
-        u[0] * bk[0],
-        u[1] * bk[1],
-        u[2] * bk[2],
-        u[0] * bk[1] + u[1] * bk[0],
-        u[0] * bk[2] + u[2] * bk[0],
-        u[1] * bk[2] + u[2] * bk[1],
-    ];
-    copy_head(j, &full, prep.base);
+    write_base(j, prep.base, [-u[0], -u[1], -u[2]], || {
+        [
+            u[0] * bk[0],
+            u[1] * bk[1],
+            u[2] * bk[2],
+            u[0] * bk[1] + u[1] * bk[0],
+            u[0] * bk[2] + u[2] * bk[0],
+            u[1] * bk[2] + u[2] * bk[1],
+        ]
+    });
     let mut at = prep.base;
     for dx in &prep.aux {
         for i in 0..3 {
@@ -214,18 +213,16 @@ fn eval_sample(
         };
         let w = linalg::mat_vec(&g, &u);
         let m = |i: usize, l: usize| u[i] * w[l];
-        let fullc = [
-            0.0,
-            0.0,
-            0.0,
-            m(0, 0),
-            m(1, 1),
-            m(2, 2),
-            m(0, 1) + m(1, 0),
-            m(0, 2) + m(2, 0),
-            m(1, 2) + m(2, 1),
-        ];
-        copy_head(c, &fullc, prep.base);
+        write_base(c, prep.base, [0.0; 3], || {
+            [
+                m(0, 0),
+                m(1, 1),
+                m(2, 2),
+                m(0, 1) + m(1, 0),
+                m(0, 2) + m(2, 0),
+                m(1, 2) + m(2, 1),
+            ]
+        });
         let mut at = prep.base;
         c[at..].iter_mut().for_each(|v| *v = 0.0);
         at += 3 * prep.aux.len();
@@ -239,14 +236,24 @@ fn eval_sample(
     Some((rho - rp, rp))
 }
 
-/// `dst[..len] = src[..len]` for the three possible lengths of (b0, D0), with constant
-/// lengths so that the copy is inlined (a `memcpy` call per sample costs a tenth of a pass).
+/// Writes the (b0, D0) part of a row: the bias entries, then the diagonal of D0 (`len` ≥ 6)
+/// and its off-diagonal entries (`len` = 9) from `d_entries` (diagonal first). Element stores
+/// rather than a copy of a run-time length, which would become a `memcpy` call per sample.
 #[inline(always)]
-fn copy_head(dst: &mut [f64], src: &[f64; 9], len: usize) {
-    match len {
-        9 => dst[..9].copy_from_slice(src),
-        6 => dst[..6].copy_from_slice(&src[..6]),
-        _ => dst[..3].copy_from_slice(&src[..3]),
+fn write_base(dst: &mut [f64], len: usize, bias: [f64; 3], d_entries: impl FnOnce() -> [f64; 6]) {
+    dst[0] = bias[0];
+    dst[1] = bias[1];
+    dst[2] = bias[2];
+    if len >= 6 {
+        let d = d_entries();
+        dst[3] = d[0];
+        dst[4] = d[1];
+        dst[5] = d[2];
+        if len == 9 {
+            dst[6] = d[3];
+            dst[7] = d[4];
+            dst[8] = d[5];
+        }
     }
 }
 
@@ -313,6 +320,9 @@ impl Pass {
 }
 
 /// The sums of the included samples of `range` (upper triangle of H only).
+///
+/// The rows `[J_k, d_k, 1/R'_k]` go through a blocked Gram accumulator, whose sum holds H,
+/// Σ J d, Σ J/R' and the three scalar sums at once.
 fn pass_over(
     prep: &Prepared,
     t: &Theta,
@@ -320,35 +330,43 @@ fn pass_over(
     range: Range<usize>,
 ) -> Result<Pass, CalibrationError> {
     let n = prep.dim();
-    let mut pass = Pass::zeros(n);
-    let mut j = vec![0.0; n];
+    let cols = n + 2;
+    let mut gram = RowGram::new(cols);
+    let mut row = vec![0.0; cols];
     let mut ck = vec![0.0; n];
+    let mut c = vec![0.0; n];
+    let mut count = 0;
     for k in range {
         if !included[k] {
             continue;
         }
-        let (d, rp) = eval_sample(prep, t, k, &mut j, Some(&mut ck)).ok_or(
+        let (d, rp) = eval_sample(prep, t, k, &mut row[..n], Some(&mut ck)).ok_or(
             CalibrationError::NotPositiveDefinite {
                 stage: "flight model (a calibrated sample is zero)",
             },
         )?;
-        let inv_r = 1.0 / rp;
-        for a in 0..n {
-            let ja = j[a];
-            let row = &mut pass.h.data[a * n..(a + 1) * n];
-            for (cell, jb) in row[a..].iter_mut().zip(&j[a..]) {
-                *cell += ja * jb;
-            }
-            pass.jd[a] += ja * d;
-            pass.jq[a] += ja * inv_r;
-            pass.c[a] += ck[a];
-        }
-        pass.d2 += d * d;
-        pass.dq += d * inv_r;
-        pass.q2 += inv_r * inv_r;
-        pass.count += 1;
+        row[n] = d;
+        row[n + 1] = 1.0 / rp;
+        gram.push(&row);
+        c.iter_mut().zip(&ck).for_each(|(s, v)| *s += v);
+        count += 1;
     }
-    Ok(pass)
+    let sum = gram.finish();
+    let at = |i: usize, j: usize| sum[i * cols + j];
+    let mut h = Matrix::zeros(n);
+    for i in 0..n {
+        h.data[i * n..(i + 1) * n].copy_from_slice(&sum[i * cols..i * cols + n]);
+    }
+    Ok(Pass {
+        h,
+        jd: (0..n).map(|i| at(i, n)).collect(),
+        jq: (0..n).map(|i| at(i, n + 1)).collect(),
+        c,
+        d2: at(n, n),
+        dq: at(n, n + 1),
+        q2: at(n + 1, n + 1),
+        count,
+    })
 }
 
 /// One pass at θ over the included samples, in parallel chunks.
@@ -511,25 +529,34 @@ impl<'a> Terms<'a> {
         let u = [-self.j[0], -self.j[1], -self.j[2]];
         Some((r / s2.sqrt(), &self.psi, u))
     }
+
+    /// Sample k: the normalised residual e_k = r_k/s and u_k, without the score term (a
+    /// lighter evaluation for the passes that need no ψ_k); `None` when the calibrated sample
+    /// is zero.
+    pub fn residual(&mut self, k: usize) -> Option<(f64, Vec3)> {
+        let (d, rp) = eval_sample(self.prep, &self.t, k, &mut self.j, None)?;
+        let r = d - self.s2 / rp;
+        Some((r / self.s2.sqrt(), [-self.j[0], -self.j[1], -self.j[2]]))
+    }
 }
 
-/// Per-sample normalised residual r_k/s, the score term ψ_k = J_k r_k/s² − c_k, and u_k, for
-/// the diagnostics; calls `f(k, e_k, ψ_k, u_k)` for each included sample of `range` in order.
-pub(crate) fn for_each_term(
+/// Per-sample normalised residual r_k/s and u_k, for the diagnostics and the robust rounds;
+/// calls `f(k, e_k, u_k)` for each included sample of `range` in order.
+pub(crate) fn for_each_residual(
     prep: &Prepared,
     included: &[bool],
     theta: &[f64],
     s2: f64,
     range: Range<usize>,
-    mut f: impl FnMut(usize, f64, &[f64], Vec3),
+    mut f: impl FnMut(usize, f64, Vec3),
 ) {
     let mut terms = Terms::new(prep, theta, s2);
     for k in range {
         if !included[k] {
             continue;
         }
-        if let Some((e, psi, u)) = terms.at(k) {
-            f(k, e, psi, u);
+        if let Some((e, u)) = terms.residual(k) {
+            f(k, e, u);
         }
     }
 }
@@ -542,7 +569,7 @@ fn within(prep: &Prepared, theta: &[f64], s2: f64, threshold: f64) -> Vec<bool> 
         .map(|range| {
             let mut kept = vec![false; range.len()];
             let start = range.start;
-            for_each_term(prep, &all, theta, s2, range, |k, e, _, _| {
+            for_each_residual(prep, &all, theta, s2, range, |k, e, _| {
                 kept[k - start] = e.abs() <= threshold;
             });
             kept

@@ -230,14 +230,12 @@ fn chunked_newey_west_equals_one_serial_pass() {
         .collect();
     let (s2, lags) = (1e-6, 9);
     let mut serial = NeweyWest::new(prep.dim(), lags);
-    super::model::for_each_term(
-        &prep,
-        &included,
-        &theta,
-        s2,
-        0..prep.len(),
-        |_, _, psi, _| serial.push(psi),
-    );
+    let mut terms = super::model::Terms::new(&prep, &theta, s2);
+    for k in (0..prep.len()).filter(|&k| included[k]) {
+        if let Some((_, psi, _)) = terms.at(k) {
+            serial.push(psi);
+        }
+    }
     let serial = serial.finish();
     let chunked = super::diagnostics::newey_west(&prep, &included, &theta, s2, lags);
     for (a, b) in serial.data.iter().zip(&chunked.data) {
