@@ -39,6 +39,10 @@ pub struct Args {
     /// An IERS finals2000A file for Earth orientation (default: none, UT1 = UTC, < 0.5 km).
     #[arg(long, env = "MAGCAL_EOP_FILE")]
     pub eop: Option<PathBuf>,
+    /// Days on either side of its epoch that a TLE serves a job (jobs and schedules may say
+    /// otherwise with `tle_max_age_days`); outside it the TLE does not cover.
+    #[arg(long, env = "MAGCAL_TLE_MAX_AGE_DAYS", default_value_t = crate::jobs::DEFAULT_TLE_MAX_AGE_DAYS)]
+    pub tle_max_age_days: f64,
     /// Job lease, seconds: a running job whose service instance has not renewed its lease for
     /// this long is taken back by another instance (or by the next start).
     #[arg(long, env = "MAGCAL_LEASE_S", default_value_t = 30)]
@@ -76,6 +80,13 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     workers.lease = Duration::from_secs(args.lease_s);
     workers.max_attempts = args.max_attempts;
     workers.max_job_samples = args.max_job_samples;
+    if !(args.tle_max_age_days > 0.0 && args.tle_max_age_days <= 365.0) {
+        return Err(CliError::BadInput(format!(
+            "--tle-max-age-days must be in (0, 365], got {}",
+            args.tle_max_age_days
+        )));
+    }
+    workers.tle_max_age_days = args.tle_max_age_days;
     if let Some(path) = &args.eop {
         let text = super::read_input(path)?;
         let eop = EarthOrientation::from_finals2000a(&text)

@@ -56,6 +56,11 @@ pub struct SubmitJob {
     /// an external field, the magnetic-latitude cut and a mask channel. Absent: the
     /// 9-parameter model.
     pub model: Option<JobModel>,
+    /// Days on either side of a TLE's epoch that the TLE serves when the job stitches the
+    /// satellite's ephemerides (more than 0, at most 365). Absent: the service default
+    /// (`serve --tle-max-age-days`, 3).
+    #[schema(minimum = 0, maximum = 365, example = 3)]
+    pub tle_max_age_days: Option<f64>,
 }
 
 /// A job as returned by the API.
@@ -81,6 +86,8 @@ pub struct JobView {
     pub fit: String,
     /// The flight-model options (`null`: the 9-parameter model).
     pub model: Option<JobModel>,
+    /// Days on either side of a TLE's epoch that a TLE serves (`null`: the service default).
+    pub tle_max_age_days: Option<f64>,
     /// `queued`, `running`, `succeeded`, `failed` or `cancelled`.
     pub status: JobStatus,
     /// Fraction done, 0 to 1.
@@ -122,6 +129,7 @@ impl From<Job> for JobView {
             method: j.method,
             fit: j.fit,
             model: j.model,
+            tle_max_age_days: j.tle_max_age_days,
             status: j.status,
             progress: j.progress,
             stage: j.stage,
@@ -134,6 +142,16 @@ impl From<Job> for JobView {
             started: j.started.map(|e| e.to_rfc3339()),
             finished: j.finished.map(|e| e.to_rfc3339()),
         }
+    }
+}
+
+/// Checks a job's or schedule's `tle_max_age_days` (422 unless in (0, 365]).
+pub(super) fn check_tle_max_age(days: Option<f64>) -> Result<(), ApiError> {
+    match days {
+        Some(d) if !(d > 0.0 && d <= 365.0) => Err(ApiError::Unprocessable(format!(
+            "tle_max_age_days: {d} is not in (0, 365] days"
+        ))),
+        _ => Ok(()),
     }
 }
 
@@ -200,6 +218,7 @@ async fn submit_job(
     let (method, fit) = super::method_and_fit(body.method.as_deref(), body.fit.as_deref())?;
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
     check_model(&state, method, body.model.as_ref()).await?;
+    check_tle_max_age(body.tle_max_age_days)?;
     gate.commit()?;
     let job = state
         .store
@@ -210,6 +229,7 @@ async fn submit_job(
             method: method.as_str().into(),
             fit: fit.as_str().into(),
             model: body.model,
+            tle_max_age_days: body.tle_max_age_days,
         })
         .await?;
     state.jobs.wake();

@@ -77,6 +77,9 @@ pub struct CreateSchedule {
     /// The flight model of the jobs it queues (as `model` of `POST /jobs`; needs `method`
     /// `consistent`). Absent: the 9-parameter model.
     pub model: Option<JobModel>,
+    /// As `tle_max_age_days` of `POST /jobs`, for the jobs it queues.
+    #[schema(minimum = 0, maximum = 365, example = 3)]
+    pub tle_max_age_days: Option<f64>,
 }
 
 /// One due time of a schedule as returned by the API.
@@ -124,6 +127,9 @@ pub struct ScheduleView {
     pub min_samples: Option<i64>,
     /// The flight-model options of the jobs it queues (`null`: the 9-parameter model).
     pub model: Option<JobModel>,
+    /// Days on either side of a TLE's epoch that a TLE serves its jobs (`null`: the service
+    /// default).
+    pub tle_max_age_days: Option<f64>,
     /// The next due time after now, RFC 3339 (`null` if the expression matches no later
     /// instant).
     #[schema(format = DateTime)]
@@ -173,6 +179,7 @@ fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView 
         fit: schedule.fit,
         min_samples: schedule.min_samples,
         model: schedule.model,
+        tle_max_age_days: schedule.tle_max_age_days,
     }
 }
 
@@ -224,6 +231,7 @@ async fn create_schedule(
     let (method, fit) = super::method_and_fit(body.method.as_deref(), body.fit.as_deref())?;
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
     super::jobs::check_model(&state, method, body.model.as_ref()).await?;
+    super::jobs::check_tle_max_age(body.tle_max_age_days)?;
     gate.commit()?;
     let schedule = state
         .store
@@ -236,6 +244,7 @@ async fn create_schedule(
                 fit: fit.as_str().into(),
                 min_samples: body.min_samples,
                 model: body.model,
+                tle_max_age_days: body.tle_max_age_days,
             },
             now,
         )

@@ -15,6 +15,7 @@
 
 pub mod clock;
 pub mod cron;
+pub mod ephemerides;
 mod faults;
 mod flight;
 pub mod pipeline;
@@ -60,6 +61,10 @@ impl JobQueue {
     }
 }
 
+/// Default of [`WorkerConfig::tle_max_age_days`]: SGP4 errors grow by kilometres per day
+/// away from the epoch.
+pub const DEFAULT_TLE_MAX_AGE_DAYS: f64 = 3.0;
+
 /// Settings of the workers.
 #[derive(Debug, Clone)]
 pub struct WorkerConfig {
@@ -69,6 +74,9 @@ pub struct WorkerConfig {
     pub poll_interval: Duration,
     /// Earth orientation for the rotation to ITRF (default none: UT1 = UTC, < 0.5 km).
     pub earth_orientation: Option<EarthOrientation>,
+    /// Days on either side of its epoch that a TLE serves, for jobs that do not say
+    /// (default [`DEFAULT_TLE_MAX_AGE_DAYS`]).
+    pub tle_max_age_days: f64,
     /// How long a claim holds a job without a renewal (default 30 s); the heartbeat renews
     /// it every quarter of this, and the sweep runs every half.
     pub lease: Duration,
@@ -92,6 +100,7 @@ impl Default for WorkerConfig {
                 .unwrap_or(2),
             poll_interval: Duration::from_millis(500),
             earth_orientation: None,
+            tle_max_age_days: DEFAULT_TLE_MAX_AGE_DAYS,
             lease: Duration::from_secs(30),
             max_attempts: 3,
             max_job_samples: 20_000_000,

@@ -1,5 +1,6 @@
-//! What a job does: count the window's samples against the limit, load them, find an
-//! ephemeris of the satellite covering them, compute the IGRF-14 reference field at every
+//! What a job does: count the window's samples against the limit, load them, stitch the
+//! satellite's ephemerides over them (the newest upload covering each sample serves it, see
+//! [`super::ephemerides`]), compute the IGRF-14 reference field at every
 //! sample, calibrate (with the flight model of [`super::flight`] when the job has one: its
 //! channels, its index series interpolated to the samples, R̂ and the dipole latitude along
 //! the ephemeris), and store the result as a new `candidate` version, with the job's
@@ -13,15 +14,12 @@
 
 use crate::calibration::flight::{FlightData, ModelOptions};
 use crate::calibration::{self, Fit, Method, Noise, Options, Sample};
-use crate::geomag::igrf::Igrf14;
-use crate::orbit::{Ephemeris, EphemerisKind, Frame};
-use crate::reference::reference_field;
-use crate::store::{Claim, EphemerisRecord, Job, NewCalibration, Store, StoreError};
+use crate::store::{Claim, Job, NewCalibration, Store, StoreError};
 use crate::task::{BlockingError, blocking};
-use crate::telemetry::TelemetrySample;
 use crate::time::Epoch;
 
 use super::WorkerConfig;
+use super::ephemerides;
 use super::faults::Faults;
 use super::flight;
 use super::version::{self, FlightContext, VersionContext};
@@ -127,9 +125,8 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         )));
     }
 
-    ctx.stage(0.15, "finding an ephemeris").await?;
-    let (record, text) =
-        find_ephemeris(store, &sensor.satellite_id, &telemetry, (first, last)).await?;
+    ctx.stage(0.15, "finding the ephemerides").await?;
+    let candidates = ephemerides::candidates(store, &sensor.satellite_id, (first, last)).await?;
     timer.lap("ephemeris");
 
     let model = job.model.clone();
@@ -145,33 +142,27 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     ctx.stage(0.25, "computing the reference field").await?;
     let times: Vec<Epoch> = telemetry.iter().map(|s| s.time).collect();
     let eop = ctx.config.earth_orientation.clone();
-    let kind = record.kind.clone();
-    let frame = record.frame.clone();
+    let tle_max_age_days = job.tle_max_age_days.unwrap_or(ctx.config.tle_max_age_days);
+    let satellite = sensor.satellite_id.clone();
     let stage_faults = faults.clone();
     let wants_geometry = model.is_some();
-    let (reference, geometry, times) = blocking(move || -> Result<_, String> {
+    let (reference, geometry, times, served) = blocking(move || -> Result<_, String> {
         stage_faults.blocking_stage();
         stage_faults.reference_stage();
-        let kind = match kind.as_str() {
-            "oem" => EphemerisKind::Oem,
-            "tle" => EphemerisKind::Tle,
-            _ => EphemerisKind::Csv,
-        };
-        let frame = frame.as_deref().and_then(Frame::from_name);
-        let mut ephemeris =
-            Ephemeris::parse(&text, kind, frame).map_err(|e| format!("stored ephemeris: {e}"))?;
-        if let Some(eop) = eop {
-            ephemeris = ephemeris.with_earth_orientation(eop);
-        }
-        let field =
-            reference_field(&ephemeris, Igrf14::get(), &times).map_err(|e| e.to_string())?;
+        let (field, served) = ephemerides::stitched_reference(
+            &satellite,
+            &candidates,
+            eop.as_ref(),
+            &times,
+            tle_max_age_days,
+        )?;
         let geometry = if wants_geometry {
             Some(flight::geometry(&field, first)?)
         } else {
             None
         };
         let magnitudes: Vec<f64> = field.iter().map(|r| r.magnitude_nt).collect();
-        Ok((magnitudes, geometry, times))
+        Ok((magnitudes, geometry, times, served))
     })
     .await?
     .map_err(Stop::Failed)?;
@@ -233,7 +224,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     let context = VersionContext {
         window: (job.start, job.end),
         samples: (first, last, telemetry.len()),
-        ephemeris: &record,
+        ephemerides: &served,
         input_sha256: &input_sha256,
         previous: previous.as_ref(),
         flight: match (&flight_result, &model) {
@@ -313,37 +304,4 @@ impl std::fmt::Display for StageTimer {
             .collect();
         f.write_str(&parts.join(", "))
     }
-}
-
-/// The newest ephemeris of the satellite covering every sample, with its text; otherwise a
-/// failure naming the first sample instant no ephemeris covers.
-async fn find_ephemeris(
-    store: &Store,
-    satellite: &str,
-    telemetry: &[TelemetrySample],
-    (first, last): (Epoch, Epoch),
-) -> Result<(EphemerisRecord, String), Stop> {
-    if let Some(record) = store
-        .ephemerides_covering(satellite, first, last)
-        .await?
-        .into_iter()
-        .next()
-    {
-        let text = store.ephemeris_text(record.id).await?;
-        return Ok((record, text));
-    }
-    let all = store.ephemerides(satellite).await?;
-    if all.is_empty() {
-        return Err(Stop::Failed(format!(
-            "no ephemeris for satellite {satellite:?}: upload one covering {first} to {last}"
-        )));
-    }
-    let uncovered = telemetry
-        .iter()
-        .map(|s| s.time)
-        .find(|&t| !all.iter().any(|e| e.start <= t && t <= e.end))
-        .unwrap_or(first);
-    Err(Stop::Failed(format!(
-        "no ephemeris covers {uncovered} (the samples span {first} to {last}; no single ephemeris of {satellite:?} covers them all)"
-    )))
 }

@@ -10,11 +10,14 @@ use crate::calibration::{Calibration, PARAMETER_NAMES};
 use crate::geomag::igrf::Igrf14;
 use crate::orbit::{EphemerisKind, Frame};
 use crate::store::{
-    CalibrationRecord, Difference, EphemerisRecord, EphemerisUsed, IndexRecord, IndexUsed,
-    JobModel, NamedParameter, ParameterDifference, StoredVersion, VersionModel, VersionWindow,
+    CalibrationRecord, Difference, EphemerisRecord, EphemerisSpanUsed, EphemerisUsed, IndexRecord,
+    IndexUsed, JobModel, NamedParameter, ParameterDifference, StoredVersion, VersionModel,
+    VersionWindow,
 };
 use crate::telemetry::TelemetrySample;
 use crate::time::Epoch;
+
+use super::ephemerides::Served;
 
 /// What a version records besides the calibration itself.
 pub struct VersionContext<'a> {
@@ -22,8 +25,8 @@ pub struct VersionContext<'a> {
     pub window: (Epoch, Epoch),
     /// First and last sample instants and the sample count.
     pub samples: (Epoch, Epoch, usize),
-    /// The ephemeris used.
-    pub ephemeris: &'a EphemerisRecord,
+    /// The ephemerides used, in the order of first use (at least one).
+    pub ephemerides: &'a [Served],
     /// SHA-256 of the input samples.
     pub input_sha256: &'a str,
     /// The version in force before this one, if any.
@@ -180,14 +183,22 @@ fn hex(hasher: Sha256) -> String {
 /// the version in force.
 pub fn document(c: &Calibration, ctx: &VersionContext<'_>) -> Result<StoredVersion, String> {
     let (first, last, count) = ctx.samples;
-    let e = ctx.ephemeris;
-    let kind: EphemerisKind = serde_json::from_value(serde_json::Value::String(e.kind.clone()))
-        .map_err(|err| format!("ephemeris {}: kind {:?}: {err}", e.id, e.kind))?;
-    let frame = e
-        .frame
-        .as_deref()
-        .map(|f| Frame::from_name(f).ok_or_else(|| format!("ephemeris {}: frame {f:?}", e.id)))
-        .transpose()?;
+    let ephemerides: Vec<EphemerisSpanUsed> = ctx
+        .ephemerides
+        .iter()
+        .map(|s| {
+            Ok(EphemerisSpanUsed {
+                ephemeris: ephemeris_used(&s.record)?,
+                first: s.first,
+                last: s.last,
+                samples: s.samples,
+            })
+        })
+        .collect::<Result<_, String>>()?;
+    let ephemeris = ephemerides
+        .first()
+        .map(|e| e.ephemeris.clone())
+        .ok_or("no ephemeris served the samples")?;
     Ok(StoredVersion {
         method: c.method,
         fit: c.fit,
@@ -218,17 +229,30 @@ pub fn document(c: &Calibration, ctx: &VersionContext<'_>) -> Result<StoredVersi
             samples: count,
         },
         field_model: Igrf14::NAME.to_string(),
-        ephemeris: EphemerisUsed {
-            id: e.id,
-            kind,
-            frame,
-            object_name: e.object_name.clone(),
-            sha256: e.sha256.clone(),
-        },
+        ephemeris,
+        ephemerides,
         software_version: concat!("magcal ", env!("CARGO_PKG_VERSION")).to_string(),
         input_sha256: ctx.input_sha256.to_string(),
         difference_to_approved: ctx.previous.map(|p| difference(c, &p.body, p.version)),
         model: ctx.flight.as_ref().map(|f| version_model(f)),
+    })
+}
+
+/// The record of a stored ephemeris as a version states it.
+fn ephemeris_used(e: &EphemerisRecord) -> Result<EphemerisUsed, String> {
+    let kind: EphemerisKind = serde_json::from_value(serde_json::Value::String(e.kind.clone()))
+        .map_err(|err| format!("ephemeris {}: kind {:?}: {err}", e.id, e.kind))?;
+    let frame = e
+        .frame
+        .as_deref()
+        .map(|f| Frame::from_name(f).ok_or_else(|| format!("ephemeris {}: frame {f:?}", e.id)))
+        .transpose()?;
+    Ok(EphemerisUsed {
+        id: e.id,
+        kind,
+        frame,
+        object_name: e.object_name.clone(),
+        sha256: e.sha256.clone(),
     })
 }
 

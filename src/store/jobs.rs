@@ -75,6 +75,8 @@ pub struct NewJob {
     pub fit: String,
     /// The flight-model options (`None`: the 9-parameter model).
     pub model: Option<JobModel>,
+    /// Days on either side of a TLE's epoch that it serves (`None`: the service default).
+    pub tle_max_age_days: Option<f64>,
 }
 
 /// A stored job.
@@ -98,6 +100,8 @@ pub struct Job {
     pub fit: String,
     /// The flight-model options (`None`: the 9-parameter model).
     pub model: Option<JobModel>,
+    /// Days on either side of a TLE's epoch that it serves (`None`: the service default).
+    pub tle_max_age_days: Option<f64>,
     /// Status.
     pub status: JobStatus,
     /// Progress 0..1.
@@ -127,7 +131,7 @@ pub struct Job {
     pub finished: Option<Epoch>,
 }
 
-const SELECT: &str = "SELECT j.id, s.satellite_id, s.id AS sensor_id, j.sensor_key, j.start_ns, j.end_ns, j.method, j.fit, j.model, \
+const SELECT: &str = "SELECT j.id, s.satellite_id, s.id AS sensor_id, j.sensor_key, j.start_ns, j.end_ns, j.method, j.fit, j.model, j.tle_max_age_days, \
     j.status, j.progress, j.stage, j.error, c.version AS calibration_version, j.attempts, j.claims, j.claimed_by, j.lease_until_ns, j.not_before_ns, \
     j.created_ns, j.started_ns, j.finished_ns \
     FROM jobs j JOIN sensors s ON s.key = j.sensor_key LEFT JOIN calibrations c ON c.job_id = j.id";
@@ -144,6 +148,7 @@ struct JobRow {
     method: String,
     fit: String,
     model: Option<String>,
+    tle_max_age_days: Option<f64>,
     status: String,
     progress: f64,
     stage: Option<String>,
@@ -172,6 +177,7 @@ impl TryFrom<JobRow> for Job {
             method: row.method,
             fit: row.fit,
             model: JobModel::from_column(row.model, "job")?,
+            tle_max_age_days: row.tle_max_age_days,
             status: decode(&row.status, "job status")?,
             progress: row.progress,
             stage: row.stage,
@@ -198,7 +204,7 @@ pub(super) async fn insert_job_row<'e>(
 ) -> Result<String, StoreError> {
     let id = uuid::Uuid::new_v4().to_string();
     sqlx::query(
-        "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, model, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
+        "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, model, tle_max_age_days, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
     )
     .bind(&id)
     .bind(job.sensor_key)
@@ -207,6 +213,7 @@ pub(super) async fn insert_job_row<'e>(
     .bind(&job.method)
     .bind(&job.fit)
     .bind(job.model.as_ref().map(JobModel::to_column).transpose()?)
+    .bind(job.tle_max_age_days)
     .bind(created.unix_ns())
     .execute(executor)
     .await?;

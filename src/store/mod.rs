@@ -44,8 +44,8 @@ pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
 pub use tokens::{Role, Token};
 pub use version_document::{
-    Difference, EphemerisUsed, IndexUsed, NamedParameter, ParameterDifference, StoredVersion,
-    VersionModel, VersionWindow,
+    Difference, EphemerisSpanUsed, EphemerisUsed, IndexUsed, NamedParameter, ParameterDifference,
+    StoredVersion, VersionModel, VersionWindow,
 };
 
 use crate::time::Epoch;
@@ -298,6 +298,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         11,
         "indices and models",
         include_str!("../../migrations/0011_indices_and_models.sql"),
+    ),
+    (
+        12,
+        "tle max age",
+        include_str!("../../migrations/0012_tle_max_age.sql"),
     ),
 ];
 

@@ -31,6 +31,9 @@ pub struct NewSchedule {
     pub min_samples: Option<i64>,
     /// The flight-model options of its jobs (`None`: the 9-parameter model).
     pub model: Option<JobModel>,
+    /// Days on either side of a TLE's epoch that it serves, for its jobs (`None`: the
+    /// service default).
+    pub tle_max_age_days: Option<f64>,
 }
 
 /// A stored schedule (not deleted).
@@ -56,6 +59,9 @@ pub struct Schedule {
     pub min_samples: Option<i64>,
     /// The flight-model options of its jobs (`None`: the 9-parameter model).
     pub model: Option<JobModel>,
+    /// Days on either side of a TLE's epoch that it serves, for its jobs (`None`: the
+    /// service default).
+    pub tle_max_age_days: Option<f64>,
     /// Creation instant: due times are counted from here.
     pub created: Epoch,
     /// The latest due time that has a run (the scheduler resumes after it).
@@ -157,7 +163,7 @@ pub enum RunOutcome {
 }
 
 const SELECT: &str = "SELECT sc.id, s.satellite_id, s.id AS sensor_id, sc.sensor_key, sc.cron, sc.window_s, \
-    sc.method, sc.fit, sc.min_samples, sc.model, sc.created_ns, \
+    sc.method, sc.fit, sc.min_samples, sc.model, sc.tle_max_age_days, sc.created_ns, \
     (SELECT MAX(r.due_ns) FROM schedule_runs r WHERE r.schedule_id = sc.id) AS last_due_ns \
     FROM schedules sc JOIN sensors s ON s.key = sc.sensor_key WHERE sc.deleted_ns IS NULL";
 
@@ -174,6 +180,7 @@ struct ScheduleRow {
     fit: String,
     min_samples: Option<i64>,
     model: Option<String>,
+    tle_max_age_days: Option<f64>,
     created_ns: i64,
     last_due_ns: Option<i64>,
 }
@@ -192,6 +199,7 @@ impl TryFrom<ScheduleRow> for Schedule {
             fit: row.fit,
             min_samples: row.min_samples,
             model: JobModel::from_column(row.model, "schedule")?,
+            tle_max_age_days: row.tle_max_age_days,
             created: Epoch::from_unix_ns(row.created_ns),
             last_due: row.last_due_ns.map(Epoch::from_unix_ns),
         })
@@ -265,7 +273,7 @@ impl Store {
     ) -> Result<Schedule, StoreError> {
         let id = uuid::Uuid::new_v4().to_string();
         sqlx::query(
-            "INSERT INTO schedules (id, sensor_key, cron, window_s, method, fit, min_samples, model, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO schedules (id, sensor_key, cron, window_s, method, fit, min_samples, model, tle_max_age_days, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(schedule.sensor_key)
@@ -275,6 +283,7 @@ impl Store {
         .bind(&schedule.fit)
         .bind(schedule.min_samples)
         .bind(schedule.model.as_ref().map(JobModel::to_column).transpose()?)
+        .bind(schedule.tle_max_age_days)
         .bind(created.unix_ns())
         .execute(self.pool())
         .await?;
@@ -380,6 +389,7 @@ impl Store {
             method: schedule.method.clone(),
             fit: schedule.fit.clone(),
             model: schedule.model.clone(),
+            tle_max_age_days: schedule.tle_max_age_days,
         };
         let job_id = insert_job_row(&mut *tx, &job, now).await?;
         if !insert_run(&mut *tx, &schedule.id, due, Some(&job_id), None, now).await? {

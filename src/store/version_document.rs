@@ -77,8 +77,14 @@ pub struct StoredVersion {
     pub window: VersionWindow,
     /// The reference field model, e.g. `IGRF-14`.
     pub field_model: String,
-    /// The ephemeris the reference field was computed along.
+    /// The ephemeris the reference field was computed along (when several were stitched,
+    /// the one that served the first sample; all are in `ephemerides`).
     pub ephemeris: EphemerisUsed,
+    /// Every ephemeris the reference field was computed along, in the order of first use,
+    /// with the span of samples each served (the newest upload covering an instant serves
+    /// it). Absent in versions computed before ephemerides were stitched.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ephemerides: Vec<EphemerisSpanUsed>,
     /// `magcal <version>` of the software that computed it.
     pub software_version: String,
     /// SHA-256 (hex) of the input samples (see `docs/formats.md#input-sha-256`).
@@ -189,6 +195,22 @@ pub struct EphemerisUsed {
     pub object_name: Option<String>,
     /// SHA-256 (hex) of the uploaded text.
     pub sha256: String,
+}
+
+/// One ephemeris of a version and the samples it served.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct EphemerisSpanUsed {
+    /// The ephemeris.
+    #[serde(flatten)]
+    pub ephemeris: EphemerisUsed,
+    /// The first sample instant it served.
+    #[schema(value_type = String, format = DateTime)]
+    pub first: Epoch,
+    /// The last sample instant it served.
+    #[schema(value_type = String, format = DateTime)]
+    pub last: Epoch,
+    /// How many samples it served.
+    pub samples: usize,
 }
 
 /// Difference of a version to the version in force when it was computed.

@@ -239,7 +239,8 @@ async fn failed_jobs_say_why() {
         .await;
     let reason = failed["error"].as_str().unwrap();
     assert!(
-        reason.starts_with("no ephemeris covers 2026-06-01T00:20:"),
+        reason.starts_with("no ephemeris covers the gap from 2026-06-01T00:2")
+            && reason.contains(&format!(" to {} (", data.last)),
         "{reason}"
     );
 

@@ -20,6 +20,7 @@ async fn store_with_job() -> (tempfile::TempDir, Store, String, i64) {
             method: "consistent".into(),
             fit: "symmetric".into(),
             model: None,
+            tle_max_age_days: None,
         })
         .await
         .unwrap();

@@ -166,6 +166,7 @@ async fn queue_in_order(
                 method: "consistent".into(),
                 fit: "symmetric".into(),
                 model: None,
+                tle_max_age_days: None,
             })
             .await
             .unwrap();

@@ -71,6 +71,7 @@ async fn schedule(
                 fit: "symmetric".into(),
                 min_samples,
                 model: None,
+                tle_max_age_days: None,
             },
             created,
         )

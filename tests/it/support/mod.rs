@@ -64,13 +64,24 @@ fn state(t_s: f64) -> ([f64; 3], [f64; 3]) {
 /// The OEM of the orbit from `start` for `duration_s` (plus 10 minutes each side), states every
 /// 60 s.
 pub fn oem_text(start: Epoch, duration_s: f64) -> String {
-    let margin = 600.0;
-    let first = start.checked_add_ns(-(margin * 1e9) as i64).unwrap();
-    let count = ((duration_s + 2.0 * margin) / 60.0).ceil() as i64 + 1;
+    let margin_ns = 600_000_000_000;
+    let duration_ns = (duration_s * 1e9).ceil() as i64;
+    oem_piece(
+        start,
+        start.checked_add_ns(-margin_ns).unwrap(),
+        start.checked_add_ns(duration_ns + margin_ns).unwrap(),
+    )
+}
+
+/// The OEM of the orbit of [`oem_text`]`(orbit_start, …)` between `from` and `to`: states every
+/// 60 s from `from`, the last at or after `to`. Pieces of one orbit cut from different `from`
+/// agree wherever they overlap, like the daily files of flight dynamics.
+pub fn oem_piece(orbit_start: Epoch, from: Epoch, to: Epoch) -> String {
+    let count = (to.unix_ns() - from.unix_ns() + 59_999_999_999) / 60_000_000_000 + 1;
     let states: Vec<OemRecord> = (0..count)
         .map(|k| {
-            let epoch = first.checked_add_ns(k * 60_000_000_000).unwrap();
-            let (position_km, velocity_km_s) = state(epoch.seconds_since(start));
+            let epoch = from.checked_add_ns(k * 60_000_000_000).unwrap();
+            let (position_km, velocity_km_s) = state(epoch.seconds_since(orbit_start));
             OemRecord {
                 epoch,
                 position_km,
@@ -126,12 +137,22 @@ pub fn truth() -> Params {
 
 /// A pass of `samples` samples every `step_s` seconds from the orbit epoch.
 pub fn dataset(samples: usize, step_s: f64, seed: u64) -> Dataset {
-    let start = orbit_epoch();
-    let duration = step_s * (samples.saturating_sub(1)) as f64;
-    let oem = oem_text(start, duration);
+    dataset_at(orbit_epoch(), samples, step_s, seed)
+}
+
+/// A pass of `samples` samples every `step_s` seconds from `first`, along the orbit of
+/// [`dataset`] (`oem` covers it with 10 minutes each side).
+pub fn dataset_at(first: Epoch, samples: usize, step_s: f64, seed: u64) -> Dataset {
+    let duration_ns = (step_s * 1e9) as i64 * samples.saturating_sub(1) as i64;
+    let margin_ns = 600_000_000_000;
+    let oem = oem_piece(
+        orbit_epoch(),
+        first.checked_add_ns(-margin_ns).unwrap(),
+        first.checked_add_ns(duration_ns + margin_ns).unwrap(),
+    );
     let times: Vec<Epoch> = (0..samples)
         .map(|k| {
-            start
+            first
                 .checked_add_ns((k as f64 * step_s * 1e9) as i64)
                 .unwrap()
         })

@@ -8,6 +8,7 @@ mod binary;
 mod text;
 
 use magcal::calibration::{self, Fit, Method, Noise, Options, Sample};
+use magcal::jobs::ephemerides::Served;
 use magcal::jobs::version::{self, VersionContext};
 use magcal::store::CalibrationStatus::{self, Approved};
 use magcal::store::{CalibrationRecord, EphemerisRecord, StoredVersion};
@@ -68,7 +69,12 @@ pub fn stored_body() -> serde_json::Value {
             epoch("2026-03-02T06:29:50Z"),
             samples.len(),
         ),
-        ephemeris: &ephemeris,
+        ephemerides: &[Served {
+            record: ephemeris,
+            first: epoch(WINDOW_START),
+            last: epoch("2026-03-02T06:29:50Z"),
+            samples: samples.len(),
+        }],
         input_sha256: &input_sha256,
         previous: None,
         flight: None,

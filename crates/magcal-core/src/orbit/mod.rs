@@ -23,6 +23,7 @@ pub mod oem;
 pub mod oem_write;
 pub mod oem_xml;
 pub mod statevectors;
+pub mod stitch;
 pub mod tle;
 
 use std::fmt;
@@ -409,6 +410,25 @@ impl Ephemeris {
                     })
                     .collect(),
             ),
+        }
+    }
+
+    /// The instants this ephemeris serves when several are stitched ([`stitch`]): the
+    /// usable intervals of tabulated states, or for element sets the instants at most
+    /// `tle_max_age_s` seconds from a set's epoch (SGP4 errors grow by kilometres per day
+    /// away from it). Sorted and disjoint.
+    pub fn coverage(&self, tle_max_age_s: f64) -> Vec<Interval> {
+        match (&self.source, self.span()) {
+            (Source::Sgp4 { sets }, _) => {
+                let age_ns = (tle_max_age_s.max(0.0) * 1e9).min(i64::MAX as f64) as i64;
+                let around = |e: Epoch| Interval {
+                    start: e.checked_add_ns(-age_ns).unwrap_or(e),
+                    end: e.checked_add_ns(age_ns).unwrap_or(e),
+                };
+                stitch::merge(sets.iter().map(|s| around(s.epoch)).collect())
+            }
+            (_, Span::Intervals(intervals)) => intervals,
+            (_, Span::Unbounded) => Vec::new(),
         }
     }
 
