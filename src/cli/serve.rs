@@ -7,9 +7,10 @@ use tracing_subscriber::EnvFilter;
 
 use super::CliError;
 use crate::http::HttpConfig;
-use crate::jobs::WorkerConfig;
+use crate::jobs::{EopInUse, WorkerConfig};
 use crate::orbit::EarthOrientation;
 use crate::server::{self, ServiceConfig};
+use crate::store::EarthOrientationSource;
 
 /// Arguments of `magcal serve`.
 #[derive(Debug, clap::Args)]
@@ -91,7 +92,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         let text = super::read_input(path)?;
         let eop = EarthOrientation::from_finals2000a(&text)
             .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
-        workers.earth_orientation = Some(eop);
+        workers.earth_orientation = Some(
+            EopInUse::new(eop, "finals2000A", &text, EarthOrientationSource::File).ok_or_else(
+                || CliError::BadInput(format!("{}: no Earth-orientation rows", path.display())),
+            )?,
+        );
     }
     let config = ServiceConfig {
         database: args.database.clone(),

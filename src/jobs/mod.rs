@@ -35,7 +35,7 @@ pub use scheduler::{PassReport, Scheduler, SchedulerConfig, SchedulerHandle, Sch
 
 use crate::metrics::Metrics;
 use crate::orbit::EarthOrientation;
-use crate::store::Store;
+use crate::store::{EarthOrientationSource, EarthOrientationUsed, Store};
 use worker::WorkerShared;
 
 /// A handle to wake the workers when a job is queued.
@@ -61,6 +61,40 @@ impl JobQueue {
     }
 }
 
+/// An Earth-orientation table and what a version records of it.
+#[derive(Debug, Clone)]
+pub struct EopInUse {
+    /// The table.
+    pub table: EarthOrientation,
+    /// Its source, format, SHA-256 and date range.
+    pub record: EarthOrientationUsed,
+}
+
+impl EopInUse {
+    /// The table of `text` in `format` with its record; `None` when it has no rows.
+    pub fn new(
+        table: EarthOrientation,
+        format: &str,
+        text: &str,
+        source: EarthOrientationSource,
+    ) -> Option<Self> {
+        let (first, last) = table.table_mjd_range()?;
+        let day = |mjd: f64| {
+            crate::time::Epoch::from_unix_ns(((mjd - 40_587.0) * 86_400.0 * 1e9).round() as i64)
+        };
+        Some(Self {
+            table,
+            record: EarthOrientationUsed {
+                source,
+                format: format.to_string(),
+                sha256: crate::store::sha256_hex(text.as_bytes()),
+                first: day(first),
+                last: day(last),
+            },
+        })
+    }
+}
+
 /// Default of [`WorkerConfig::tle_max_age_days`]: SGP4 errors grow by kilometres per day
 /// away from the epoch.
 pub const DEFAULT_TLE_MAX_AGE_DAYS: f64 = 3.0;
@@ -72,8 +106,9 @@ pub struct WorkerConfig {
     pub workers: usize,
     /// How often an idle worker looks for queued jobs.
     pub poll_interval: Duration,
-    /// Earth orientation for the rotation to ITRF (default none: UT1 = UTC, < 0.5 km).
-    pub earth_orientation: Option<EarthOrientation>,
+    /// Earth orientation from the start-up file (`serve --eop`), used when none was uploaded
+    /// (default none: UT1 = UTC, < 0.5 km).
+    pub earth_orientation: Option<EopInUse>,
     /// Days on either side of its epoch that a TLE serves, for jobs that do not say
     /// (default [`DEFAULT_TLE_MAX_AGE_DAYS`]).
     pub tle_max_age_days: f64,

@@ -142,6 +142,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     ctx.stage(0.25, "computing the reference field").await?;
     let times: Vec<Epoch> = telemetry.iter().map(|s| s.time).collect();
     let eop = ctx.config.earth_orientation.clone();
+    let eop_record = eop.as_ref().map(|e| e.record.clone());
     let tle_max_age_days = job.tle_max_age_days.unwrap_or(ctx.config.tle_max_age_days);
     let satellite = sensor.satellite_id.clone();
     let stage_faults = faults.clone();
@@ -152,7 +153,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         let (field, served) = ephemerides::stitched_reference(
             &satellite,
             &candidates,
-            eop.as_ref(),
+            eop.as_ref().map(|e| &e.table),
             &times,
             tle_max_age_days,
         )?;
@@ -225,6 +226,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         window: (job.start, job.end),
         samples: (first, last, telemetry.len()),
         ephemerides: &served,
+        earth_orientation: eop_record.as_ref(),
         input_sha256: &input_sha256,
         previous: previous.as_ref(),
         flight: match (&flight_result, &model) {

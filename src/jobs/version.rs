@@ -10,9 +10,9 @@ use crate::calibration::{Calibration, PARAMETER_NAMES};
 use crate::geomag::igrf::Igrf14;
 use crate::orbit::{EphemerisKind, Frame};
 use crate::store::{
-    CalibrationRecord, Difference, EphemerisRecord, EphemerisSpanUsed, EphemerisUsed, IndexRecord,
-    IndexUsed, JobModel, NamedParameter, ParameterDifference, StoredVersion, VersionModel,
-    VersionWindow,
+    CalibrationRecord, Difference, EarthOrientationUsed, EphemerisRecord, EphemerisSpanUsed,
+    EphemerisUsed, IndexRecord, IndexUsed, JobModel, NamedParameter, ParameterDifference,
+    StoredVersion, VersionModel, VersionWindow,
 };
 use crate::telemetry::TelemetrySample;
 use crate::time::Epoch;
@@ -27,6 +27,8 @@ pub struct VersionContext<'a> {
     pub samples: (Epoch, Epoch, usize),
     /// The ephemerides used, in the order of first use (at least one).
     pub ephemerides: &'a [Served],
+    /// The Earth-orientation table used, if any.
+    pub earth_orientation: Option<&'a EarthOrientationUsed>,
     /// SHA-256 of the input samples.
     pub input_sha256: &'a str,
     /// The version in force before this one, if any.
@@ -231,6 +233,7 @@ pub fn document(c: &Calibration, ctx: &VersionContext<'_>) -> Result<StoredVersi
         field_model: Igrf14::NAME.to_string(),
         ephemeris,
         ephemerides,
+        earth_orientation: ctx.earth_orientation.cloned(),
         software_version: concat!("magcal ", env!("CARGO_PKG_VERSION")).to_string(),
         input_sha256: ctx.input_sha256.to_string(),
         difference_to_approved: ctx.previous.map(|p| difference(c, &p.body, p.version)),

@@ -34,7 +34,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 use sqlx::{SqlSafeStr, SqlitePool};
 
 pub use calibrations::{CalibrationEvent, CalibrationRecord, CalibrationStatus, NewCalibration};
-pub use ephemerides::{EphemerisRecord, NewEphemeris};
+pub use ephemerides::{EphemerisRecord, NewEphemeris, sha256_hex};
 pub use indices::IndexRecord;
 pub use job_leases::{Claim, LeaseSweep};
 pub use job_model::{AuxSpec, ExternalSpec, JobModel, MAX_MODEL_NAME_CHARS, is_slug};
@@ -44,8 +44,8 @@ pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
 pub use tokens::{Role, Token};
 pub use version_document::{
-    Difference, EphemerisSpanUsed, EphemerisUsed, IndexUsed, NamedParameter, ParameterDifference,
-    StoredVersion, VersionModel, VersionWindow,
+    Difference, EarthOrientationSource, EarthOrientationUsed, EphemerisSpanUsed, EphemerisUsed,
+    IndexUsed, NamedParameter, ParameterDifference, StoredVersion, VersionModel, VersionWindow,
 };
 
 use crate::time::Epoch;

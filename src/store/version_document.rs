@@ -85,6 +85,11 @@ pub struct StoredVersion {
     /// it). Absent in versions computed before ephemerides were stitched.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub ephemerides: Vec<EphemerisSpanUsed>,
+    /// The Earth-orientation table the positions were rotated to ITRF with; absent when none
+    /// was loaded (UT1 = UTC, no polar motion: < 0.5 km) and in versions computed before
+    /// Earth orientation was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub earth_orientation: Option<EarthOrientationUsed>,
     /// `magcal <version>` of the software that computed it.
     pub software_version: String,
     /// SHA-256 (hex) of the input samples (see `docs/formats.md#input-sha-256`).
@@ -195,6 +200,35 @@ pub struct EphemerisUsed {
     pub object_name: Option<String>,
     /// SHA-256 (hex) of the uploaded text.
     pub sha256: String,
+}
+
+/// Where a version's Earth-orientation table came from.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum EarthOrientationSource {
+    /// Uploaded with `PUT /api/v1/earth-orientation` (the newest upload when the job ran).
+    Upload,
+    /// The file given at start-up (`serve --eop`).
+    File,
+}
+
+/// The Earth-orientation table a version was computed with.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct EarthOrientationUsed {
+    /// Upload or start-up file.
+    pub source: EarthOrientationSource,
+    /// The IERS format: `finals2000A` or `C04`.
+    pub format: String,
+    /// SHA-256 (hex) of the file's text.
+    pub sha256: String,
+    /// 0 h UTC of the table's first day.
+    #[schema(value_type = String, format = DateTime)]
+    pub first: Epoch,
+    /// 0 h UTC of the table's last day.
+    #[schema(value_type = String, format = DateTime)]
+    pub last: Epoch,
 }
 
 /// One ephemeris of a version and the samples it served.

@@ -75,6 +75,7 @@ pub fn stored_body() -> serde_json::Value {
             last: epoch("2026-03-02T06:29:50Z"),
             samples: samples.len(),
         }],
+        earth_orientation: None,
         input_sha256: &input_sha256,
         previous: None,
         flight: None,
