@@ -9,6 +9,7 @@
 use std::io::Cursor;
 
 use magcal::jobs::cron::CronSchedule;
+use magcal::orbit::eop::parse_iers;
 use magcal::orbit::{EarthOrientation, Ephemeris, Frame, OrbitError};
 use magcal::tabular::{CsvError, Table, content_lines};
 use magcal::telemetry::cdr::{CdrError, decode_magnetic_field};
@@ -134,6 +135,19 @@ const STATE_VECTORS: &str = "time,x_km,y_km,z_km,vx_km_s,vy_km_s,vz_km_s\n\
      2026-01-01T00:02:00Z,6740,600,690,-0.8,5,5.7\n";
 const FINALS: &str = "161231 57753.00 I  0.017591 0.000100  0.283226 0.000100  I 0.5935430 0.0001000  1.0000 0.0001  I     0.160    0.000     0.201    0.000\n\
                       17 1 1 57754.00 I  0.017026 0.000100  0.283690 0.000100  I-0.4074680 0.0001000  1.0000 0.0001  I     0.166    0.000     0.220    0.000\n";
+
+/// An EOP 14 C04 text: header lines, then two rows (values made up).
+const C04_14: &str = " EOP (IERS) 14 C04 TIME SERIES  consistent with ITRF 2014 - sampled at 0h UTC\n\
+ Reference Precession-Nutation Model: IAU 2000\n\
+\n\
+2016  12  31  57753   0.017591   0.283226   0.5935430   0.0012000   0.000160  -0.000050   0.000030   0.000030  0.0000100  0.0000100    0.000060    0.000060\n\
+2017   1   1  57754   0.017026   0.283690  -0.4074680   0.0012000   0.000166  -0.000050   0.000030   0.000030  0.0000100  0.0000100    0.000060    0.000060\n";
+
+/// An EOP 20 C04 text: `#` header lines, then two rows (values made up).
+const C04_20: &str = "# EOP (IERS) 20 C04 TIME SERIES  consistent with ITRF 2020 - sampled at 0h UTC\n\
+# Reference Precession-Nutation Model: IAU 2000\n\
+2020   1   1   0  58849.00    0.076600    0.280000  -0.1771000    0.000100    0.000200    0.000000    0.000000   0.0010000    0.000030    0.000030   0.0000100    0.000030    0.000030    0.000030    0.000030   0.0000100\n\
+2020   1   2   0  58850.00    0.075100    0.280000  -0.1776000    0.000100   -0.000300    0.000000    0.000000   0.0010000    0.000030    0.000030   0.0000100    0.000030    0.000030    0.000030    0.000030   0.0000100\n";
 
 fn read_lines(
     text: &[u8],
@@ -403,6 +417,23 @@ proptest! {
             Ok(eop) => {
                 let _ = eop.at(Epoch::from_unix_ns(1_483_185_600_000_000_000), 36);
             }
+        }
+    }
+
+    #[test]
+    fn iers_eop_never_panics_and_names_the_line(
+        text in prop_oneof![hostile_text(200), mutated(FINALS), mutated(C04_14), mutated(C04_20)]
+    ) {
+        match parse_iers(&text) {
+            Err(e) => assert_orbit_error_located(&e),
+            Ok((_, eop)) => {
+                prop_assert!(eop.row_count() >= 1);
+                let _ = eop.table_span();
+                let _ = eop.at(Epoch::from_unix_ns(1_577_923_200_000_000_000), 37);
+            }
+        }
+        if let Err(e) = EarthOrientation::from_c04(&text) {
+            assert_orbit_error_located(&e);
         }
     }
 
