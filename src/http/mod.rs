@@ -17,6 +17,7 @@
 
 pub mod auth;
 pub mod calibrations;
+pub mod earth_orientation;
 pub mod ephemerides;
 pub mod error;
 pub mod field;
@@ -108,6 +109,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(ephemerides::router())
         .merge(field::router())
         .merge(indices::router())
+        .merge(earth_orientation::router())
         .merge(jobs::router())
         .merge(calibrations::router())
         .merge(schedules::router())

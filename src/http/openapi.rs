@@ -41,7 +41,7 @@ pub const BEARER: &str = "bearer";
         title = "magcal",
         version = env!("CARGO_PKG_VERSION"),
         description = "Magnetometer calibration service: satellites and their magnetometers, \
-telemetry and ephemeris ingest, index series for the external field, the IGRF-14 reference field, calibration jobs (TWOSTEP, \
+telemetry and ephemeris ingest, index series for the external field, Earth-orientation tables, the IGRF-14 reference field, calibration jobs (TWOSTEP, \
 consistent, centered), versioned calibrations with an audited lifecycle and uplink export, \
 and periodic recalibration schedules.\n\n\
 All API paths carry the `/api/v1` prefix; `/healthz`, `/metrics` and `/openapi.json` are \
@@ -59,6 +59,7 @@ states the role it needs. Every error is `{\"error\": {\"code\", \"message\"}}` 
         (name = "telemetry", description = "Magnetometer samples of a sensor: ingest (CSV, JSON, NDJSON, MCAP) and read-back."),
         (name = "ephemerides", description = "Orbits of a satellite: CCSDS OEM, TLE or state-vector CSV."),
         (name = "indices", description = "Index series (Dst, a ring-current index; nT) for the external-field model of jobs: CSV upload and read-back."),
+        (name = "earth-orientation", description = "Earth-orientation parameters (UT1 - UTC, polar motion, celestial-pole offsets) for the rotation to ITRF: IERS finals2000A or C04 upload, the newest in force."),
         (name = "field", description = "The IGRF-14 reference field at a point."),
         (name = "jobs", description = "Calibration jobs: queued, run by the workers, producing a calibration version."),
         (name = "calibrations", description = "Calibration versions of a sensor, their lifecycle (candidate, approved, rejected, uplinked, superseded) and the uplink export."),

@@ -1,4 +1,5 @@
-//! The SQLite store: satellites, sensors, telemetry, ephemerides, index series, jobs (with
+//! The SQLite store: satellites, sensors, telemetry, ephemerides, index series, uploaded
+//! Earth-orientation tables, jobs (with
 //! their flight-model options), calibration versions
 //! with their audit trail, recalibration schedules with their runs, and API tokens.
 //!
@@ -10,6 +11,7 @@
 //! busy timeout instead of failing on a stale snapshot.
 
 mod calibrations;
+mod earth_orientation;
 mod ephemerides;
 mod indices;
 mod job_leases;
@@ -34,6 +36,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 use sqlx::{SqlSafeStr, SqlitePool};
 
 pub use calibrations::{CalibrationEvent, CalibrationRecord, CalibrationStatus, NewCalibration};
+pub use earth_orientation::{EarthOrientationRecord, StoredEarthOrientation};
 pub use ephemerides::{EphemerisRecord, NewEphemeris};
 pub use indices::IndexRecord;
 pub use job_leases::{Claim, LeaseSweep};
@@ -298,6 +301,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         11,
         "indices and models",
         include_str!("../../migrations/0011_indices_and_models.sql"),
+    ),
+    (
+        13,
+        "earth orientation",
+        include_str!("../../migrations/0013_earth_orientation.sql"),
     ),
 ];
 

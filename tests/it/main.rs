@@ -16,6 +16,7 @@ mod cli_field;
 mod cli_flight;
 mod cli_simulate;
 mod flight_calibration;
+mod http_earth_orientation;
 mod http_flight;
 mod http_flow;
 mod http_hardening;

@@ -378,6 +378,8 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
         (M::GET, "/api/v1/indices", Some("viewer")),
         (M::GET, "/api/v1/indices/dst", Some("viewer")),
         (M::POST, "/api/v1/indices/dst", Some("operator")),
+        (M::GET, "/api/v1/earth-orientation", Some("viewer")),
+        (M::PUT, "/api/v1/earth-orientation", Some("operator")),
         (M::GET, "/api/v1/jobs", Some("viewer")),
         (M::POST, "/api/v1/jobs", Some("operator")),
         (M::GET, "/api/v1/jobs/none", Some("viewer")),
