@@ -98,10 +98,11 @@ async fn get_earth_orientation(
     }
 }
 
-/// Uploads an IERS Earth-orientation table; it becomes the one in force (earlier uploads are
-/// kept).
+/// Uploads an IERS Earth-orientation table, which becomes the one in force.
 ///
-/// The text is parsed in full first: a malformed file stores nothing.
+/// The text is parsed in full first: a malformed file stores nothing, and the upload in force
+/// stays. Earlier uploads are kept, so the provenance a calibration version records stays
+/// checkable.
 #[utoipa::path(
     put,
     path = "/earth-orientation",
