@@ -357,6 +357,11 @@ mod tests {
             operator
         );
         assert_eq!(table.access(&get, "/api/v1/field"), viewer);
+        assert_eq!(table.access(&get, "/api/v1/earth-orientation"), viewer);
+        assert_eq!(
+            table.access(&Method::PUT, "/api/v1/earth-orientation"),
+            operator
+        );
         let calibration = "/api/v1/satellites/{sat}/sensors/{sensor}/calibrations/{version}";
         assert_eq!(table.access(&get, calibration), viewer);
         for action in ["approve", "reject", "uplinked"] {
