@@ -8,7 +8,6 @@ use tracing_subscriber::EnvFilter;
 use super::CliError;
 use crate::http::HttpConfig;
 use crate::jobs::{EopInUse, WorkerConfig};
-use crate::orbit::EarthOrientation;
 use crate::server::{self, ServiceConfig};
 use crate::store::EarthOrientationSource;
 
@@ -90,10 +89,10 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     workers.tle_max_age_days = args.tle_max_age_days;
     if let Some(path) = &args.eop {
         let text = super::read_input(path)?;
-        let eop = EarthOrientation::from_finals2000a(&text)
+        let (format, eop) = crate::orbit::eop::parse_iers(&text)
             .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
         workers.earth_orientation = Some(
-            EopInUse::new(eop, "finals2000A", &text, EarthOrientationSource::File).ok_or_else(
+            EopInUse::new(eop, format.as_str(), &text, EarthOrientationSource::File).ok_or_else(
                 || CliError::BadInput(format!("{}: no Earth-orientation rows", path.display())),
             )?,
         );

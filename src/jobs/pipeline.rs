@@ -14,16 +14,19 @@
 
 use crate::calibration::flight::{FlightData, ModelOptions};
 use crate::calibration::{self, Fit, Method, Noise, Options, Sample};
-use crate::store::{Claim, Job, NewCalibration, Store, StoreError};
+use crate::orbit::eop::parse_iers;
+use crate::store::{
+    Claim, EarthOrientationSource, Job, NewCalibration, Store, StoreError, StoredEarthOrientation,
+};
 use crate::task::{BlockingError, blocking};
 use crate::time::Epoch;
 
-use super::WorkerConfig;
 use super::ephemerides;
 use super::faults::Faults;
 use super::flight;
 use super::version::{self, FlightContext, VersionContext};
 use super::worker::is_transient;
+use super::{EopInUse, WorkerConfig};
 
 /// Why a job stopped before storing a version.
 #[derive(Debug)]
@@ -141,7 +144,15 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
 
     ctx.stage(0.25, "computing the reference field").await?;
     let times: Vec<Epoch> = telemetry.iter().map(|s| s.time).collect();
-    let eop = ctx.config.earth_orientation.clone();
+    let stored_eop = store.earth_orientation().await?;
+    let eop = match stored_eop {
+        Some(stored) => Some(
+            blocking(move || eop_upload(&stored))
+                .await?
+                .map_err(Stop::Failed)?,
+        ),
+        None => ctx.config.earth_orientation.clone(),
+    };
     let eop_record = eop.as_ref().map(|e| e.record.clone());
     let tle_max_age_days = job.tle_max_age_days.unwrap_or(ctx.config.tle_max_age_days);
     let satellite = sensor.satellite_id.clone();
@@ -249,6 +260,21 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     timer.lap("store");
     tracing::info!(samples = telemetry.len(), stages = %timer, "job stage timings");
     Ok(version)
+}
+
+/// The Earth-orientation upload in force, parsed (it was validated when uploaded, so an error
+/// here means the stored text is damaged).
+fn eop_upload(stored: &StoredEarthOrientation) -> Result<EopInUse, String> {
+    let id = stored.record.id;
+    let (format, table) = parse_iers(&stored.text)
+        .map_err(|e| format!("stored Earth-orientation table {id}: {e}"))?;
+    EopInUse::new(
+        table,
+        format.as_str(),
+        &stored.text,
+        EarthOrientationSource::Upload,
+    )
+    .ok_or_else(|| format!("stored Earth-orientation table {id} has no rows"))
 }
 
 /// The calibration's input: the samples alone, or the flight model's options and data.

@@ -219,7 +219,7 @@ pub enum EarthOrientationSource {
 pub struct EarthOrientationUsed {
     /// Upload or start-up file.
     pub source: EarthOrientationSource,
-    /// The IERS format: `finals2000A` or `C04`.
+    /// The IERS format: `finals2000a` or `c04`.
     pub format: String,
     /// SHA-256 (hex) of the file's text.
     pub sha256: String,
