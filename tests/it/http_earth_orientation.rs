@@ -5,6 +5,7 @@
 
 use crate::support;
 
+use magcal::orbit::eop::parse_iers;
 use serde_json::{Value, json};
 use sha2::{Digest, Sha256};
 use support::{TestServer, client_with};
@@ -218,16 +219,78 @@ async fn jobs_use_the_upload_in_force_and_versions_record_it() {
     assert_eq!(eop["sha256"], up["sha256"]);
     assert_eq!(eop["first"], "2026-05-31T00:00:00Z");
     assert_eq!(eop["last"], "2026-06-02T00:00:00Z");
-    // The same samples along the same orbit, rotated with UT1 − UTC = 0.05 s and polar motion:
-    // the positions move by tens of metres, and the estimate with them, by far less than σ.
+    // The job's reference is the one rotated with the uploaded table: its estimate is the one
+    // computed offline along the same OEM with and without the table.
+    let (_, table) = parse_iers(C04_JUNE_2026).unwrap();
+    let (p_none, r_none) = offline(&data, None);
+    let (p_eop, r_eop) = offline(&data, Some(table));
     let (b0, b1) = (
         support::version_parameters(&before),
         support::version_parameters(&after),
     );
-    assert_ne!(b0, b1, "the table changed nothing");
     for i in 0..9 {
         let sigma = after["sigma3"][i].as_f64().unwrap() / 3.0;
-        assert!((b0[i] - b1[i]).abs() < 0.1 * sigma, "parameter {i}");
+        assert!((b0[i] - p_none[i]).abs() < 1e-6 * sigma, "parameter {i}");
+        assert!((b1[i] - p_eop[i]).abs() < 1e-6 * sigma, "parameter {i}");
     }
+    assert_ne!(b0, b1, "the table changed nothing");
+    // And the positions moved by the expected amount: UT1 − UTC = 0.05 s turns the Earth by
+    // 3.6 µrad (≤ 25 m at this radius) and polar motion of 0.41″ tilts it by 2.0 µrad (≤ 14 m).
+    let shift_km = r_none
+        .iter()
+        .zip(&r_eop)
+        .map(|(a, b)| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt())
+        .fold(0.0, f64::max);
+    let radius_km = 6378.137 + 500.0;
+    let bound_km = radius_km * (0.0502 * 7.292_115e-5 + (0.121f64.hypot(0.3905) / 206_264.8));
+    eprintln!("EOP upload: largest position shift {shift_km:.4} km (bound {bound_km:.4} km)");
+    assert!(
+        shift_km > 0.4 * bound_km && shift_km <= bound_km * 1.01,
+        "largest position shift {shift_km} km, bound {bound_km} km"
+    );
     server.stop().await;
+}
+
+/// The consistent estimate and ITRF positions (km) of `data` along its OEM, computed with the
+/// library, with or without an Earth-orientation table.
+fn offline(
+    data: &support::Dataset,
+    eop: Option<magcal::orbit::EarthOrientation>,
+) -> ([f64; 9], Vec<[f64; 3]>) {
+    use magcal::calibration::{self, Fit, Method, Noise, Options, Sample};
+    let batch = magcal::telemetry::csv::parse(&data.telemetry_csv).unwrap();
+    let times: Vec<_> = batch.samples.iter().map(|s| s.time).collect();
+    let mut ephemeris = magcal::orbit::Ephemeris::from_oem(&data.oem).unwrap();
+    if let Some(table) = eop {
+        ephemeris = ephemeris.with_earth_orientation(table);
+    }
+    let field =
+        magcal::reference::reference_field(&ephemeris, magcal::geomag::igrf::Igrf14::get(), &times)
+            .unwrap();
+    let samples: Vec<Sample> = batch
+        .samples
+        .iter()
+        .zip(&field)
+        .map(|(s, r)| Sample {
+            measured: s.b_nt,
+            reference_magnitude: r.magnitude_nt,
+        })
+        .collect();
+    let options = Options {
+        method: Method::Consistent,
+        fit: Fit::Symmetric,
+        ..Options::default()
+    };
+    let c = calibration::calibrate(
+        &samples,
+        Noise::Isotropic {
+            sigma: data.sigma_nt,
+        },
+        &options,
+    )
+    .unwrap();
+    (
+        c.parameters(),
+        field.iter().map(|r| r.position_itrf_km).collect(),
+    )
 }
