@@ -3,8 +3,6 @@
 
 use crate::support;
 
-use std::time::Duration;
-
 use serde_json::{Value, json};
 use support::{
     Dataset, TestServer, dataset, dataset_at, oem_piece, orbit_epoch, version_parameters,
@@ -56,21 +54,7 @@ async fn run_job(server: &TestServer, sat: &str, data: &Dataset, extra: Value) -
     if let (Some(b), Some(e)) = (body.as_object_mut(), extra.as_object()) {
         b.extend(e.clone());
     }
-    let (s, job) = server.post_json("/jobs", body).await;
-    assert_eq!(s, 202, "{job}");
-    server
-        .wait_job(job["id"].as_str().unwrap(), Duration::from_secs(60))
-        .await
-}
-
-async fn version(server: &TestServer, sat: &str, job: &Value) -> Value {
-    assert_eq!(job["status"], "succeeded", "{job}");
-    let n = job["calibration_version"].as_i64().unwrap();
-    let (s, v) = server
-        .get(&format!("/satellites/{sat}/sensors/mag/calibrations/{n}"))
-        .await;
-    assert_eq!(s, 200, "{v}");
-    v
+    server.run_job(body).await
 }
 
 /// `(id, kind, first, last, samples)` of each ephemeris a version lists.
@@ -98,12 +82,9 @@ async fn three_overlapping_daily_oems_serve_one_window() {
     // The reference: the same samples along one OEM covering everything.
     sensor_with_telemetry(&server, "single", &data).await;
     upload(&server, "single", data.oem.clone()).await;
-    let single = version(
-        &server,
-        "single",
-        &run_job(&server, "single", &data, json!({})).await,
-    )
-    .await;
+    let single = server
+        .job_version(&run_job(&server, "single", &data, json!({})).await)
+        .await;
     assert_eq!(listed(&single).len(), 1);
 
     // Three daily files, each overlapping the next by two hours, uploaded in date order.
@@ -115,12 +96,9 @@ async fn three_overlapping_daily_oems_serve_one_window() {
         let to = at_hours(24.0 * (day + 1) as f64 + 1.0);
         ids.push(upload(&server, "daily", oem_piece(start, from, to)).await);
     }
-    let stitched = version(
-        &server,
-        "daily",
-        &run_job(&server, "daily", &data, json!({})).await,
-    )
-    .await;
+    let stitched = server
+        .job_version(&run_job(&server, "daily", &data, json!({})).await)
+        .await;
 
     // The newest file covering an instant serves it: day 2 from 23:00 on day 1, day 3 from
     // 23:00 on day 2; every sample is served once.
@@ -225,12 +203,9 @@ async fn a_tle_and_an_oem_serve_one_window_within_the_tle_age() {
         oem_piece(orbit_epoch(), at_hours(0.5), at_hours(61.0)),
     )
     .await;
-    let v = version(
-        &server,
-        "mixed",
-        &run_job(&server, "mixed", &data, json!({})).await,
-    )
-    .await;
+    let v = server
+        .job_version(&run_job(&server, "mixed", &data, json!({})).await)
+        .await;
     let list = listed(&v);
     assert_eq!(
         list.iter().map(|e| (e.0, e.1.as_str())).collect::<Vec<_>>(),
@@ -268,7 +243,7 @@ async fn a_tle_and_an_oem_serve_one_window_within_the_tle_age() {
     assert!(reason.contains("3 days either side"), "{reason}");
     let allowed = run_job(&server, "old-tle", &late, json!({"tle_max_age_days": 5})).await;
     assert_eq!(allowed["tle_max_age_days"], 5.0, "{allowed}");
-    let v = version(&server, "old-tle", &allowed).await;
+    let v = server.job_version(&allowed).await;
     let list = listed(&v);
     assert_eq!(list.len(), 2, "{v}");
     assert_eq!((list[1].1.as_str(), list[1].4), ("tle", 5));

@@ -164,21 +164,8 @@ const C04_JUNE_2026: &str = " EOP (IERS) 14 C04 TIME SERIES  consistent with ITR
 async fn job_version(server: &TestServer, sat: &str, data: &support::Dataset) -> Value {
     let window = json!({"satellite": sat, "sensor": "mag", "start": data.first.to_rfc3339(),
                         "end": data.last.checked_add_ns(1).unwrap().to_rfc3339()});
-    let (s, job) = server.post_json("/jobs", window).await;
-    assert_eq!(s, 202, "{job}");
-    let done = server
-        .wait_job(
-            job["id"].as_str().unwrap(),
-            std::time::Duration::from_secs(60),
-        )
-        .await;
-    assert_eq!(done["status"], "succeeded", "{done}");
-    let n = done["calibration_version"].as_i64().unwrap();
-    let (s, v) = server
-        .get(&format!("/satellites/{sat}/sensors/mag/calibrations/{n}"))
-        .await;
-    assert_eq!(s, 200, "{v}");
-    v
+    let done = server.run_job(window).await;
+    server.job_version(&done).await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

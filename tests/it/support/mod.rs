@@ -319,6 +319,29 @@ impl TestServer {
         assert_eq!(s, 201, "sensor: {b}");
     }
 
+    /// Submits the job `body` (`POST /jobs`), waits for it (at most 60 s) and returns its end
+    /// state.
+    pub async fn run_job(&self, body: serde_json::Value) -> serde_json::Value {
+        let (s, job) = self.post_json("/jobs", body).await;
+        assert_eq!(s, 202, "{job}");
+        self.wait_job(job["id"].as_str().unwrap(), Duration::from_secs(60))
+            .await
+    }
+
+    /// The version a succeeded job produced (asserts that it succeeded).
+    pub async fn job_version(&self, job: &serde_json::Value) -> serde_json::Value {
+        assert_eq!(job["status"], "succeeded", "{job}");
+        let n = job["calibration_version"].as_i64().unwrap();
+        let path = format!(
+            "/satellites/{}/sensors/{}/calibrations/{n}",
+            job["satellite"].as_str().unwrap(),
+            job["sensor"].as_str().unwrap()
+        );
+        let (s, v) = self.get(&path).await;
+        assert_eq!(s, 200, "{v}");
+        v
+    }
+
     /// Polls a job until it leaves queued/running (at most `timeout`).
     pub async fn wait_job(&self, id: &str, timeout: Duration) -> serde_json::Value {
         let deadline = std::time::Instant::now() + timeout;
