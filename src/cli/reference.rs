@@ -3,7 +3,7 @@
 //! Inputs: an ephemeris (`--ephemeris`: CCSDS OEM in KVN form, TLE, or state-vector CSV; the
 //! form is detected unless `--kind` says it; a CSV needs `--frame`, which is never guessed),
 //! and a CSV of instants (`--times`) with a `time` column in RFC 3339 UTC (other columns are
-//! ignored). Optionally an IERS `finals2000A.all` file (`--eop` or `MAGCAL_EOP_FILE`) for
+//! ignored). Optionally an IERS `finals2000A.all` or C04 file (`--eop` or `MAGCAL_EOP_FILE`) for
 //! UT1 − UTC and polar motion; without it UT1 = UTC, an ITRF position error below 0.5 km.
 //!
 //! Output (stdout): CSV `time,x_km,y_km,z_km,lat_deg,lon_deg,alt_km,rx_nt,ry_nt,rz_nt,r_nt`
@@ -135,7 +135,8 @@ fn load_ephemeris(args: &Args) -> Result<Ephemeris, CliError> {
     };
     let eop = match &args.eop {
         None => EarthOrientation::none(),
-        Some(path) => EarthOrientation::from_finals2000a(&read_input(path)?)
+        Some(path) => crate::orbit::eop::parse_iers(&read_input(path)?)
+            .map(|(_, table)| table)
             .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?,
     };
     Ok(ephemeris.with_earth_orientation(eop))
