@@ -78,18 +78,15 @@ impl EopInUse {
         text: &str,
         source: EarthOrientationSource,
     ) -> Option<Self> {
-        let (first, last) = table.table_mjd_range()?;
-        let day = |mjd: f64| {
-            crate::time::Epoch::from_unix_ns(((mjd - 40_587.0) * 86_400.0 * 1e9).round() as i64)
-        };
+        let (first, last) = table.table_span()?;
         Some(Self {
             table,
             record: EarthOrientationUsed {
                 source,
                 format: format.to_string(),
                 sha256: crate::store::sha256_hex(text.as_bytes()),
-                first: day(first),
-                last: day(last),
+                first,
+                last,
             },
         })
     }

@@ -217,6 +217,58 @@ impl NeweyWest {
     }
 }
 
+/// The Newey–West long-run covariance S (bandwidth `lags`, scores of length `dim`) of the
+/// included samples in time order, in parallel chunks of
+/// [`CHUNK`](super::flight::model::CHUNK) samples: each chunk primes its window with the `lags`
+/// included samples before it (so the windows are those of one serial pass), the last one
+/// drains the trailing windows, and the raw sums are added in chunk order (the result does not
+/// depend on the number of threads).
+///
+/// `score(scratch, k, f)` calls `f` with the score of sample k (or not at all, to leave the
+/// sample out); `scratch()` makes the per-chunk buffers it may need.
+pub(crate) fn chunked_newey_west<S>(
+    included: &[bool],
+    dim: usize,
+    lags: usize,
+    scratch: impl Fn() -> S + Sync,
+    score: impl Fn(&mut S, usize, &mut dyn FnMut(&[f64])) + Sync,
+) -> Matrix {
+    use super::flight::model::{CHUNK, chunks};
+    use rayon::prelude::*;
+    let len = included.len();
+    let last = len.div_ceil(CHUNK).saturating_sub(1);
+    let parts: Vec<Matrix> = chunks(len)
+        .enumerate()
+        .map(|(c, range)| {
+            let mut nw = NeweyWest::new(dim, lags);
+            let mut buffers = scratch();
+            let before: Vec<usize> = (0..range.start)
+                .rev()
+                .filter(|&k| included[k])
+                .take(lags)
+                .collect();
+            for &k in before.iter().rev() {
+                score(&mut buffers, k, &mut |psi| nw.prime(psi));
+            }
+            for k in range.filter(|&k| included[k]) {
+                score(&mut buffers, k, &mut |psi| nw.push(psi));
+            }
+            if c == last {
+                nw.drain();
+            }
+            nw.into_sum()
+        })
+        .collect();
+    let mut sum = Matrix::zeros(dim);
+    for part in &parts {
+        sum.data
+            .iter_mut()
+            .zip(&part.data)
+            .for_each(|(s, p)| *s += p);
+    }
+    NeweyWest::scale_sum(sum, lags)
+}
+
 /// The sandwich covariance H⁻¹ S H⁻¹ from the Fisher covariance `p = H⁻¹`.
 pub(crate) fn sandwich(p: &Matrix, s: &Matrix) -> Matrix {
     let mut out = p.mul(s).mul(p);

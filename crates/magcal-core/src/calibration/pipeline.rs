@@ -10,9 +10,9 @@
 
 use super::centered::{self, CenteredSolution, CenteredStatus};
 use super::consistent;
-use super::diagnostics::{self, CovarianceSource, Diagnostics, NeweyWest};
+use super::diagnostics::{self, CovarianceSource, Diagnostics};
 use super::flight::dense::Matrix;
-use super::flight::model::{CHUNK, chunks};
+use super::flight::model::chunks;
 use super::linalg::{self, EquilibratedCholesky, Mat};
 use super::model::{self, PARAMETER_NAMES, Params};
 use super::problem::{Problem, ScaledNoise};
@@ -473,45 +473,13 @@ struct Serial<const N: usize> {
 }
 
 /// The Newey–West long-run covariance S (bandwidth `lags`) of the scores `psi(k)` of the
-/// included samples, in time order, computed in parallel chunks: each chunk primes its window
-/// with the `lags` included samples before it (so the windows are those of one serial pass),
-/// the last one drains the trailing windows, and the raw sums are added in chunk order.
+/// included samples, in time order ([`diagnostics::chunked_newey_west`]).
 fn long_run_covariance<const N: usize>(
     included: &[bool],
     lags: usize,
     psi: impl Fn(usize) -> [f64; N] + Sync,
 ) -> Matrix {
-    let len = included.len();
-    let last = len.div_ceil(CHUNK).saturating_sub(1);
-    let parts: Vec<Matrix> = chunks(len)
-        .enumerate()
-        .map(|(c, range)| {
-            let mut nw = NeweyWest::new(N, lags);
-            let before: Vec<usize> = (0..range.start)
-                .rev()
-                .filter(|&k| included[k])
-                .take(lags)
-                .collect();
-            for &k in before.iter().rev() {
-                nw.prime(&psi(k));
-            }
-            for k in range.filter(|&k| included[k]) {
-                nw.push(&psi(k));
-            }
-            if c == last {
-                nw.drain();
-            }
-            nw.into_sum()
-        })
-        .collect();
-    let mut sum = Matrix::zeros(N);
-    for part in &parts {
-        sum.data
-            .iter_mut()
-            .zip(&part.data)
-            .for_each(|(s, p)| *s += p);
-    }
-    NeweyWest::scale_sum(sum, lags)
+    diagnostics::chunked_newey_west(included, N, lags, || (), |_, k, f| f(&psi(k)))
 }
 
 /// Lag-1 autocorrelation of the normalised residuals and the Newey–West covariance of p,
@@ -589,6 +557,8 @@ fn serial_diagnostics<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::calibration::diagnostics::NeweyWest;
+    use crate::calibration::flight::model::CHUNK;
 
     /// The chunked long-run covariance is the serial one: chunk boundaries, excluded samples
     /// on both sides of a boundary and the trailing windows included.

@@ -2,8 +2,7 @@
 //! with unmodelled quantities, and warnings.
 
 use crate::calibration::diagnostics::{
-    self as serial, CorrelationTarget, CovarianceSource, Diagnostics, NeweyWest,
-    ResidualCorrelation,
+    self as serial, CorrelationTarget, CovarianceSource, Diagnostics, ResidualCorrelation,
 };
 use crate::calibration::linalg::Vec3;
 use crate::calibration::model::PARAMETER_NAMES;
@@ -14,7 +13,7 @@ use crate::calibration::{Calibration, Method, Options, linalg};
 use super::dense::{self, Matrix};
 use rayon::prelude::*;
 
-use super::model::{CHUNK, Fit, Prepared, Terms, chunks, for_each_residual};
+use super::model::{Fit, Prepared, Terms, chunks, for_each_residual};
 use super::prepare::channel;
 use super::types::{
     AuxEstimate, AuxScaleEstimate, ExternalEstimate, ExternalModel, ExternalSigma3,
@@ -96,10 +95,8 @@ fn residual_series(
     (e, dirs, index)
 }
 
-/// The Newey–West long-run covariance S of the score terms with bandwidth `lags`, in
-/// parallel chunks: each chunk primes its window with the `lags` included samples before it
-/// (so the windows are those of one serial pass), the last one drains the trailing windows,
-/// and the raw sums are added in chunk order.
+/// The Newey–West long-run covariance S of the score terms with bandwidth `lags`
+/// ([`serial::chunked_newey_west`], each chunk with its own [`Terms`] buffers).
 pub(crate) fn newey_west(
     prep: &Prepared,
     included: &[bool],
@@ -107,42 +104,17 @@ pub(crate) fn newey_west(
     s2: f64,
     lags: usize,
 ) -> Matrix {
-    let n = prep.dim();
-    let last = prep.len().div_ceil(CHUNK).saturating_sub(1);
-    let parts: Vec<Matrix> = chunks(prep.len())
-        .enumerate()
-        .map(|(c, range)| {
-            let mut nw = NeweyWest::new(n, lags);
-            let mut terms = Terms::new(prep, theta, s2);
-            let before: Vec<usize> = (0..range.start)
-                .rev()
-                .filter(|&k| included[k])
-                .take(lags)
-                .collect();
-            for &k in before.iter().rev() {
-                if let Some((_, psi, _)) = terms.at(k) {
-                    nw.prime(psi);
-                }
+    serial::chunked_newey_west(
+        included,
+        prep.dim(),
+        lags,
+        || Terms::new(prep, theta, s2),
+        |terms, k, f| {
+            if let Some((_, psi, _)) = terms.at(k) {
+                f(psi);
             }
-            for k in range.filter(|&k| included[k]) {
-                if let Some((_, psi, _)) = terms.at(k) {
-                    nw.push(psi);
-                }
-            }
-            if c == last {
-                nw.drain();
-            }
-            nw.into_sum()
-        })
-        .collect();
-    let mut sum = Matrix::zeros(n);
-    for part in &parts {
-        sum.data
-            .iter_mut()
-            .zip(&part.data)
-            .for_each(|(s, p)| *s += p);
-    }
-    NeweyWest::scale_sum(sum, lags)
+        },
+    )
 }
 
 /// Builds the result from the converged fit.
