@@ -19,6 +19,17 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(1_000_000);
+    let rounds: usize = std::env::var("MAGCAL_BENCH_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
+    // RUST_LOG=magcal=info shows the job's stage timings.
+    if std::env::var_os("RUST_LOG").is_some() {
+        tracing_subscriber::fmt()
+            .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+            .with_writer(std::io::stderr)
+            .init();
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -39,7 +50,7 @@ fn main() {
                 with_aux.push_str(&format!(",{}\n", 20.0 + (k % 1000) as f64 * 1e-3));
             }
         }
-        for round in 0..3 {
+        for round in 0..rounds {
             let server = TestServer::start(2, 1024 * 1024 * 1024).await;
             server
                 .create_sensor("sat", "mag", Some(data.sigma_nt))

@@ -3,15 +3,16 @@
 //!
 //! [`candidates`] loads, newest first, every upload of the satellite whose stored span meets
 //! the samples' span (element sets have no stored span and are always candidates; their
-//! coverage is their epochs ± the job's TLE maximum age). [`stitched_reference`] parses them,
+//! coverage is their epochs ± the job's TLE maximum age). [`stitched_track`] parses them,
 //! keeps those whose coverage meets the samples, assigns each sample to the first covering one
-//! ([`crate::orbit::stitch::assign`]) and computes the reference field run by run. A sample no
+//! ([`crate::orbit::stitch::assign`]) and streams the reference field run by run
+//! ([`crate::reference::track::along_track`]: exact nodes, interpolated between). A sample no
 //! upload covers fails the job with the gap named by its two ends.
 
 use crate::geomag::igrf::Igrf14;
 use crate::orbit::stitch::{self, Run};
 use crate::orbit::{EarthOrientation, Ephemeris, EphemerisKind, Frame, Interval};
-use crate::reference::{ReferenceSample, reference_field};
+use crate::reference::track::{TrackPoint, along_track};
 use crate::store::{EphemerisRecord, Store, StoreError};
 use crate::time::Epoch;
 
@@ -54,18 +55,20 @@ pub(crate) async fn candidates(
     Ok(out)
 }
 
-/// The reference field at `times` (sorted) along the stitched `candidates`, and the uploads
-/// that served them in the order of first use; a failure says why in words (no upload, a gap,
-/// an unreadable stored ephemeris, the field model).
-pub(crate) fn stitched_reference(
+/// Streams the reference field at `times` (sorted) along the stitched `candidates`:
+/// `sink(k, point)` for every instant `times[k]`, in order. Returns the uploads that served
+/// them in the order of first use; a failure says why in words (no upload, a gap, an
+/// unreadable stored ephemeris, the field model).
+pub(crate) fn stitched_track(
     satellite: &str,
     candidates: &[Candidate],
     eop: Option<&EarthOrientation>,
     times: &[Epoch],
     tle_max_age_days: f64,
-) -> Result<(Vec<ReferenceSample>, Vec<Served>), String> {
+    mut sink: impl FnMut(usize, &TrackPoint),
+) -> Result<Vec<Served>, String> {
     let (Some(&first), Some(&last)) = (times.first(), times.last()) else {
-        return Ok((Vec::new(), Vec::new()));
+        return Ok(Vec::new());
     };
     if candidates.is_empty() {
         return Err(format!(
@@ -90,18 +93,24 @@ pub(crate) fn stitched_reference(
             "{gap} (satellite {satellite:?}; element sets serve {tle_max_age_days} days either side of their epoch)"
         )
     })?;
-    let mut field = Vec::with_capacity(times.len());
     for Run {
         candidate,
         instants,
     } in &runs
     {
         let ephemeris = &parsed[*candidate].1;
-        let part = reference_field(ephemeris, Igrf14::get(), &times[instants.clone()])
-            .map_err(|e| e.to_string())?;
-        field.extend(part);
+        let offset = instants.start;
+        along_track(
+            ephemeris,
+            Igrf14::get(),
+            &times[instants.clone()],
+            |i, p| {
+                sink(offset + i, p);
+            },
+        )
+        .map_err(|e| e.to_string())?;
     }
-    Ok((field, served(&runs, &parsed, times)))
+    Ok(served(&runs, &parsed, times))
 }
 
 /// The uploads that served the runs, in the order of first use.

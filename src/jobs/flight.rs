@@ -5,7 +5,7 @@
 
 use crate::calibration::Sample;
 use crate::calibration::flight::{self, Channel, FlightData, IndexSeries};
-use crate::reference::ReferenceSample;
+use crate::reference::track::TrackPoint;
 use crate::store::{IndexRecord, Job, JobModel, Store, StoreError};
 use crate::time::Epoch;
 
@@ -22,26 +22,29 @@ pub(super) struct Geometry {
     pub axis: [f64; 3],
 }
 
-/// R̂ and the dipole latitude along the reference field (positions are ITRF, i.e. ECEF).
-pub(super) fn geometry(field: &[ReferenceSample], first: Epoch) -> Result<Geometry, String> {
-    let axis =
-        flight::dipole_axis_ecef(first).map_err(|e| format!("dipole axis at {first}: {e}"))?;
-    let directions = field
-        .iter()
-        .map(|r| {
-            let m = r.magnitude_nt.max(f64::MIN_POSITIVE);
-            r.field_ecef_nt.map(|v| v / m)
+impl Geometry {
+    /// Room for `samples` samples, with the dipole axis at the first sample `first`.
+    pub(super) fn new(first: Epoch, samples: usize) -> Result<Self, String> {
+        let axis =
+            flight::dipole_axis_ecef(first).map_err(|e| format!("dipole axis at {first}: {e}"))?;
+        Ok(Self {
+            directions: vec![[0.0; 3]; samples],
+            latitudes: vec![0.0; samples],
+            axis,
         })
-        .collect();
-    let latitudes = field
-        .iter()
-        .map(|r| flight::magnetic_latitude_deg(&r.position_itrf_km, &axis))
-        .collect();
-    Ok(Geometry {
-        directions,
-        latitudes,
-        axis,
-    })
+    }
+
+    /// Sets sample `k`'s R̂ and dipole latitude from its reference point (positions are ITRF,
+    /// i.e. ECEF).
+    pub(super) fn set(&mut self, k: usize, point: &TrackPoint) {
+        let m = point.magnitude_nt().max(f64::MIN_POSITIVE);
+        if let Some(d) = self.directions.get_mut(k) {
+            *d = point.field_ecef_nt.map(|v| v / m);
+        }
+        if let Some(l) = self.latitudes.get_mut(k) {
+            *l = flight::magnetic_latitude_deg(&point.position_itrf_km, &self.axis);
+        }
+    }
 }
 
 /// The index series of the model's `index:NAME`, read as stored now (`None` without one); a

@@ -143,7 +143,6 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     };
 
     ctx.stage(0.25, "computing the reference field").await?;
-    let times: Vec<Epoch> = telemetry.iter().map(|s| s.time).collect();
     let stored_eop = store.earth_orientation().await?;
     let eop = match stored_eop {
         Some(stored) => Some(
@@ -158,26 +157,45 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     let satellite = sensor.satellite_id.clone();
     let stage_faults = faults.clone();
     let wants_geometry = model.is_some();
-    let (reference, geometry, times, served) = blocking(move || -> Result<_, String> {
-        stage_faults.blocking_stage();
-        stage_faults.reference_stage();
-        let (field, served) = ephemerides::stitched_reference(
-            &satellite,
-            &candidates,
-            eop.as_ref().map(|e| &e.table),
-            &times,
-            tle_max_age_days,
-        )?;
-        let geometry = if wants_geometry {
-            Some(flight::geometry(&field, first)?)
-        } else {
-            None
-        };
-        let magnitudes: Vec<f64> = field.iter().map(|r| r.magnitude_nt).collect();
-        Ok((magnitudes, geometry, times, served))
-    })
-    .await?
-    .map_err(Stop::Failed)?;
+    let (input_sha256, times, samples, geometry, served) =
+        blocking(move || -> Result<_, String> {
+            stage_faults.blocking_stage();
+            stage_faults.reference_stage();
+            // The digest of the input first: the samples are then reshaped in place (one
+            // full-length copy of the window at a time).
+            let input_sha256 = version::input_sha256(&telemetry, &channels)?;
+            let times: Vec<Epoch> = telemetry.iter().map(|s| s.time).collect();
+            let mut samples: Vec<Sample> = telemetry
+                .into_iter()
+                .map(|t| Sample {
+                    measured: t.b_nt,
+                    reference_magnitude: f64::NAN,
+                })
+                .collect();
+            let mut geometry = if wants_geometry {
+                Some(flight::Geometry::new(first, times.len())?)
+            } else {
+                None
+            };
+            let served = ephemerides::stitched_track(
+                &satellite,
+                &candidates,
+                eop.as_ref().map(|e| &e.table),
+                &times,
+                tle_max_age_days,
+                |k, point| {
+                    if let Some(s) = samples.get_mut(k) {
+                        s.reference_magnitude = point.magnitude_nt();
+                    }
+                    if let Some(g) = geometry.as_mut() {
+                        g.set(k, point);
+                    }
+                },
+            )?;
+            Ok((input_sha256, times, samples, geometry, served))
+        })
+        .await?
+        .map_err(Stop::Failed)?;
     timer.lap("reference");
     let index_nt = match &index {
         Some((record, series)) => {
@@ -187,14 +205,6 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     };
 
     ctx.stage(0.7, "calibrating").await?;
-    let samples: Vec<Sample> = telemetry
-        .iter()
-        .zip(&reference)
-        .map(|(t, &r)| Sample {
-            measured: t.b_nt,
-            reference_magnitude: r,
-        })
-        .collect();
     let noise_sigma = sensor.noise_sigma_nt;
     let options = Options {
         method,
@@ -232,10 +242,9 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
 
     ctx.stage(0.9, "storing the version").await?;
     let previous = store.current_calibration(job.sensor_key).await?;
-    let input_sha256 = version::input_sha256(&telemetry, &channels).map_err(Stop::Failed)?;
     let context = VersionContext {
         window: (job.start, job.end),
-        samples: (first, last, telemetry.len()),
+        samples: (first, last, times.len()),
         ephemerides: &served,
         earth_orientation: eop_record.as_ref(),
         input_sha256: &input_sha256,
@@ -258,7 +267,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     };
     let version = complete(ctx, &new).await?;
     timer.lap("store");
-    tracing::info!(samples = telemetry.len(), stages = %timer, "job stage timings");
+    tracing::info!(samples = times.len(), stages = %timer, "job stage timings");
     Ok(version)
 }
 

@@ -11,6 +11,8 @@
 //! to a sequential evaluation. The first failing instant (in input order) is reported with its
 //! index. Pure: no I/O.
 
+pub mod track;
+
 use rayon::prelude::*;
 
 use crate::geodesy::{self, GeodesyError, Geodetic};

@@ -1,0 +1,338 @@
+//! The reference field along a run of sorted instants, streamed to the caller one instant at a
+//! time, without a full-length table of [`ReferenceSample`](super::ReferenceSample)s.
+//!
+//! Densely sampled telemetry (1 Hz, 10 Hz) does not need the field model evaluated at every
+//! instant: along the orbit the ECEF position and the model field are smooth functions of
+//! time whose shortest scale (the degree-13 terms of IGRF-14, about 3000 km, so several
+//! minutes of flight) is far longer than the sample spacing. [`along_track`] evaluates the
+//! ephemeris and the model exactly at *nodes* at most [`NODE_SPACING_S`] apart, the first
+//! and last at the run's first and last instant, and gives each instant the 6-point Lagrange
+//! interpolant of the nodes around it (a one-sided stencil at the ends, so every node used
+//! lies inside the run and the ephemeris coverage the run was assigned). The interpolation
+//! error is below 10⁻³ nT along a LEO orbit (see the tests), three orders of magnitude under
+//! any magnetometer's noise; the instants themselves are never moved.
+//!
+//! Runs too sparse for this to pay (fewer than four instants per node), and runs whose nodes
+//! cannot all be evaluated (a hole in the ephemeris between two instants), are evaluated
+//! exactly at every instant, in chunks of [`EXACT_CHUNK`] instants. Pure: no I/O.
+
+use super::{ReferenceError, reference_field};
+use crate::geomag::FieldModel;
+use crate::orbit::Ephemeris;
+use crate::time::Epoch;
+
+/// Largest spacing of the exact evaluations along a run, s.
+pub const NODE_SPACING_S: f64 = 10.0;
+
+/// Nodes of one interpolant.
+const STENCIL: usize = 6;
+
+/// Instants per exact evaluation when a run is not interpolated (bounds the memory of the
+/// exact path to one chunk of [`ReferenceSample`](super::ReferenceSample)s).
+pub const EXACT_CHUNK: usize = 65_536;
+
+/// The reference at one instant: the model field and the position it was evaluated at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPoint {
+    /// Model field in ECEF axes, nT.
+    pub field_ecef_nt: [f64; 3],
+    /// Spacecraft position, ITRF (= ECEF), km.
+    pub position_itrf_km: [f64; 3],
+}
+
+impl TrackPoint {
+    /// |R|, nT.
+    pub fn magnitude_nt(&self) -> f64 {
+        let [x, y, z] = self.field_ecef_nt;
+        (x * x + y * y + z * z).sqrt()
+    }
+}
+
+/// How [`along_track`] computed a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Evaluation {
+    /// The model was evaluated at every instant.
+    Exact,
+    /// The model was evaluated at `nodes` nodes and interpolated between them.
+    Interpolated {
+        /// Exact evaluations made.
+        nodes: usize,
+    },
+}
+
+/// Calls `sink(k, point)` for every instant `times[k]` (sorted, non-decreasing), in order,
+/// with the reference field there: interpolated between exact nodes when the run is dense
+/// enough (see the module documentation), exact otherwise. An error names the failing instant
+/// (index into `times`), as [`reference_field`] does; `sink` may then have been called for
+/// some instants already.
+pub fn along_track(
+    ephemeris: &Ephemeris,
+    model: &dyn FieldModel,
+    times: &[Epoch],
+    mut sink: impl FnMut(usize, &TrackPoint),
+) -> Result<Evaluation, ReferenceError> {
+    if let Some(nodes) = Nodes::evaluate(ephemeris, model, times) {
+        nodes.interpolate(times, &mut sink);
+        return Ok(Evaluation::Interpolated {
+            nodes: nodes.offsets_s.len(),
+        });
+    }
+    for (c, chunk) in times.chunks(EXACT_CHUNK).enumerate() {
+        let field = reference_field(ephemeris, model, chunk).map_err(|e| shift(e, c))?;
+        for (i, r) in field.iter().enumerate() {
+            let point = TrackPoint {
+                field_ecef_nt: r.field_ecef_nt,
+                position_itrf_km: r.position_itrf_km,
+            };
+            sink(c * EXACT_CHUNK + i, &point);
+        }
+    }
+    Ok(Evaluation::Exact)
+}
+
+/// The error of chunk `c` with its index made an index into the whole run.
+fn shift(e: ReferenceError, c: usize) -> ReferenceError {
+    let offset = c * EXACT_CHUNK;
+    match e {
+        ReferenceError::Orbit { index, source } => ReferenceError::Orbit {
+            index: index + offset,
+            source,
+        },
+        ReferenceError::Geodesy {
+            index,
+            instant,
+            source,
+        } => ReferenceError::Geodesy {
+            index: index + offset,
+            instant,
+            source,
+        },
+        ReferenceError::Field {
+            index,
+            instant,
+            model,
+            source,
+        } => ReferenceError::Field {
+            index: index + offset,
+            instant,
+            model,
+            source,
+        },
+    }
+}
+
+/// The exact nodes of a run.
+struct Nodes {
+    /// The run's first instant, from which offsets are counted.
+    first: Epoch,
+    /// Node times, s after `first`, increasing.
+    offsets_s: Vec<f64>,
+    /// Field and position at each node.
+    points: Vec<TrackPoint>,
+}
+
+impl Nodes {
+    /// The nodes of `times`, evaluated; `None` when the run should be evaluated exactly (too
+    /// sparse, too short, or a node the ephemeris or model cannot serve).
+    fn evaluate(ephemeris: &Ephemeris, model: &dyn FieldModel, times: &[Epoch]) -> Option<Self> {
+        let (&first, &last) = (times.first()?, times.last()?);
+        let span_ns = i128::from(last.unix_ns()) - i128::from(first.unix_ns());
+        let intervals = (span_ns as f64 * 1e-9 / NODE_SPACING_S).ceil();
+        // At least one stencil, and at least four instants per node.
+        if !(intervals >= (STENCIL - 1) as f64 && intervals * 4.0 <= times.len() as f64) {
+            return None;
+        }
+        let intervals = intervals as i128;
+        let node_times: Vec<Epoch> = (0..=intervals)
+            .map(|j| {
+                let offset = i64::try_from(span_ns * j / intervals).ok()?;
+                first.checked_add_ns(offset)
+            })
+            .collect::<Option<_>>()?;
+        let field = reference_field(ephemeris, model, &node_times).ok()?;
+        Some(Self {
+            first,
+            offsets_s: node_times.iter().map(|t| t.seconds_since(first)).collect(),
+            points: field
+                .iter()
+                .map(|r| TrackPoint {
+                    field_ecef_nt: r.field_ecef_nt,
+                    position_itrf_km: r.position_itrf_km,
+                })
+                .collect(),
+        })
+    }
+
+    /// Gives every instant its interpolated point.
+    fn interpolate(&self, times: &[Epoch], sink: &mut impl FnMut(usize, &TrackPoint)) {
+        let last_start = self.offsets_s.len() - STENCIL;
+        let mut interval = 0;
+        for (k, t) in times.iter().enumerate() {
+            let s = t.seconds_since(self.first);
+            // Instants are sorted: the interval holding s only moves forward.
+            while interval + 2 < self.offsets_s.len() && self.offsets_s[interval + 1] <= s {
+                interval += 1;
+            }
+            let start = interval.saturating_sub(STENCIL / 2 - 1).min(last_start);
+            let x = &self.offsets_s[start..start + STENCIL];
+            let weights = lagrange_weights(x, s);
+            let mut point = TrackPoint {
+                field_ecef_nt: [0.0; 3],
+                position_itrf_km: [0.0; 3],
+            };
+            for (w, p) in weights.iter().zip(&self.points[start..start + STENCIL]) {
+                for i in 0..3 {
+                    point.field_ecef_nt[i] += w * p.field_ecef_nt[i];
+                    point.position_itrf_km[i] += w * p.position_itrf_km[i];
+                }
+            }
+            sink(k, &point);
+        }
+    }
+}
+
+/// The Lagrange basis weights of the nodes `x` (distinct) at `s`: Σ w_i f(x_i) is the value at
+/// `s` of the polynomial through the (x_i, f(x_i)).
+fn lagrange_weights(x: &[f64], s: f64) -> [f64; STENCIL] {
+    std::array::from_fn(|i| {
+        let mut w = 1.0;
+        for (m, &xm) in x.iter().enumerate() {
+            if m != i {
+                w *= (s - xm) / (x[i] - xm);
+            }
+        }
+        w
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geomag::igrf::Igrf14;
+    use crate::orbit::{Frame, Method, OemRecord, OemWriter, write_kvn};
+
+    /// An EME2000 OEM of a 500 km, 97.4° circular orbit, one state a minute for `hours`.
+    fn leo(start: Epoch, hours: i64) -> Ephemeris {
+        let mu = 398_600.441_8_f64;
+        let a = 6878.137_f64;
+        let n = (mu / a.powi(3)).sqrt();
+        let (si, ci) = 97.4_f64.to_radians().sin_cos();
+        let states: Vec<OemRecord> = (0..=(hours * 60))
+            .map(|k| {
+                let t = 60.0 * k as f64;
+                let (su, cu) = (n * t).sin_cos();
+                OemRecord {
+                    epoch: start.checked_add_ns(k * 60_000_000_000).unwrap(),
+                    position_km: [a * cu, a * su * ci, a * su * si],
+                    velocity_km_s: [-a * n * su, a * n * cu * ci, a * n * cu * si],
+                }
+            })
+            .collect();
+        let text = write_kvn(&OemWriter {
+            comments: &[],
+            creation_date: start,
+            originator: "TEST",
+            object_name: "TEST",
+            object_id: "2026-001A",
+            frame: Frame::Eme2000,
+            interpolation: Method::Lagrange { degree: 7 },
+            states: &states,
+            time_decimals: 3,
+            position_decimals: 6,
+            velocity_decimals: 9,
+        })
+        .unwrap();
+        Ephemeris::from_oem(&text).unwrap()
+    }
+
+    fn t(s: &str) -> Epoch {
+        Epoch::parse_rfc3339(s).unwrap()
+    }
+
+    /// Largest |field| and |position| differences between the track and the exact field.
+    fn worst_errors(eph: &Ephemeris, times: &[Epoch]) -> (Evaluation, f64, f64, f64) {
+        let exact = reference_field(eph, Igrf14::get(), times).unwrap();
+        let (mut field, mut position, mut magnitude) = (0.0_f64, 0.0_f64, 0.0_f64);
+        let mut seen = 0;
+        let how = along_track(eph, Igrf14::get(), times, |k, p| {
+            assert_eq!(k, seen, "instants in order");
+            seen += 1;
+            let e = &exact[k];
+            for i in 0..3 {
+                field = field.max((p.field_ecef_nt[i] - e.field_ecef_nt[i]).abs());
+                position = position.max((p.position_itrf_km[i] - e.position_itrf_km[i]).abs());
+            }
+            magnitude = magnitude.max((p.magnitude_nt() - e.magnitude_nt).abs());
+        })
+        .unwrap();
+        assert_eq!(seen, times.len());
+        (how, field, position, magnitude)
+    }
+
+    #[test]
+    fn dense_runs_are_interpolated_within_a_thousandth_of_a_nanotesla() {
+        let start = t("2026-03-01T00:00:00Z");
+        let eph = leo(start, 4);
+        // Two orbits at 10 Hz from 00:10:00.05, with an uneven step (0.1 s, and 0.25 s every
+        // 1000th) so that instants fall anywhere between nodes.
+        let mut times = Vec::new();
+        let mut ns = 600_050_000_000_i64;
+        while ns < 600_050_000_000 + 3 * 3_600_000_000_000 {
+            times.push(start.checked_add_ns(ns).unwrap());
+            ns += if times.len() % 1000 == 0 {
+                250_000_000
+            } else {
+                100_000_000
+            };
+        }
+        let (how, field, position, magnitude) = worst_errors(&eph, &times);
+        let Evaluation::Interpolated { nodes } = how else {
+            panic!("a 10 Hz run is interpolated, got {how:?}");
+        };
+        eprintln!(
+            "{} instants, {nodes} nodes: worst errors field {field:.2e} nT, |R| {magnitude:.2e} nT, position {position:.2e} km",
+            times.len()
+        );
+        assert!(nodes * 90 < times.len(), "{nodes} nodes");
+        assert!(field < 1e-3, "field error {field} nT");
+        assert!(magnitude < 1e-3, "|R| error {magnitude} nT");
+        assert!(position < 1e-6, "position error {position} km");
+    }
+
+    #[test]
+    fn sparse_or_short_runs_are_exact_and_errors_name_the_instant() {
+        let start = t("2026-03-01T00:00:00Z");
+        let eph = leo(start, 2);
+        // One sample a minute: fewer than four per node interval, so exact.
+        let sparse: Vec<Epoch> = (1..100)
+            .map(|k| start.checked_add_ns(k * 60_000_000_000).unwrap())
+            .collect();
+        let (how, field, ..) = worst_errors(&eph, &sparse);
+        assert_eq!(how, Evaluation::Exact);
+        assert_eq!(field, 0.0);
+        // 30 samples in 3 s: shorter than one stencil of nodes.
+        let short: Vec<Epoch> = (0..30)
+            .map(|k| {
+                start
+                    .checked_add_ns(600_000_000_000 + k * 100_000_000)
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(worst_errors(&eph, &short).0, Evaluation::Exact);
+        // A dense run leaving the ephemeris: exact, and the error names the first instant
+        // outside (index 1200 + 2 hours' worth is past the end).
+        let leaving: Vec<Epoch> = (0..80_000)
+            .map(|k| {
+                start
+                    .checked_add_ns(7_000_000_000_000 + k * 100_000_000)
+                    .unwrap()
+            })
+            .collect();
+        let e = along_track(&eph, Igrf14::get(), &leaving, |_, _| {}).unwrap_err();
+        let outside = leaving
+            .iter()
+            .position(|t| *t > start.checked_add_ns(7_200_000_000_000).unwrap())
+            .unwrap();
+        assert_eq!(e.index(), outside, "{e}");
+    }
+}
