@@ -12,8 +12,9 @@
 //! error is below 10⁻³ nT along a LEO orbit (see the tests), three orders of magnitude under
 //! any magnetometer's noise; the instants themselves are never moved.
 //!
-//! Runs too sparse for this to pay (fewer than four instants per node), and runs whose nodes
-//! cannot all be evaluated (a hole in the ephemeris between two instants), are evaluated
+//! Runs too sparse for this to pay (fewer than four instants per node), runs across a leap
+//! second, and runs whose nodes cannot all be evaluated (a hole in the ephemeris between two
+//! instants), are evaluated
 //! exactly at every instant, in chunks of [`EXACT_CHUNK`] instants. Pure: no I/O.
 
 use super::{ReferenceError, reference_field};
@@ -136,6 +137,12 @@ impl Nodes {
     /// sparse, too short, or a node the ephemeris or model cannot serve).
     fn evaluate(ephemeris: &Ephemeris, model: &dyn FieldModel, times: &[Epoch]) -> Option<Self> {
         let (&first, &last) = (times.first()?, times.last()?);
+        // Offsets are UTC seconds: a leap second inside the run would put a one-second step
+        // into them, so such a run is evaluated exactly.
+        let leap = |t| crate::timescale::tai_minus_utc_s(t).ok();
+        if leap(first)?.ne(&leap(last)?) {
+            return None;
+        }
         let span_ns = i128::from(last.unix_ns()) - i128::from(first.unix_ns());
         let intervals = (span_ns as f64 * 1e-9 / NODE_SPACING_S).ceil();
         // At least one stencil, and at least four instants per node.
