@@ -10,6 +10,7 @@
 #![warn(clippy::string_slice, clippy::indexing_slicing)]
 
 pub mod aux;
+pub mod block;
 pub mod cdr;
 pub mod csv;
 pub mod json;
