@@ -22,6 +22,8 @@ mod satellites;
 mod schedules;
 mod telemetry;
 mod telemetry_aux;
+mod telemetry_blocks;
+mod telemetry_read;
 mod tokens;
 mod version_document;
 
@@ -180,6 +182,7 @@ impl Store {
             .connect_with(options)
             .await?;
         migrator().run(&pool).await?;
+        telemetry_blocks::convert_legacy(&pool).await?;
         Ok(Self {
             pool,
             path: Arc::new(path.to_path_buf()),
@@ -311,6 +314,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         13,
         "earth orientation",
         include_str!("../../migrations/0013_earth_orientation.sql"),
+    ),
+    (
+        14,
+        "telemetry blocks",
+        include_str!("../../migrations/0014_telemetry_blocks.sql"),
     ),
 ];
 

@@ -1,15 +1,24 @@
-//! Telemetry samples: all-or-nothing ingest with duplicate and conflict counting, and window
-//! reads; with their auxiliary channels (see [`super::telemetry_aux`] for the stored form).
+//! Telemetry samples over packed blocks (see [`super::telemetry_blocks`] for the stored
+//! form): all-or-nothing ingest with duplicate and conflict counting across blocks and
+//! within a request, and window reads ([`super::telemetry_read`]).
+//!
+//! An ingest sorts and deduplicates the request, and encodes it as new blocks, before it
+//! takes the write lock; inside the lock it only resolves channel ids, looks at the blocks
+//! around the request's span and either inserts the prepared blocks (nothing stored in the
+//! span: the common append), merges a small request into the block before it, or merges into
+//! the overlapping blocks, rewriting only those that gain samples.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 
-use sqlx::Row;
+use sqlx::SqliteConnection;
 
-use super::telemetry_aux::{ColumnBuilder, Dictionary, encode_rows};
+use super::telemetry_aux::Dictionary;
+use super::telemetry_blocks::{
+    BlockRow, Fingerprint, MAX_BLOCK_SAMPLES, Rows, block_spans, delete_block, insert_blocks,
+    load_block,
+};
 use super::{Store, StoreError};
-use crate::calibration::flight::Channel;
-use crate::telemetry::{AuxColumns, TelemetryBatch, TelemetrySample};
-use crate::time::Epoch;
+use crate::telemetry::{AuxColumns, TelemetrySample};
 
 /// What an ingest did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -28,39 +37,216 @@ pub struct IngestCounts {
     pub conflicts: usize,
 }
 
-/// Rows per INSERT statement (6 parameters each; SQLite allows 32 766).
-const ROWS_PER_STATEMENT: usize = 1000;
-
-/// Instants per lookup of stored values (one parameter each).
-const INSTANTS_PER_LOOKUP: usize = 1000;
-
-fn insert_sql(rows: usize) -> String {
-    let mut sql = String::with_capacity(96 + rows * 12);
-    sql.push_str(
-        "INSERT OR IGNORE INTO telemetry (sensor_key, t_ns, bx_nt, by_nt, bz_nt, aux) VALUES ",
-    );
-    for i in 0..rows {
-        if i > 0 {
-            sql.push(',');
-        }
-        sql.push_str("(?,?,?,?,?,?)");
-    }
-    sql.push_str(" RETURNING t_ns");
-    sql
+/// A request's samples of one sensor, made ready outside the write lock.
+struct Prepared<'a> {
+    sensor_key: i64,
+    received: usize,
+    /// The request's channel names; column `c` of [`Self::rows`] has key `c`.
+    names: Vec<&'a str>,
+    /// The first occurrence of every instant, in time order.
+    rows: Rows,
+    /// The later occurrences: (index in `rows` of the first one, the sample, its channels).
+    repeats: Vec<(usize, TelemetrySample, Vec<(u16, f64)>)>,
+    /// `rows` encoded as blocks with the channel ids the dictionary would give (the ids).
+    blocks: Option<(Vec<u16>, Vec<BlockRow>)>,
 }
 
-fn lookup_sql(instants: usize) -> String {
-    let mut sql = String::from(
-        "SELECT t_ns, bx_nt, by_nt, bz_nt, aux FROM telemetry WHERE sensor_key = ? AND t_ns IN (",
-    );
-    for i in 0..instants {
-        if i > 0 {
-            sql.push(',');
-        }
-        sql.push('?');
+fn prepare<'a>(
+    sensor_key: i64,
+    samples: &[TelemetrySample],
+    aux: &'a AuxColumns,
+    dictionary: Option<&Dictionary>,
+) -> Result<Prepared<'a>, StoreError> {
+    if !aux.is_empty() && aux.rows() != samples.len() {
+        return Err(StoreError::Corrupt(format!(
+            "auxiliary channels for {} samples given with {} samples",
+            aux.rows(),
+            samples.len()
+        )));
     }
-    sql.push(')');
-    sql
+    let sorted = samples
+        .iter()
+        .zip(samples.iter().skip(1))
+        .all(|(a, b)| a.time < b.time);
+    let mut order: Vec<usize> = (0..samples.len()).collect();
+    if !sorted {
+        // Stable: the first occurrence of an instant comes first.
+        order.sort_by_key(|&i| samples.get(i).map(|s| s.time));
+    }
+    let values = |i: usize| {
+        aux.channels().iter().enumerate().map(move |(c, ch)| {
+            let v = ch.values.get(i).copied().unwrap_or(f64::NAN);
+            (u16::try_from(c).unwrap_or(u16::MAX), v)
+        })
+    };
+    let mut rows = Rows {
+        samples: Vec::with_capacity(samples.len()),
+        channels: Vec::new(),
+    };
+    let mut repeats = Vec::new();
+    for i in order {
+        let Some(s) = samples.get(i) else { continue };
+        match rows.samples.last() {
+            Some(last) if last.time == s.time => {
+                repeats.push((rows.len() - 1, *s, values(i).collect()));
+            }
+            _ => rows.push(*s, values(i)),
+        }
+    }
+    let names: Vec<&str> = aux.channels().iter().map(|c| c.name.as_str()).collect();
+    let assumed = match dictionary {
+        Some(d) => d.assumed_ids(names.iter().copied()),
+        None => Some(Vec::new()),
+    };
+    let blocks = match assumed {
+        Some(ids) if ids.len() == names.len() => {
+            let blocks = rows.encode(|c| id_at(&ids, c))?;
+            Some((ids, blocks))
+        }
+        _ => None,
+    };
+    Ok(Prepared {
+        sensor_key,
+        received: samples.len(),
+        names,
+        rows,
+        repeats,
+        blocks,
+    })
+}
+
+/// The stored id of request column `c`.
+fn id_at(ids: &[u16], c: u16) -> u16 {
+    ids.get(usize::from(c)).copied().unwrap_or(u16::MAX)
+}
+
+/// Stores a prepared request inside the caller's write transaction.
+async fn store_prepared(
+    tx: &mut SqliteConnection,
+    p: &Prepared<'_>,
+) -> Result<IngestCounts, StoreError> {
+    let key = p.sensor_key;
+    let ids = if p.names.is_empty() {
+        Vec::new()
+    } else {
+        let mut dictionary = Dictionary::load(tx, key).await?;
+        dictionary.ids_for(tx, key, p.names.iter().copied()).await?
+    };
+    let id_of = |c: u16| id_at(&ids, c);
+    let rows = &p.rows;
+    let (Some(lo), Some(hi)) = (rows.samples.first(), rows.samples.last()) else {
+        return Ok(IngestCounts {
+            received: p.received,
+            stored: 0,
+            duplicates: 0,
+            conflicts: 0,
+        });
+    };
+    let (lo, hi) = (lo.time.unix_ns(), hi.time.unix_ns());
+    let spans = block_spans(tx, key, lo, hi).await?;
+    let overlapping: Vec<i64> = spans
+        .iter()
+        .filter(|(_, last, _)| *last >= lo)
+        .map(|(first, _, _)| *first)
+        .collect();
+    // The stored fingerprint at the instants of `rows` the sensor already had.
+    let mut kept: HashMap<usize, Fingerprint> = HashMap::new();
+    let mut stored = 0;
+    let mut conflicts = 0;
+    if overlapping.is_empty() {
+        stored = rows.len();
+        let before = spans.last().filter(|(_, _, n)| {
+            usize::try_from(*n).is_ok_and(|n| n + rows.len() <= MAX_BLOCK_SAMPLES)
+        });
+        if let Some(&(first, _, _)) = before {
+            // A small request after a block with room: one block rewritten.
+            let mut merged = Rows::from_block(load_block(tx, key, first).await?);
+            for (k, s) in rows.samples.iter().enumerate() {
+                merged.push(*s, rows.row(k).map(|(c, v)| (id_of(c), v)));
+            }
+            delete_block(tx, key, first).await?;
+            insert_blocks(tx, key, &merged.encode(|id| id)?).await?;
+        } else {
+            match &p.blocks {
+                Some((assumed, blocks)) if *assumed == ids => {
+                    insert_blocks(tx, key, blocks).await?;
+                }
+                _ => insert_blocks(tx, key, &rows.encode(id_of)?).await?,
+            }
+        }
+    } else {
+        let mut j = 0;
+        for (t, &first) in overlapping.iter().enumerate() {
+            let upper = overlapping.get(t + 1).copied();
+            let begin = j;
+            while rows
+                .samples
+                .get(j)
+                .is_some_and(|s| upper.is_none_or(|u| s.time.unix_ns() < u))
+            {
+                j += 1;
+            }
+            if begin == j {
+                continue;
+            }
+            let block = Rows::from_block(load_block(tx, key, first).await?);
+            let mut merged = Rows::default();
+            let (mut a, mut b, mut inserted) = (0, begin, 0);
+            loop {
+                let ta = block.samples.get(a).map(|s| s.time);
+                let tb = rows.samples.get(b).filter(|_| b < j).map(|s| s.time);
+                match (ta, tb) {
+                    (None, None) => break,
+                    (Some(x), Some(y)) if x == y => {
+                        let old = block.fingerprint(a, |id| id);
+                        if old != rows.fingerprint(b, id_of) {
+                            conflicts += 1;
+                        }
+                        if let Some(old) = old {
+                            kept.insert(b, old);
+                        }
+                        if let Some(s) = block.samples.get(a) {
+                            merged.push(*s, block.row(a));
+                        }
+                        (a, b) = (a + 1, b + 1);
+                    }
+                    (Some(x), y) if y.is_none_or(|y| x < y) => {
+                        if let Some(s) = block.samples.get(a) {
+                            merged.push(*s, block.row(a));
+                        }
+                        a += 1;
+                    }
+                    _ => {
+                        if let Some(s) = rows.samples.get(b) {
+                            merged.push(*s, rows.row(b).map(|(c, v)| (id_of(c), v)));
+                        }
+                        (b, inserted) = (b + 1, inserted + 1);
+                    }
+                }
+            }
+            if inserted > 0 {
+                delete_block(tx, key, first).await?;
+                insert_blocks(tx, key, &merged.encode(|id| id)?).await?;
+                stored += inserted;
+            }
+        }
+    }
+    for (first, sample, values) in &p.repeats {
+        let this = Fingerprint::of(sample, values.iter().copied(), id_of);
+        let winner = match kept.get(first) {
+            Some(k) => Some(k.clone()),
+            None => rows.fingerprint(*first, id_of),
+        };
+        if winner.as_ref() != Some(&this) {
+            conflicts += 1;
+        }
+    }
+    Ok(IngestCounts {
+        received: p.received,
+        stored,
+        duplicates: p.received - stored - conflicts,
+        conflicts,
+    })
 }
 
 impl Store {
@@ -95,235 +281,36 @@ impl Store {
     }
 
     /// Stores the samples (with their channels, as in [`Self::insert_telemetry_with_aux`]) of
-    /// several sensors in one transaction (all or nothing), returning the counts per entry.
-    /// Under a [`WriteGate`](super::WriteGate) the commit happens only if the gate allows it.
+    /// several sensors in one transaction (all or nothing), returning the counts per entry;
+    /// an entry's instants that an earlier entry of the same sensor stored count as
+    /// duplicates or conflicts. Sorting, deduplicating and encoding happen before the write
+    /// transaction begins. Under a [`WriteGate`](super::WriteGate) the commit happens only if
+    /// the gate allows it.
     pub async fn insert_telemetry_many(
         &self,
         batches: &[(i64, &[TelemetrySample], &AuxColumns)],
     ) -> Result<Vec<IngestCounts>, StoreError> {
+        let mut dictionaries: HashMap<i64, Dictionary> = HashMap::new();
+        for &(sensor_key, _, aux) in batches {
+            if !aux.is_empty() && !dictionaries.contains_key(&sensor_key) {
+                let mut conn = self.pool().acquire().await?;
+                dictionaries.insert(sensor_key, Dictionary::load(&mut conn, sensor_key).await?);
+            }
+        }
+        let prepared = batches
+            .iter()
+            .map(|&(key, samples, aux)| {
+                let dictionary = (!aux.is_empty()).then(|| dictionaries.get(&key)).flatten();
+                prepare(key, samples, aux, dictionary)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let full_sql = insert_sql(ROWS_PER_STATEMENT);
-        let mut counts = Vec::with_capacity(batches.len());
-        for &(sensor_key, samples, aux) in batches {
-            let blobs = if aux.is_empty() {
-                Vec::new()
-            } else {
-                if aux.rows() != samples.len() {
-                    return Err(StoreError::Corrupt(format!(
-                        "auxiliary channels for {} samples given with {} samples",
-                        aux.rows(),
-                        samples.len()
-                    )));
-                }
-                let mut dictionary = Dictionary::load(&mut tx, sensor_key).await?;
-                let names = aux.channels().iter().map(|c| c.name.as_str());
-                let ids = dictionary.ids_for(&mut tx, sensor_key, names).await?;
-                encode_rows(aux, &ids)
-            };
-            let blob = |k: usize| blobs.get(k).and_then(Option::as_deref);
-            let mut inserted: Vec<i64> = Vec::new();
-            for (c, chunk) in samples.chunks(ROWS_PER_STATEMENT).enumerate() {
-                let sql = if chunk.len() == ROWS_PER_STATEMENT {
-                    full_sql.clone()
-                } else {
-                    insert_sql(chunk.len())
-                };
-                let mut query = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql));
-                for (i, s) in chunk.iter().enumerate() {
-                    query = query
-                        .bind(sensor_key)
-                        .bind(s.time.unix_ns())
-                        .bind(s.b_nt[0])
-                        .bind(s.b_nt[1])
-                        .bind(s.b_nt[2])
-                        .bind(blob(c * ROWS_PER_STATEMENT + i));
-                }
-                inserted.extend(query.fetch_all(&mut *tx).await?);
-            }
-            let stored = inserted.len();
-            let mut conflicts = 0;
-            if stored < samples.len() {
-                // The samples not stored: every occurrence of an instant but the inserted one
-                // (SQLite inserts the rows of a statement in order, so the first occurrence).
-                let mut fresh: HashSet<i64> = inserted.into_iter().collect();
-                let rejected: Vec<(&TelemetrySample, Option<&[u8]>)> = samples
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, s)| !fresh.remove(&s.time.unix_ns()))
-                    .map(|(k, s)| (s, blob(k)))
-                    .collect();
-                let mut instants: Vec<i64> =
-                    rejected.iter().map(|(s, _)| s.time.unix_ns()).collect();
-                instants.sort_unstable();
-                instants.dedup();
-                let mut kept: HashMap<i64, ([f64; 3], Option<Vec<u8>>)> =
-                    HashMap::with_capacity(instants.len());
-                for chunk in instants.chunks(INSTANTS_PER_LOOKUP) {
-                    let mut query = sqlx::query_as::<_, (i64, f64, f64, f64, Option<Vec<u8>>)>(
-                        sqlx::AssertSqlSafe(lookup_sql(chunk.len())),
-                    )
-                    .bind(sensor_key);
-                    for t in chunk {
-                        query = query.bind(*t);
-                    }
-                    for (t_ns, bx, by, bz, aux) in query.fetch_all(&mut *tx).await? {
-                        kept.insert(t_ns, ([bx, by, bz], aux));
-                    }
-                }
-                conflicts = rejected
-                    .iter()
-                    .filter(|(s, blob)| {
-                        kept.get(&s.time.unix_ns()).is_none_or(|(b, stored)| {
-                            b.map(f64::to_bits) != s.b_nt.map(f64::to_bits)
-                                || stored.as_deref() != *blob
-                        })
-                    })
-                    .count();
-            }
-            counts.push(IngestCounts {
-                received: samples.len(),
-                stored,
-                duplicates: samples.len() - stored - conflicts,
-                conflicts,
-            });
+        let mut counts = Vec::with_capacity(prepared.len());
+        for p in &prepared {
+            counts.push(store_prepared(&mut tx, p).await?);
         }
         self.begin_commit()?;
         tx.commit().await?;
         Ok(counts)
-    }
-
-    /// The samples of a sensor with `start <= time < end`, in time order, at most `limit`
-    /// (`None`: all).
-    pub async fn telemetry(
-        &self,
-        sensor_key: i64,
-        start: Epoch,
-        end: Epoch,
-    ) -> Result<Vec<TelemetrySample>, StoreError> {
-        self.telemetry_page(sensor_key, start, end, None).await
-    }
-
-    /// The first `limit` samples (all with `None`) of a sensor with `start <= time < end`, in
-    /// time order.
-    pub async fn telemetry_page(
-        &self,
-        sensor_key: i64,
-        start: Epoch,
-        end: Epoch,
-        limit: Option<u64>,
-    ) -> Result<Vec<TelemetrySample>, StoreError> {
-        let limit = limit.map_or(-1, |l| i64::try_from(l).unwrap_or(i64::MAX));
-        let rows: Vec<(i64, f64, f64, f64)> = sqlx::query_as(
-            "SELECT t_ns, bx_nt, by_nt, bz_nt FROM telemetry WHERE sensor_key = ? AND t_ns >= ? AND t_ns < ? ORDER BY t_ns LIMIT ?",
-        )
-        .bind(sensor_key)
-        .bind(start.unix_ns())
-        .bind(end.unix_ns())
-        .bind(limit)
-        .fetch_all(self.pool())
-        .await?;
-        Ok(rows
-            .into_iter()
-            .map(|(t_ns, bx, by, bz)| TelemetrySample {
-                time: Epoch::from_unix_ns(t_ns),
-                b_nt: [bx, by, bz],
-            })
-            .collect())
-    }
-
-    /// The samples of a sensor with `start <= time < end` in time order, at most `limit` (`None`:
-    /// all), with their auxiliary channels (one consistent read: row `k` of `aux` belongs to
-    /// `samples[k]`). The channels are those present in the returned samples, in the order
-    /// they first arrived at the sensor; a sample lacking one holds `NAN` in its column.
-    pub async fn telemetry_batch_page(
-        &self,
-        sensor_key: i64,
-        start: Epoch,
-        end: Epoch,
-        limit: Option<u64>,
-    ) -> Result<TelemetryBatch, StoreError> {
-        let limit = limit.map_or(-1, |l| i64::try_from(l).unwrap_or(i64::MAX));
-        // One read transaction: the rows and the dictionary from the same snapshot.
-        let mut tx = self.pool().begin().await?;
-        let rows = sqlx::query(
-            "SELECT t_ns, bx_nt, by_nt, bz_nt, aux FROM telemetry WHERE sensor_key = ? AND t_ns >= ? AND t_ns < ? ORDER BY t_ns LIMIT ?",
-        )
-        .bind(sensor_key)
-        .bind(start.unix_ns())
-        .bind(end.unix_ns())
-        .bind(limit)
-        .fetch_all(&mut *tx)
-        .await?;
-        let mut samples = Vec::with_capacity(rows.len());
-        let mut columns = ColumnBuilder::default();
-        for r in &rows {
-            let time = Epoch::from_unix_ns(r.try_get(0)?);
-            samples.push(TelemetrySample {
-                time,
-                b_nt: [r.try_get(1)?, r.try_get(2)?, r.try_get(3)?],
-            });
-            let blob: Option<&[u8]> = r.try_get(4)?;
-            columns.push(blob, || format!("sensor {sensor_key}, sample {time}"))?;
-        }
-        let aux = if columns.is_empty() {
-            AuxColumns::new()
-        } else {
-            columns.finish(&Dictionary::load(&mut tx, sensor_key).await?)?
-        };
-        tx.commit().await?;
-        Ok(TelemetryBatch { samples, aux })
-    }
-
-    /// The samples and channels of a sensor with `start <= time < end`, from one consistent
-    /// read: the samples are those of [`Self::telemetry`] in the same order, and the channels
-    /// those of [`Self::telemetry_channels`] (one value per sample, `NAN` where absent).
-    pub async fn telemetry_with_channels(
-        &self,
-        sensor_key: i64,
-        start: Epoch,
-        end: Epoch,
-    ) -> Result<(Vec<TelemetrySample>, Vec<Channel>), StoreError> {
-        let batch = self
-            .telemetry_batch_page(sensor_key, start, end, None)
-            .await?;
-        Ok((batch.samples, batch.aux.into_channels()))
-    }
-
-    /// The auxiliary channels of the samples [`Self::telemetry`] returns for the same
-    /// arguments: one [`Channel`] per channel present in the window, in the order the channels
-    /// first arrived at the sensor, each with one value per sample in the same (time) order;
-    /// a sample lacking the channel holds `f64::NAN` (stored values are always finite). Empty
-    /// when no sample of the window has a channel.
-    ///
-    /// Two separate calls see two snapshots: an ingest between them can change the window.
-    /// To get samples and channels that certainly belong together, call
-    /// [`Self::telemetry_with_channels`].
-    pub async fn telemetry_channels(
-        &self,
-        sensor_key: i64,
-        start: Epoch,
-        end: Epoch,
-    ) -> Result<Vec<Channel>, StoreError> {
-        Ok(self
-            .telemetry_with_channels(sensor_key, start, end)
-            .await?
-            .1)
-    }
-
-    /// Number of samples of a sensor with `start <= time < end`.
-    pub async fn telemetry_count(
-        &self,
-        sensor_key: i64,
-        start: Epoch,
-        end: Epoch,
-    ) -> Result<i64, StoreError> {
-        Ok(sqlx::query_scalar(
-            "SELECT COUNT(*) FROM telemetry WHERE sensor_key = ? AND t_ns >= ? AND t_ns < ?",
-        )
-        .bind(sensor_key)
-        .bind(start.unix_ns())
-        .bind(end.unix_ns())
-        .fetch_one(self.pool())
-        .await?)
     }
 }

@@ -1,11 +1,8 @@
-//! The stored form of auxiliary telemetry channels (migration 0010): a per-sensor dictionary
-//! of channel names (`telemetry_channels`: id 1, 2, … in order of first arrival) and, per
-//! sample, `telemetry.aux`: (u16 id, f64 value) pairs, little-endian, 10 bytes each, in
-//! increasing id order; NULL when the sample has no channel. The encoding is canonical (one
-//! blob for one set of values), so two samples carry the same channel values exactly when
-//! their blobs are equal.
-
-use std::collections::HashMap;
+//! Auxiliary telemetry channels in the store: a per-sensor dictionary of channel names
+//! (`telemetry_channels`, migration 0010: id 1, 2, … in order of first arrival); the values
+//! live in the telemetry blocks by id (see [`super::telemetry_blocks`]). Also the decoder of
+//! the old per-sample form (`telemetry.aux`, schema 10 to 13: (u16 id, f64 value) pairs,
+//! little-endian, 10 bytes each), used once by the conversion to blocks.
 
 use sqlx::{Row, SqliteConnection};
 
@@ -53,6 +50,27 @@ impl Dictionary {
             .map(|(_, n)| n.as_str())
     }
 
+    /// The ids [`Self::ids_for`] would give `names` if nothing changes the dictionary before
+    /// (`None` past the last id).
+    pub(super) fn assumed_ids<'a>(&self, names: impl Iterator<Item = &'a str>) -> Option<Vec<u16>> {
+        let mut next = self
+            .entries
+            .last()
+            .map_or(Some(1), |(i, _)| i.checked_add(1));
+        let mut ids = Vec::new();
+        for name in names {
+            match self.entries.iter().find(|(_, n)| n == name) {
+                Some((id, _)) => ids.push(*id),
+                None => {
+                    let id = next?;
+                    ids.push(id);
+                    next = id.checked_add(1);
+                }
+            }
+        }
+        Some(ids)
+    }
+
     /// The ids of `names`, adding (and storing, inside the caller's transaction) those the
     /// sensor has not had before.
     pub(super) async fn ids_for(
@@ -90,102 +108,65 @@ impl Dictionary {
     }
 }
 
-/// The blob of every row of `aux` (`None` for a row without a channel); `ids[c]` is the
-/// stored id of column `c`.
-pub(super) fn encode_rows(aux: &AuxColumns, ids: &[u16]) -> Vec<Option<Vec<u8>>> {
-    let mut order: Vec<(u16, &[f64])> = ids
-        .iter()
-        .zip(aux.channels())
-        .map(|(&id, c)| (id, c.values.as_slice()))
-        .collect();
-    order.sort_unstable_by_key(|(id, _)| *id);
-    (0..aux.rows())
-        .map(|k| {
-            let mut blob = Vec::new();
-            for (id, values) in &order {
-                if let Some(v) = values.get(k).filter(|v| !v.is_nan()) {
-                    blob.extend_from_slice(&id.to_le_bytes());
-                    blob.extend_from_slice(&v.to_le_bytes());
-                }
-            }
-            (!blob.is_empty()).then_some(blob)
-        })
-        .collect()
-}
-
-/// Builds the channel columns of rows read in order, one blob (or NULL) at a time.
-#[derive(Debug, Default)]
-pub(super) struct ColumnBuilder {
-    rows: usize,
-    /// (id, values) per channel seen, in first-seen order.
-    columns: Vec<(u16, Vec<f64>)>,
-    by_id: HashMap<u16, usize>,
-}
-
-impl ColumnBuilder {
-    /// Adds the next row; `what` names it in an error.
-    pub(super) fn push(
-        &mut self,
-        blob: Option<&[u8]>,
-        what: impl Fn() -> String,
-    ) -> Result<(), StoreError> {
-        let k = self.rows;
-        self.rows += 1;
-        let Some(blob) = blob else { return Ok(()) };
-        if blob.is_empty() || blob.len() % PAIR_BYTES != 0 {
+/// The channel values of one row of the old `telemetry` table (schema 10 to 13): its `aux`
+/// blob of (u16 id, f64 value) pairs, little-endian, 10 bytes each (`None`: no channel).
+/// `what` names the row in an error.
+pub(super) fn legacy_pairs(
+    blob: Option<&[u8]>,
+    what: impl Fn() -> String,
+) -> Result<Vec<(u16, f64)>, StoreError> {
+    let Some(blob) = blob else {
+        return Ok(Vec::new());
+    };
+    if blob.is_empty() || blob.len() % PAIR_BYTES != 0 {
+        return Err(StoreError::Corrupt(format!(
+            "{}: auxiliary channel blob of {} bytes",
+            what(),
+            blob.len()
+        )));
+    }
+    let mut pairs = Vec::with_capacity(blob.len() / PAIR_BYTES);
+    for pair in blob.chunks_exact(PAIR_BYTES) {
+        let (id, value) = pair.split_at(2);
+        let id = u16::from_le_bytes(id.try_into().unwrap_or_default());
+        let value = f64::from_le_bytes(value.try_into().unwrap_or_default());
+        if !value.is_finite() {
             return Err(StoreError::Corrupt(format!(
-                "{}: auxiliary channel blob of {} bytes",
-                what(),
-                blob.len()
+                "{}: channel id {id} holds {value}",
+                what()
             )));
         }
-        for pair in blob.chunks_exact(PAIR_BYTES) {
-            let (id, value) = pair.split_at(2);
-            let id = u16::from_le_bytes(id.try_into().unwrap_or_default());
-            let value = f64::from_le_bytes(value.try_into().unwrap_or_default());
-            if !value.is_finite() {
-                return Err(StoreError::Corrupt(format!(
-                    "{}: channel id {id} holds {value}",
-                    what()
-                )));
-            }
-            let c = *self.by_id.entry(id).or_insert_with(|| {
-                self.columns.push((id, Vec::new()));
-                self.columns.len() - 1
-            });
-            if let Some((_, values)) = self.columns.get_mut(c) {
-                values.resize(k, f64::NAN);
-                values.push(value);
-            }
-        }
-        Ok(())
+        pairs.push((id, value));
     }
+    Ok(pairs)
+}
 
-    /// Whether no row had a channel.
-    pub(super) fn is_empty(&self) -> bool {
-        self.columns.is_empty()
+/// Names stored channel columns from `dictionary`, in id order (first arrival at the
+/// sensor), dropping those without a value: the [`AuxColumns`] of `rows` samples.
+pub(super) fn name_columns(
+    rows: usize,
+    mut columns: Vec<(u16, Vec<f64>)>,
+    dictionary: &Dictionary,
+) -> Result<AuxColumns, StoreError> {
+    columns.retain(|(_, v)| v.iter().any(|x| !x.is_nan()));
+    if columns.is_empty() {
+        return Ok(AuxColumns::new());
     }
-
-    /// The columns, named from `dictionary`, in id order (first arrival at the sensor); every
-    /// column has one value per row, `NAN` where the row lacks the channel.
-    pub(super) fn finish(self, dictionary: &Dictionary) -> Result<AuxColumns, StoreError> {
-        let mut columns = self.columns;
-        columns.sort_unstable_by_key(|(id, _)| *id);
-        let channels = columns
-            .into_iter()
-            .map(|(id, mut values)| {
-                values.resize(self.rows, f64::NAN);
-                let name = dictionary.name(id).ok_or_else(|| {
-                    StoreError::Corrupt(format!("telemetry channel id {id} has no name"))
-                })?;
-                Ok(Channel {
-                    name: name.to_string(),
-                    values,
-                })
+    columns.sort_unstable_by_key(|(id, _)| *id);
+    let channels = columns
+        .into_iter()
+        .map(|(id, mut values)| {
+            values.resize(rows, f64::NAN);
+            let name = dictionary.name(id).ok_or_else(|| {
+                StoreError::Corrupt(format!("telemetry channel id {id} has no name"))
+            })?;
+            Ok(Channel {
+                name: name.to_string(),
+                values,
             })
-            .collect::<Result<Vec<_>, StoreError>>()?;
-        AuxColumns::from_channels(self.rows, channels).map_err(StoreError::Corrupt)
-    }
+        })
+        .collect::<Result<Vec<_>, StoreError>>()?;
+    AuxColumns::from_channels(rows, channels).map_err(StoreError::Corrupt)
 }
 
 #[cfg(test)]
@@ -193,52 +174,42 @@ mod tests {
     use super::*;
 
     #[test]
-    fn rows_encode_canonically_and_decode_back() {
-        let aux = AuxColumns::from_channels(
-            3,
-            vec![
-                Channel {
-                    name: "b".into(),
-                    values: vec![1.5, f64::NAN, -0.0],
-                },
-                Channel {
-                    name: "a".into(),
-                    values: vec![2.0, f64::NAN, f64::NAN],
-                },
-            ],
-        )
-        .unwrap();
-        // Stored ids: b = 2, a = 1; the blob lists id 1 first.
-        let blobs = encode_rows(&aux, &[2, 1]);
-        let mut want0 = vec![1, 0];
-        want0.extend_from_slice(&2.0f64.to_le_bytes());
-        want0.extend_from_slice(&[2, 0]);
-        want0.extend_from_slice(&1.5f64.to_le_bytes());
-        assert_eq!(blobs[0].as_deref(), Some(want0.as_slice()));
-        assert_eq!(blobs[1], None);
-        assert_eq!(blobs[2].as_ref().map(Vec::len), Some(10));
+    fn legacy_blobs_decode_and_columns_get_their_names() {
+        let mut blob = vec![1, 0];
+        blob.extend_from_slice(&2.0f64.to_le_bytes());
+        blob.extend_from_slice(&[2, 0]);
+        blob.extend_from_slice(&(-0.0f64).to_le_bytes());
+        let pairs = legacy_pairs(Some(&blob), || "row".into()).unwrap();
+        assert_eq!(pairs.len(), 2);
+        assert_eq!((pairs[1].0, pairs[1].1.to_bits()), (2, (-0.0f64).to_bits()));
+        assert!(legacy_pairs(None, || "row".into()).unwrap().is_empty());
+        let e = legacy_pairs(Some(&[1, 0, 0]), || "row 7".into()).unwrap_err();
+        assert!(e.to_string().contains("row 7"), "{e}");
+        let mut nan = vec![1, 0];
+        nan.extend_from_slice(&f64::INFINITY.to_le_bytes());
+        assert!(legacy_pairs(Some(&nan), || "row".into()).is_err());
         let dictionary = Dictionary {
             entries: vec![(1, "a".into()), (2, "b".into())],
         };
-        let mut b = ColumnBuilder::default();
-        for blob in &blobs {
-            b.push(blob.as_deref(), || "row".into()).unwrap();
-        }
-        let back = b.finish(&dictionary).unwrap();
-        assert_eq!(back.rows(), 3);
-        assert_eq!(back.channels()[0].name, "a");
-        assert_eq!(back.channels()[1].name, "b");
-        for k in 0..3 {
-            let mut got: Vec<(&str, u64)> = back.row(k).map(|(n, v)| (n, v.to_bits())).collect();
-            let mut want: Vec<(&str, u64)> = aux.row(k).map(|(n, v)| (n, v.to_bits())).collect();
-            got.sort_unstable();
-            want.sort_unstable();
-            assert_eq!(got, want, "row {k}");
-        }
-        let mut bad = ColumnBuilder::default();
-        assert!(bad.push(Some(&[1, 0, 0]), || "row 0".into()).is_err());
-        let mut unnamed = ColumnBuilder::default();
-        unnamed.push(blobs[0].as_deref(), || "row".into()).unwrap();
-        assert!(unnamed.finish(&Dictionary::default()).is_err());
+        let aux = name_columns(
+            3,
+            vec![(2, vec![1.0]), (1, vec![f64::NAN, 2.0]), (1, vec![3.0])],
+            &dictionary,
+        );
+        assert!(aux.is_err(), "a repeated channel is refused");
+        let aux = name_columns(
+            3,
+            vec![
+                (2, vec![1.0]),
+                (1, vec![f64::NAN, 2.0]),
+                (3, vec![f64::NAN]),
+            ],
+            &dictionary,
+        )
+        .unwrap();
+        let names: Vec<&str> = aux.channels().iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["a", "b"]);
+        assert_eq!(aux.row(1).collect::<Vec<_>>(), [("a", 2.0)]);
+        assert!(name_columns(1, vec![(9, vec![1.0])], &dictionary).is_err());
     }
 }

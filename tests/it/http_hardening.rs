@@ -46,7 +46,7 @@ async fn stored_rows(database: &std::path::Path) -> usize {
     use sqlx::Connection as _;
     let url = format!("sqlite://{}?mode=ro", database.display());
     let mut conn = sqlx::SqliteConnection::connect(&url).await.unwrap();
-    let (count,): (i64,) = sqlx::query_as("SELECT COUNT(*) FROM telemetry")
+    let (count,): (i64,) = sqlx::query_as("SELECT COALESCE(SUM(samples), 0) FROM telemetry_blocks")
         .fetch_one(&mut conn)
         .await
         .unwrap();

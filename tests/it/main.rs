@@ -47,5 +47,6 @@ mod scheduler;
 mod service_crash;
 mod simulation;
 mod store_migration;
+mod telemetry_blocks;
 mod timescale_satkit;
 mod uplink;

@@ -203,7 +203,7 @@ fn decimal(values: &[f64]) -> Option<(u8, Vec<i64>)> {
         ms.clear();
         for &v in values {
             let m = (v * p).round();
-            if !(m.abs() < TWO_POW_53) {
+            if m.is_nan() || m.abs() >= TWO_POW_53 {
                 continue 'scale;
             }
             let mi = m as i64;

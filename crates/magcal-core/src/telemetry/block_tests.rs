@@ -9,7 +9,9 @@ fn sample(t_ns: i64, b_nt: [f64; 3]) -> TelemetrySample {
     }
 }
 
-fn bits(block: &Block) -> (Vec<(i64, [u64; 3])>, Vec<(u16, Vec<u64>)>) {
+type Bits = (Vec<(i64, [u64; 3])>, Vec<(u16, Vec<u64>)>);
+
+fn bits(block: &Block) -> Bits {
     (
         block
             .samples
