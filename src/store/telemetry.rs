@@ -37,6 +37,10 @@ pub struct IngestCounts {
     pub conflicts: usize,
 }
 
+/// A later occurrence of an instant in a request: (index in [`Prepared::rows`] of the first
+/// one, the sample, its channel values by request column).
+type Repeat = (usize, TelemetrySample, Vec<(u16, f64)>);
+
 /// A request's samples of one sensor, made ready outside the write lock.
 struct Prepared<'a> {
     sensor_key: i64,
@@ -45,8 +49,8 @@ struct Prepared<'a> {
     names: Vec<&'a str>,
     /// The first occurrence of every instant, in time order.
     rows: Rows,
-    /// The later occurrences: (index in `rows` of the first one, the sample, its channels).
-    repeats: Vec<(usize, TelemetrySample, Vec<(u16, f64)>)>,
+    /// The later occurrences of instants.
+    repeats: Vec<Repeat>,
     /// `rows` encoded as blocks with the channel ids the dictionary would give (the ids).
     blocks: Option<(Vec<u16>, Vec<BlockRow>)>,
 }

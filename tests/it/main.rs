@@ -47,6 +47,7 @@ mod scheduler;
 mod service_crash;
 mod simulation;
 mod store_migration;
+mod store_migration_blocks;
 mod telemetry_blocks;
 mod timescale_satkit;
 mod uplink;

@@ -40,7 +40,10 @@ async fn store_with_sensor() -> (tempfile::TempDir, Store, i64) {
 async fn block_sizes(store: &Store, dir: &tempfile::TempDir) -> Vec<i64> {
     let _ = store;
     use sqlx::Connection as _;
-    let url = format!("sqlite://{}?mode=ro", dir.path().join("magcal.db").display());
+    let url = format!(
+        "sqlite://{}?mode=ro",
+        dir.path().join("magcal.db").display()
+    );
     let mut conn = sqlx::SqliteConnection::connect(&url).await.unwrap();
     let sizes: Vec<i64> =
         sqlx::query_scalar("SELECT samples FROM telemetry_blocks ORDER BY sensor_key, first_ns")
@@ -87,10 +90,17 @@ async fn duplicates_and_conflicts_are_found_across_blocks_and_gaps_fill_in_order
     let mut want: Vec<TelemetrySample> = even.clone();
     want.extend((8000..8400).filter(|k| k % 2 == 1).map(sample));
     want.sort_by_key(|s| s.time);
-    assert_eq!(bits(&all), bits(&want), "gaps filled in order, first stored kept");
+    assert_eq!(
+        bits(&all),
+        bits(&want),
+        "gaps filled in order, first stored kept"
+    );
     // The same request again: nothing new, same judgement against the stored samples.
     let again = store.insert_telemetry(key, &request).await.unwrap();
-    assert_eq!((again.stored, again.duplicates, again.conflicts), (0, 400, 2));
+    assert_eq!(
+        (again.stored, again.duplicates, again.conflicts),
+        (0, 400, 2)
+    );
     let sizes = block_sizes(&store, &dir).await;
     assert_eq!(sizes.iter().sum::<i64>(), 10_200);
     assert!(sizes.iter().all(|&n| n <= 4096), "{sizes:?}");
@@ -102,7 +112,13 @@ async fn windows_inside_blocks_count_page_and_chunk_exactly() {
     let (dir, store, key) = store_with_sensor().await;
     let all: Vec<TelemetrySample> = (0..12_000).map(sample).collect();
     let temps: Vec<f64> = (0..12_000)
-        .map(|k| if k % 3 == 0 { f64::NAN } else { k as f64 * 0.01 })
+        .map(|k| {
+            if k % 3 == 0 {
+                f64::NAN
+            } else {
+                k as f64 * 0.01
+            }
+        })
         .collect();
     let aux = AuxColumns::from_channels(
         12_000,
@@ -133,14 +149,26 @@ async fn windows_inside_blocks_count_page_and_chunk_exactly() {
     assert_eq!(sizes.iter().sum::<i64>(), 12_000);
     assert!(sizes.len() <= 4, "appends fill blocks: {sizes:?}");
     let _ = aux;
-    for (from, to) in [(1234, 9876), (4095, 4097), (0, 12_000), (5000, 5001), (7, 7)] {
+    for (from, to) in [
+        (1234, 9876),
+        (4095, 4097),
+        (0, 12_000),
+        (5000, 5001),
+        (7, 7),
+    ] {
         let (start, end) = (at(from), at(to));
         let n = store.telemetry_count(key, start, end).await.unwrap();
         assert_eq!(n, to - from, "count {from}..{to}");
-        let page = store.telemetry_page(key, start, end, Some(100)).await.unwrap();
+        let page = store
+            .telemetry_page(key, start, end, Some(100))
+            .await
+            .unwrap();
         let want = &all[from as usize..(to as usize).min(from as usize + 100)];
         assert_eq!(bits(&page), bits(want), "page {from}..{to}");
-        let (samples, channels) = store.telemetry_with_channels(key, start, end).await.unwrap();
+        let (samples, channels) = store
+            .telemetry_with_channels(key, start, end)
+            .await
+            .unwrap();
         assert_eq!(bits(&samples), bits(&all[from as usize..to as usize]));
         let want_temps = &temps[from as usize..to as usize];
         if want_temps.iter().any(|v| !v.is_nan()) {
