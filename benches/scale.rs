@@ -229,8 +229,6 @@ fn main() {
         let csv = quantized(&data.telemetry_csv);
         let dir = tempfile::tempdir().unwrap();
         let server = Binary::start(&dir.path().join("magcal.db"), &[]);
-        let pid = server.child.id();
-        let idle = status_kib(pid, "VmRSS:");
         setup(&server, "mag", &data).await;
         let (s, v) = server
             .post_body("/satellites/sat/ephemerides", "text/plain", data.oem.clone())
@@ -243,6 +241,11 @@ fn main() {
             "scale/stored_bytes_per_sample/{n}: {:.1}",
             stored_bytes(&server, n).await
         );
+        // A fresh process for the jobs, so that their RSS growth is not hidden by memory the
+        // allocator kept from the ingest.
+        let server = server.restart(&[]);
+        let pid = server.child.id();
+        let idle = status_kib(pid, "VmRSS:");
         let mut times = Vec::new();
         let mut growth = Vec::new();
         for _ in 0..5 {
@@ -256,9 +259,11 @@ fn main() {
         );
         tokio::time::sleep(Duration::from_secs(2)).await;
         println!(
-            "scale/idle_rss: {:.0} MiB at start, {:.0} MiB after 5 jobs",
+            "scale/idle_rss: {:.0} MiB before the jobs, {:.0} MiB after 5 jobs (anonymous {:.0} MiB, file-backed {:.0} MiB)",
             mib(idle),
-            mib(status_kib(pid, "VmRSS:"))
+            mib(status_kib(pid, "VmRSS:")),
+            mib(status_kib(pid, "RssAnon:")),
+            mib(status_kib(pid, "RssFile:"))
         );
         let server = Arc::new(server);
         let latencies = jobs_under_ingest(server.clone(), &data).await;
@@ -287,6 +292,7 @@ fn main() {
                 big as f64 / secs,
                 stored_bytes(&server, big).await
             );
+            let server = server.restart(&[]);
             let (secs, kib) = job(&server, "mag", &data).await;
             println!(
                 "scale/job_end_to_end/{big}: {secs:.2} s, RSS growth {:.0} MiB",

@@ -65,6 +65,7 @@ impl Store {
         instance: &str,
         lease: Duration,
     ) -> Result<Option<(Job, Claim)>, StoreError> {
+        let turn = self.queued_write().await;
         let at = now();
         let row: Option<(String, i64)> = sqlx::query_as(
             "UPDATE jobs SET status = 'running', started_ns = ?1, attempts = attempts + 1, claims = claims + 1, \
@@ -79,6 +80,7 @@ impl Store {
         .bind(after(at, lease))
         .fetch_optional(self.pool())
         .await?;
+        drop(turn);
         let Some((job_id, seq)) = row else {
             return Ok(None);
         };
@@ -94,6 +96,7 @@ impl Store {
     /// Pushes the lease of a held job to now + `lease`; `false` when the claim is no longer
     /// held (cancelled or taken over).
     pub async fn renew_lease(&self, claim: &Claim, lease: Duration) -> Result<bool, StoreError> {
+        let _turn = self.queued_write().await;
         let done = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE jobs SET lease_until_ns = ? WHERE {HELD}"
         )))
@@ -114,6 +117,7 @@ impl Store {
         progress: f64,
         stage: &str,
     ) -> Result<bool, StoreError> {
+        let _turn = self.queued_write().await;
         let done = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE jobs SET progress = ?, stage = ? WHERE {HELD}"
         )))
@@ -130,6 +134,7 @@ impl Store {
     /// Marks a held job failed with a reason a person can act on; `false` when the claim is
     /// no longer held.
     pub async fn fail_job(&self, claim: &Claim, error: &str) -> Result<bool, StoreError> {
+        let _turn = self.queued_write().await;
         let done = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE jobs SET status = 'failed', error = ?, finished_ns = ?, stage = 'failed', lease_until_ns = NULL WHERE {HELD}"
         )))
@@ -146,6 +151,7 @@ impl Store {
     /// Puts a held job back in the queue because its instance is shutting down; the attempt
     /// does not count. `false` when the claim is no longer held.
     pub async fn release_job(&self, claim: &Claim) -> Result<bool, StoreError> {
+        let _turn = self.queued_write().await;
         let done = sqlx::query(sqlx::AssertSqlSafe(format!(
             "UPDATE jobs SET status = 'queued', attempts = MAX(attempts - 1, 0), progress = 0, \
              stage = 'released at shutdown', claimed_by = NULL, lease_until_ns = NULL WHERE {HELD}"
@@ -168,6 +174,7 @@ impl Store {
         base: Duration,
         max: Duration,
     ) -> Result<Option<Duration>, StoreError> {
+        let _turn = self.queued_write().await;
         let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
         let retries: Option<i64> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
             "SELECT retries FROM jobs WHERE {HELD}"
@@ -209,6 +216,7 @@ impl Store {
         claim: &Claim,
         calibration: &NewCalibration,
     ) -> Result<i64, StoreError> {
+        let _turn = self.queued_write().await;
         let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
         let row: Option<(String, Option<String>, i64)> =
             sqlx::query_as("SELECT status, claimed_by, claims FROM jobs WHERE id = ?")
@@ -253,6 +261,7 @@ impl Store {
         instance: &str,
         max_attempts: u32,
     ) -> Result<LeaseSweep, StoreError> {
+        let _turn = self.queued_write().await;
         const EXPIRED: &str = "SELECT id, claimed_by, claims, attempts, lease_until_ns, stage FROM jobs \
              WHERE status = 'running' AND (lease_until_ns IS NULL OR lease_until_ns < ?) AND claimed_by IS NOT ?";
         let at = now();

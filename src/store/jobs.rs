@@ -223,6 +223,7 @@ pub(super) async fn insert_job_row<'e>(
 impl Store {
     /// Queues a job.
     pub async fn insert_job(&self, job: &NewJob) -> Result<Job, StoreError> {
+        let _turn = self.queued_write().await;
         let id = insert_job_row(self.pool(), job, now()).await?;
         self.job(&id).await
     }
@@ -256,6 +257,7 @@ impl Store {
     /// Cancels a queued or running job (a running job's worker stops at its next heartbeat or
     /// stage).
     pub async fn cancel_job(&self, id: &str) -> Result<Job, StoreError> {
+        let _turn = self.queued_write().await;
         let done = sqlx::query(
             "UPDATE jobs SET status = 'cancelled', finished_ns = ?, stage = 'cancelled', lease_until_ns = NULL WHERE id = ? AND status IN ('queued', 'running')",
         )

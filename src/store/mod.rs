@@ -158,6 +158,17 @@ pub struct Store {
     pool: SqlitePool,
     path: Arc<PathBuf>,
     gate: Option<WriteGate>,
+    /// The queue of this process's frequent writers (see [`Store::queued_write`]).
+    writes: Arc<tokio::sync::Mutex<()>>,
+    /// The queue of its bulk writers (see [`Store::queued_bulk_write`]).
+    bulk_writes: Arc<tokio::sync::Mutex<()>>,
+}
+
+/// The turn of a bulk writer: the write turn, released first (fields drop in order), then the
+/// place at the head of the bulk queue.
+pub(crate) struct BulkTurn {
+    _write: tokio::sync::OwnedMutexGuard<()>,
+    _bulk: tokio::sync::OwnedMutexGuard<()>,
 }
 
 /// Below this many free bytes on the database's file system, [`Store::check_writable`]
@@ -187,7 +198,32 @@ impl Store {
             pool,
             path: Arc::new(path.to_path_buf()),
             gate: None,
+            writes: Arc::new(tokio::sync::Mutex::new(())),
+            bulk_writes: Arc::new(tokio::sync::Mutex::new(())),
         })
+    }
+
+    /// Waits for this process's turn to write: short writes first come first served, ahead of
+    /// bulk writes (see [`Store::queued_bulk_write`]). SQLite has one writer at a time, and a
+    /// connection waiting for its lock polls with growing sleeps (the busy handler), so under a
+    /// stream of ingests a short write (a job submission, a job's progress) could wait for
+    /// seconds. The frequent writers hold this turn around their write, so they take turns in
+    /// arrival order and meet SQLite's lock only against other processes. Hold it only around
+    /// the write itself, never across another call that takes it.
+    pub(crate) async fn queued_write(&self) -> tokio::sync::OwnedMutexGuard<()> {
+        self.writes.clone().lock_owned().await
+    }
+
+    /// The turn of a bulk write (a telemetry ingest): bulk writes queue among themselves
+    /// first, then for the write turn of [`Store::queued_write`], so a short write waits for
+    /// at most the one bulk write in progress, never for the whole queue of ingests.
+    pub(crate) async fn queued_bulk_write(&self) -> BulkTurn {
+        let bulk = self.bulk_writes.clone().lock_owned().await;
+        let write = self.queued_write().await;
+        BulkTurn {
+            _write: write,
+            _bulk: bulk,
+        }
     }
 
     /// This store with its long writes (telemetry, MCAP, ephemerides) and single-statement

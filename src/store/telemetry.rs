@@ -308,6 +308,7 @@ impl Store {
                 prepare(key, samples, aux, dictionary)
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let _turn = self.queued_bulk_write().await;
         let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
         let mut counts = Vec::with_capacity(prepared.len());
         for p in &prepared {

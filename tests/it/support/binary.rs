@@ -51,6 +51,20 @@ impl Binary {
 
     /// As [`Binary::start`], with extra environment variables for the server process.
     pub fn start_with_env(database: &Path, extra: &[&str], env: &[(&str, &str)]) -> Self {
+        let token = Self::create_admin_token(database);
+        Self::spawn(database, token, extra, env)
+    }
+
+    /// Stops the process and starts `magcal serve` again on the same database, with the same
+    /// token and flags `extra` (a fresh process: its memory starts from nothing).
+    pub fn restart(mut self, extra: &[&str]) -> Self {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        Self::spawn(&self.database.clone(), self.token.clone(), extra, &[])
+    }
+
+    /// Creates the admin token `tests-admin` in `database` with `magcal token create`.
+    fn create_admin_token(database: &Path) -> String {
         let db = database.to_str().expect("UTF-8 path");
         let (code, stdout, stderr) = magcal(&[
             "token",
@@ -63,7 +77,12 @@ impl Binary {
             db,
         ]);
         assert_eq!(code, 0, "token create: {stderr}");
-        let token = stdout.trim().to_string();
+        stdout.trim().to_string()
+    }
+
+    /// Starts `magcal serve` on `database` with `token` for the client.
+    fn spawn(database: &Path, token: String, extra: &[&str], env: &[(&str, &str)]) -> Self {
+        let db = database.to_str().expect("UTF-8 path");
         let mut child = Command::new(env!("CARGO_BIN_EXE_magcal"))
             .args([
                 "serve",
