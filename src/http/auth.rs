@@ -187,6 +187,15 @@ impl AccessTable {
         }
     }
 
+    /// Declares `access` for `method` on the route pattern `route`: for routes served outside
+    /// the OpenAPI route table (the console's, see [`super::ui`]).
+    pub fn declare(&mut self, route: &str, method: Method, access: Access) {
+        self.routes
+            .entry(route.to_string())
+            .or_default()
+            .push((method, access));
+    }
+
     /// The declared access of `method` on `route`, `None` when not declared.
     pub fn access(&self, method: &Method, route: &str) -> Option<Access> {
         match self.lookup(method, route) {

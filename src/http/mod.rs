@@ -5,7 +5,7 @@
 //! (`x-request-id`, generated when absent and echoed back), a tracing span per request that
 //! carries it, a request timeout that never answers 408 for committed work ([`deadline`]), a
 //! catch-all for panics (a JSON 500, logged with the request id), a body limit, the JSON rewriting of layer errors, and the
-//! bearer-token check of [`auth`] on every route but `/healthz`, against the role each
+//! bearer-token check of [`auth`] on every route but `/healthz` and the console's ([`ui`]), against the role each
 //! resource's `router()` declares for each route (a route without one is refused, see [`auth`]).
 //!
 //! Each resource's `router()` is a [`utoipa_axum::router::OpenApiRouter`] whose routes are
@@ -17,6 +17,7 @@
 
 pub mod auth;
 pub mod calibrations;
+pub mod cron_preview;
 pub mod earth_orientation;
 pub mod ephemerides;
 pub mod error;
@@ -30,6 +31,7 @@ pub mod satellites;
 pub mod schedules;
 pub mod telemetry;
 pub mod tokens;
+pub mod ui;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -113,6 +115,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(jobs::router())
         .merge(calibrations::router())
         .merge(schedules::router())
+        .merge(cron_preview::router())
         .merge(tokens::router())
         .merge(ops::api_router())
         .merge(openapi::api_router());
@@ -149,7 +152,9 @@ pub fn router(state: AppState) -> Router {
 /// [`router`] for a given route table.
 fn serve(routes: OpenApiRouter<AppState>, state: AppState) -> Router {
     let (routes, mut doc) = routes.split_for_parts();
-    let table = auth::AccessTable::take(&mut doc).unwrap_or_else(|e| panic!("{e}"));
+    let mut table = auth::AccessTable::take(&mut doc).unwrap_or_else(|e| panic!("{e}"));
+    ui::declare_public(&mut table);
+    let routes = routes.merge(ui::router());
     let authorizer = auth::Authorizer {
         state: state.clone(),
         table: Arc::new(table),
