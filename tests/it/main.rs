@@ -15,6 +15,7 @@ mod cli_calibrate;
 mod cli_field;
 mod cli_flight;
 mod cli_simulate;
+mod console;
 mod ephemeris_stitching;
 mod flight_calibration;
 mod http_earth_orientation;

@@ -112,9 +112,9 @@ export async function render(root, _params, ctx) {
     }
     if (!stopped) timer = setTimeout(refresh, POLL_MS);
   }
+  root.append(error, lists);
   if (api.can("operator")) await submitForm(root, refresh);
   if (!ctx.alive()) return;
-  root.append(error, lists);
   await refresh();
   return () => {
     stopped = true;

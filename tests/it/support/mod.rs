@@ -452,6 +452,11 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
         ),
         (M::GET, "/api/v1/schedules", Some("viewer")),
         (M::POST, "/api/v1/schedules", Some("operator")),
+        (
+            M::GET,
+            "/api/v1/schedules/preview?cron=0%203%20*%20*%20*",
+            Some("viewer"),
+        ),
         (M::GET, "/api/v1/schedules/none", Some("viewer")),
         (M::DELETE, "/api/v1/schedules/none", Some("operator")),
         (M::GET, "/api/v1/tokens", Some("admin")),
