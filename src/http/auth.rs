@@ -373,6 +373,7 @@ mod tests {
             approver
         );
         assert_eq!(table.access(&get, "/api/v1/tokens"), admin);
+        assert_eq!(table.access(&get, "/api/v1/tokens/me"), viewer);
         assert_eq!(table.access(&post, "/api/v1/tokens"), admin);
         assert_eq!(
             table.access(&Method::DELETE, "/api/v1/tokens/{name}"),

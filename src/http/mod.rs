@@ -26,6 +26,7 @@ pub mod jobs;
 pub mod mcap;
 pub mod openapi;
 pub mod ops;
+pub mod residuals;
 pub mod satellites;
 pub mod schedules;
 pub mod telemetry;
@@ -112,6 +113,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(earth_orientation::router())
         .merge(jobs::router())
         .merge(calibrations::router())
+        .merge(residuals::router())
         .merge(schedules::router())
         .merge(tokens::router())
         .merge(ops::api_router())

@@ -1,15 +1,17 @@
-//! API tokens (admin only): `GET /tokens`, `POST /tokens` `{name, role}` (the token is in the
-//! answer, once), `DELETE /tokens/{name}` (revokes).
+//! API tokens: `GET /tokens`, `POST /tokens` `{name, role}` (the token is in the answer,
+//! once), `DELETE /tokens/{name}` (revokes), all admin only; and `GET /tokens/me` (any role):
+//! the name and role of the token of the request, which is how a client (the console) learns
+//! what it may offer. The name `me` is therefore reserved: no token can be created with it.
 
-use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
+use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::auth;
+use super::auth::{self, Caller};
 use super::error::ErrorBody;
 use super::{ApiError, ApiJson, AppState, Gate, check_id};
 use crate::store::{Role, Token};
@@ -20,6 +22,36 @@ pub fn router() -> OpenApiRouter<AppState> {
         .routes(auth::role(Role::Admin, routes!(list_tokens)))
         .routes(auth::role(Role::Admin, routes!(create_token)))
         .routes(auth::role(Role::Admin, routes!(revoke_token)))
+        .routes(auth::role(Role::Viewer, routes!(token_me)))
+}
+
+/// The token name that `GET /tokens/me` takes: no token may be created with it.
+pub const RESERVED_NAME: &str = "me";
+
+/// The answer of `GET /tokens/me`: who the request's token is.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TokenIdentity {
+    /// The token's name (what the audit trail records as the actor).
+    #[schema(example = "alice")]
+    pub name: String,
+    /// The token's role.
+    pub role: Role,
+}
+
+/// The name and role of the token of this request (any role; 401 without a live token).
+#[utoipa::path(
+    get,
+    path = "/tokens/me",
+    tag = "tokens",
+    responses(
+        (status = 200, description = "The token of the request.", body = TokenIdentity),
+    )
+)]
+async fn token_me(Extension(caller): Extension<Caller>) -> Json<TokenIdentity> {
+    Json(TokenIdentity {
+        name: caller.name,
+        role: caller.role,
+    })
 }
 
 /// Request body of `POST /tokens`.
@@ -109,7 +141,7 @@ async fn list_tokens(State(state): State<AppState>) -> Result<Json<Vec<TokenView
         (status = 409, description = "A token with this name exists.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "The name is not a valid slug, or an unknown role.", body = ErrorBody),
+        (status = 422, description = "The name is not a valid slug, is the reserved `me`, or an unknown role.", body = ErrorBody),
     )
 )]
 async fn create_token(
@@ -118,6 +150,11 @@ async fn create_token(
     ApiJson(body): ApiJson<NewToken>,
 ) -> Result<(StatusCode, Json<CreatedToken>), ApiError> {
     check_id("token", &body.name)?;
+    if body.name == RESERVED_NAME {
+        return Err(ApiError::Unprocessable(format!(
+            "token name {RESERVED_NAME:?} is reserved (GET /tokens/me answers the caller's token); choose another name"
+        )));
+    }
     let role: Role = body.role.parse().map_err(ApiError::Unprocessable)?;
     gate.commit()?;
     let (token, secret) = state.store.create_token(&body.name, role).await?;

@@ -19,6 +19,7 @@ pub mod ephemerides;
 mod faults;
 mod flight;
 pub mod pipeline;
+mod residuals;
 pub mod scheduler;
 pub mod version;
 mod worker;

@@ -3,8 +3,9 @@
 //! [`super::ephemerides`]), compute the IGRF-14 reference field at every
 //! sample, calibrate (with the flight model of [`super::flight`] when the job has one: its
 //! channels, its index series interpolated to the samples, R̂ and the dipole latitude along
-//! the ephemeris), and store the result as a new `candidate` version, with the job's
-//! success, in one transaction.
+//! the ephemeris), bin the residuals before and after for the plots ([`super::residuals`]),
+//! and store the result as a new `candidate` version (with its residual series), with the
+//! job's success, in one transaction.
 //!
 //! Between stages the pipeline records progress under its [`Claim`], which is also where it
 //! notices that the claim is no longer held (the job was cancelled or taken over). The worker
@@ -24,6 +25,7 @@ use crate::time::Epoch;
 use super::ephemerides;
 use super::faults::Faults;
 use super::flight;
+use super::residuals;
 use super::version::{self, FlightContext, VersionContext};
 use super::worker::is_transient;
 use super::{EopInUse, WorkerConfig};
@@ -158,7 +160,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     let satellite = sensor.satellite_id.clone();
     let stage_faults = faults.clone();
     let wants_geometry = model.is_some();
-    let (reference, geometry, times, served) = blocking(move || -> Result<_, String> {
+    let (reference, geometry, times, served, latitudes) = blocking(move || -> Result<_, String> {
         stage_faults.blocking_stage();
         stage_faults.reference_stage();
         let (field, served) = ephemerides::stitched_reference(
@@ -173,8 +175,9 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         } else {
             None
         };
+        let latitudes = residuals::latitudes(&field, first)?;
         let magnitudes: Vec<f64> = field.iter().map(|r| r.magnitude_nt).collect();
-        Ok((magnitudes, geometry, times, served))
+        Ok((magnitudes, geometry, times, served, latitudes))
     })
     .await?
     .map_err(Stop::Failed)?;
@@ -229,6 +232,8 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     .await?
     .map_err(Stop::Failed)?;
     timer.lap("calibrate");
+    let residuals = residuals::series(&telemetry, &reference, &latitudes, &calibration);
+    drop(latitudes);
 
     ctx.stage(0.9, "storing the version").await?;
     let previous = store.current_calibration(job.sensor_key).await?;
@@ -255,6 +260,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         start: job.start,
         end: job.end,
         body,
+        residuals,
     };
     let version = complete(ctx, &new).await?;
     timer.lap("store");

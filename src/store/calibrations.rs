@@ -97,6 +97,9 @@ pub struct NewCalibration {
     /// The full parameter set, diagnostics and provenance (method, fit and the input SHA-256
     /// are also stored as columns, from it).
     pub body: StoredVersion,
+    /// The stored form of its residual series
+    /// ([`crate::calibration::residuals::ResidualSeries::to_bytes`]), if computed.
+    pub residuals: Option<Vec<u8>>,
 }
 
 /// A stored version.
@@ -277,6 +280,9 @@ pub(crate) async fn insert_version(
     .bind(at)
     .execute(&mut **tx)
     .await?;
+    if let Some(series) = &c.residuals {
+        super::residuals::insert(tx, c.sensor_key, version, series).await?;
+    }
     record_event(
         tx,
         c.sensor_key,

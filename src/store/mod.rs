@@ -1,7 +1,7 @@
 //! The SQLite store: satellites, sensors, telemetry, ephemerides, index series, uploaded
 //! Earth-orientation tables, jobs (with
 //! their flight-model options), calibration versions
-//! with their audit trail, recalibration schedules with their runs, and API tokens.
+//! with their audit trail and residual series, recalibration schedules with their runs, and API tokens.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
 //! macros, so no database is needed to build). Migrations under `migrations/` are embedded with
@@ -18,6 +18,7 @@ mod job_leases;
 mod job_model;
 mod jobs;
 mod mcap;
+mod residuals;
 mod satellites;
 mod schedules;
 mod telemetry;
@@ -311,6 +312,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         13,
         "earth orientation",
         include_str!("../../migrations/0013_earth_orientation.sql"),
+    ),
+    (
+        15,
+        "calibration residuals",
+        include_str!("../../migrations/0015_calibration_residuals.sql"),
     ),
 ];
 

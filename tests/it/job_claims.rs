@@ -36,6 +36,7 @@ fn calibration(sensor_key: i64) -> NewCalibration {
         start: Epoch::from_unix_ns(0),
         end: Epoch::from_unix_ns(1_000_000_000),
         body,
+        residuals: None,
     }
 }
 

@@ -17,6 +17,7 @@ mod cli_flight;
 mod cli_simulate;
 mod ephemeris_stitching;
 mod flight_calibration;
+mod http_console;
 mod http_earth_orientation;
 mod http_flight;
 mod http_flow;

@@ -450,6 +450,11 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
             leak(format!("{s}/calibrations/9/uplink")),
             Some("approver"),
         ),
+        (
+            M::GET,
+            leak(format!("{s}/calibrations/9/residuals")),
+            Some("viewer"),
+        ),
         (M::GET, "/api/v1/schedules", Some("viewer")),
         (M::POST, "/api/v1/schedules", Some("operator")),
         (M::GET, "/api/v1/schedules/none", Some("viewer")),
@@ -457,6 +462,7 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
         (M::GET, "/api/v1/tokens", Some("admin")),
         (M::POST, "/api/v1/tokens", Some("admin")),
         (M::DELETE, "/api/v1/tokens/nobody", Some("admin")),
+        (M::GET, "/api/v1/tokens/me", Some("viewer")),
     ]
 }
 

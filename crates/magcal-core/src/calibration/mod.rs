@@ -30,6 +30,7 @@ pub mod flight;
 pub mod linalg;
 pub mod model;
 pub mod quality;
+pub mod residuals;
 
 mod centered;
 mod consistent;
