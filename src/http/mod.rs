@@ -27,6 +27,7 @@ pub mod jobs;
 pub mod mcap;
 pub mod openapi;
 pub mod ops;
+pub mod residuals;
 pub mod satellites;
 pub mod schedules;
 pub mod telemetry;
@@ -114,6 +115,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(earth_orientation::router())
         .merge(jobs::router())
         .merge(calibrations::router())
+        .merge(residuals::router())
         .merge(schedules::router())
         .merge(cron_preview::router())
         .merge(tokens::router())

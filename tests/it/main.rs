@@ -18,6 +18,7 @@ mod cli_simulate;
 mod console;
 mod ephemeris_stitching;
 mod flight_calibration;
+mod http_console;
 mod http_earth_orientation;
 mod http_flight;
 mod http_flow;
