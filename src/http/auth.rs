@@ -187,6 +187,15 @@ impl AccessTable {
         }
     }
 
+    /// Declares `access` for `method` on the route pattern `route`: for routes served outside
+    /// the OpenAPI route table (the console's, see [`super::ui`]).
+    pub fn declare(&mut self, route: &str, method: Method, access: Access) {
+        self.routes
+            .entry(route.to_string())
+            .or_default()
+            .push((method, access));
+    }
+
     /// The declared access of `method` on `route`, `None` when not declared.
     pub fn access(&self, method: &Method, route: &str) -> Option<Access> {
         match self.lookup(method, route) {
@@ -373,6 +382,7 @@ mod tests {
             approver
         );
         assert_eq!(table.access(&get, "/api/v1/tokens"), admin);
+        assert_eq!(table.access(&get, "/api/v1/tokens/me"), viewer);
         assert_eq!(table.access(&post, "/api/v1/tokens"), admin);
         assert_eq!(
             table.access(&Method::DELETE, "/api/v1/tokens/{name}"),

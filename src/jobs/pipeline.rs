@@ -3,8 +3,9 @@
 //! [`super::ephemerides`]), compute the IGRF-14 reference field at every
 //! sample, calibrate (with the flight model of [`super::flight`] when the job has one: its
 //! channels, its index series interpolated to the samples, R̂ and the dipole latitude along
-//! the ephemeris), and store the result as a new `candidate` version, with the job's
-//! success, in one transaction.
+//! the ephemeris), bin the residuals before and after for the plots ([`super::residuals`]),
+//! and store the result as a new `candidate` version (with its residual series), with the
+//! job's success, in one transaction.
 //!
 //! Between stages the pipeline records progress under its [`Claim`], which is also where it
 //! notices that the claim is no longer held (the job was cancelled or taken over). The worker
@@ -24,6 +25,7 @@ use crate::time::Epoch;
 use super::ephemerides;
 use super::faults::Faults;
 use super::flight;
+use super::residuals;
 use super::version::{self, FlightContext, VersionContext};
 use super::worker::is_transient;
 use super::{EopInUse, WorkerConfig};
@@ -157,7 +159,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     let satellite = sensor.satellite_id.clone();
     let stage_faults = faults.clone();
     let wants_geometry = model.is_some();
-    let (input_sha256, times, samples, geometry, served) =
+    let (input_sha256, times, samples, geometry, served, latitudes) =
         blocking(move || -> Result<_, String> {
             stage_faults.blocking_stage();
             stage_faults.reference_stage();
@@ -172,6 +174,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                     reference_magnitude: f64::NAN,
                 })
                 .collect();
+            let mut latitudes = residuals::Latitudes::new(first, times.len())?;
             let mut geometry = if wants_geometry {
                 Some(flight::Geometry::new(first, times.len())?)
             } else {
@@ -187,12 +190,13 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                     if let Some(s) = samples.get_mut(k) {
                         s.reference_magnitude = point.magnitude_nt();
                     }
+                    latitudes.set(k, point);
                     if let Some(g) = geometry.as_mut() {
                         g.set(k, point);
                     }
                 },
             )?;
-            Ok((input_sha256, times, samples, geometry, served))
+            Ok((input_sha256, times, samples, geometry, served, latitudes))
         })
         .await?
         .map_err(Stop::Failed)?;
@@ -218,23 +222,28 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         ),
         _ => Input::Plain(samples),
     };
-    let (calibration, flight_result) = blocking(move || -> Result<_, String> {
+    let series_times = times.clone();
+    let (calibration, flight_result, residuals) = blocking(move || -> Result<_, String> {
         faults.blocking_stage();
         faults.calibration_stage();
         let noise = match noise_sigma {
             Some(sigma) => Noise::Isotropic { sigma },
             None => Noise::Unknown,
         };
-        match input {
+        let (calibration, flight_result, samples) = match &input {
             Input::Flight(model, data) => {
-                let r = calibration::flight::calibrate_flight(&data, noise, &options, &model)
+                let r = calibration::flight::calibrate_flight(data, noise, &options, model)
                     .map_err(|e| e.to_string())?;
-                Ok((r.calibration.clone(), Some(r)))
+                (r.calibration.clone(), Some(r), &data.samples)
             }
-            Input::Plain(samples) => calibration::calibrate(&samples, noise, &options)
-                .map(|c| (c, None))
-                .map_err(|e| e.to_string()),
-        }
+            Input::Plain(samples) => (
+                calibration::calibrate(samples, noise, &options).map_err(|e| e.to_string())?,
+                None,
+                samples,
+            ),
+        };
+        let residuals = residuals::series(&series_times, samples, latitudes.values(), &calibration);
+        Ok((calibration, flight_result, residuals))
     })
     .await?
     .map_err(Stop::Failed)?;
@@ -264,6 +273,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         start: job.start,
         end: job.end,
         body,
+        residuals,
     };
     let version = complete(ctx, &new).await?;
     timer.lap("store");

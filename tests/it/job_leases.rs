@@ -389,14 +389,17 @@ fn vm_size_kib(pid: u32) -> u64 {
 
 /// `magcal` under `ulimit -v limit_kib` (an address-space limit, as a container memory limit
 /// is to a process that allocates), with glibc's malloc kept to two arenas so that the idle
-/// address space does not depend on how many threads happened to allocate.
+/// address space does not depend on how many threads happened to allocate, and the binary's
+/// own allocator (mimalloc) reserving its address space 8 MiB at a time instead of 1 GiB up
+/// front (so that the address space follows what is allocated).
 fn limited_magcal(limit_kib: u64) -> std::process::Command {
     let mut command = std::process::Command::new("sh");
     command
         .arg("-c")
         .arg(format!("ulimit -v {limit_kib} && exec \"$0\" \"$@\""))
         .arg(env!("CARGO_BIN_EXE_magcal"))
-        .env("MALLOC_ARENA_MAX", "2");
+        .env("MALLOC_ARENA_MAX", "2")
+        .env("MIMALLOC_ARENA_RESERVE", "8MiB");
     command
 }
 
@@ -416,8 +419,9 @@ async fn a_job_that_runs_out_of_memory_fails_after_three_attempts_and_the_next_j
     setup_sensor(&client, &setup.api, "sat-small", "good", &small).await;
     setup.terminate(Duration::from_secs(30)).expect("exits");
 
-    // The idle address space of the service under the same settings, and a limit 400 MiB
-    // above it: the big job alone holds several hundred bytes per sample.
+    // The idle address space of the service under the same settings, and a limit 64 MiB
+    // above it: the big job holds about 40 bytes per sample of the window (and the
+    // calibration's sums), 10⁶ samples; a small job needs far less.
     let probe = Service::spawn_command(
         limited_magcal(64 * 1024 * 1024),
         &db,
@@ -426,7 +430,7 @@ async fn a_job_that_runs_out_of_memory_fails_after_three_attempts_and_the_next_j
     );
     let idle_kib = vm_size_kib(probe.pid());
     probe.terminate(Duration::from_secs(30)).expect("exits");
-    let limit_kib = idle_kib + 400 * 1024;
+    let limit_kib = idle_kib + 64 * 1024;
     eprintln!("idle address space {idle_kib} KiB; limit {limit_kib} KiB");
 
     let (bad, good) = &queue_in_order(

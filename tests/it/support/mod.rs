@@ -450,13 +450,24 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
             leak(format!("{s}/calibrations/9/uplink")),
             Some("approver"),
         ),
+        (
+            M::GET,
+            leak(format!("{s}/calibrations/9/residuals")),
+            Some("viewer"),
+        ),
         (M::GET, "/api/v1/schedules", Some("viewer")),
         (M::POST, "/api/v1/schedules", Some("operator")),
+        (
+            M::GET,
+            "/api/v1/schedules/preview?cron=0%203%20*%20*%20*",
+            Some("viewer"),
+        ),
         (M::GET, "/api/v1/schedules/none", Some("viewer")),
         (M::DELETE, "/api/v1/schedules/none", Some("operator")),
         (M::GET, "/api/v1/tokens", Some("admin")),
         (M::POST, "/api/v1/tokens", Some("admin")),
         (M::DELETE, "/api/v1/tokens/nobody", Some("admin")),
+        (M::GET, "/api/v1/tokens/me", Some("viewer")),
     ]
 }
 
