@@ -337,6 +337,7 @@ mod tests {
         assert_eq!(table.access(&get, "/openapi.json"), viewer);
         assert_eq!(table.access(&get, "/api/v1/openapi.json"), viewer);
         assert_eq!(table.access(&get, "/api/v1/satellites"), viewer);
+        assert_eq!(table.access(&get, "/api/v1/fleet"), viewer);
         assert_eq!(table.access(&post, "/api/v1/satellites"), operator);
         assert_eq!(
             table.access(&get, "/api/v1/satellites/{sat}/ephemerides"),

@@ -21,6 +21,7 @@ pub mod earth_orientation;
 pub mod ephemerides;
 pub mod error;
 pub mod field;
+pub mod fleet;
 pub mod indices;
 pub mod jobs;
 pub mod mcap;
@@ -105,6 +106,7 @@ pub struct AppState {
 fn routes() -> OpenApiRouter<AppState> {
     let api = OpenApiRouter::default()
         .merge(satellites::router())
+        .merge(fleet::router())
         .merge(telemetry::router())
         .merge(mcap::router())
         .merge(ephemerides::router())

@@ -156,14 +156,19 @@ fn run_view(schedule: &Schedule, r: ScheduleRun) -> RunView {
     }
 }
 
-fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView {
+/// The next due time of a schedule after `now` (and after its latest run), `None` when its
+/// expression matches no later instant.
+pub(crate) fn next_due(schedule: &Schedule, now: Epoch) -> Option<Epoch> {
     let after = schedule.last_due.map_or(now, |d| d.max(now));
-    let next_due = schedule
+    schedule
         .cron
         .parse::<CronSchedule>()
         .and_then(|c| c.next_after(after))
         .ok()
-        .map(Epoch::to_rfc3339);
+}
+
+fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView {
+    let next_due = next_due(&schedule, now).map(Epoch::to_rfc3339);
     let runs = runs.into_iter().map(|r| run_view(&schedule, r)).collect();
     ScheduleView {
         next_due,

@@ -253,6 +253,17 @@ impl Store {
         rows.into_iter().map(Job::try_from).collect()
     }
 
+    /// The newest job of every sensor that has one (newest by creation, as in [`Store::jobs`]).
+    pub async fn latest_job_per_sensor(&self) -> Result<Vec<Job>, StoreError> {
+        let rows: Vec<JobRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+            "{SELECT} WHERE j.id IN (SELECT id FROM (SELECT id, ROW_NUMBER() OVER \
+             (PARTITION BY sensor_key ORDER BY created_ns DESC, id DESC) AS n FROM jobs) WHERE n = 1)"
+        )))
+        .fetch_all(self.pool())
+        .await?;
+        rows.into_iter().map(Job::try_from).collect()
+    }
+
     /// Cancels a queued or running job (a running job's worker stops at its next heartbeat or
     /// stage).
     pub async fn cancel_job(&self, id: &str) -> Result<Job, StoreError> {

@@ -13,6 +13,7 @@
 mod calibrations;
 mod earth_orientation;
 mod ephemerides;
+mod fleet;
 mod indices;
 mod job_leases;
 mod job_model;
@@ -39,6 +40,7 @@ use sqlx::{SqlSafeStr, SqlitePool};
 pub use calibrations::{CalibrationEvent, CalibrationRecord, CalibrationStatus, NewCalibration};
 pub use earth_orientation::{EarthOrientationRecord, StoredEarthOrientation};
 pub use ephemerides::{EphemerisRecord, NewEphemeris, sha256_hex};
+pub use fleet::{FleetSatellite, FleetSensor, VersionSummary};
 pub use indices::IndexRecord;
 pub use job_leases::{Claim, LeaseSweep};
 pub use job_model::{AuxSpec, ExternalSpec, JobModel, MAX_MODEL_NAME_CHARS, is_slug};

@@ -164,6 +164,7 @@ async fn a_job_stores_residuals_that_the_route_rebins() {
     // The truth has a bias and a scale error: the calibration removes most of the residual.
     let before = rms_of_means(bins, "before");
     let after = rms_of_means(bins, "after");
+    eprintln!("rms of the 50 bin means: before {before:.1} nT, after {after:.3} nT");
     assert!(before > 100.0, "before {before} nT");
     assert!(
         after < 0.02 * before,

@@ -19,6 +19,7 @@ mod ephemeris_stitching;
 mod flight_calibration;
 mod http_console;
 mod http_earth_orientation;
+mod http_fleet;
 mod http_flight;
 mod http_flow;
 mod http_hardening;

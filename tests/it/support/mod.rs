@@ -396,6 +396,7 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
         (M::GET, "/openapi.json", Some("viewer")),
         (M::GET, "/api/v1/openapi.json", Some("viewer")),
         (M::GET, "/api/v1/satellites", Some("viewer")),
+        (M::GET, "/api/v1/fleet", Some("viewer")),
         (M::POST, "/api/v1/satellites", Some("operator")),
         (M::GET, "/api/v1/satellites/sat", Some("viewer")),
         (M::GET, "/api/v1/satellites/sat/sensors", Some("viewer")),
