@@ -22,6 +22,7 @@ pub mod earth_orientation;
 pub mod ephemerides;
 pub mod error;
 pub mod field;
+pub mod fleet;
 pub mod indices;
 pub mod jobs;
 pub mod mcap;
@@ -107,6 +108,7 @@ pub struct AppState {
 fn routes() -> OpenApiRouter<AppState> {
     let api = OpenApiRouter::default()
         .merge(satellites::router())
+        .merge(fleet::router())
         .merge(telemetry::router())
         .merge(mcap::router())
         .merge(ephemerides::router())
