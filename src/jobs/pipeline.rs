@@ -222,7 +222,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         ),
         _ => Input::Plain(samples),
     };
-    let series_times = times.clone();
+    let sample_count = times.len();
     let (calibration, flight_result, residuals) = blocking(move || -> Result<_, String> {
         faults.blocking_stage();
         faults.calibration_stage();
@@ -242,7 +242,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                 samples,
             ),
         };
-        let residuals = residuals::series(&series_times, samples, latitudes.values(), &calibration);
+        let residuals = residuals::series(&times, samples, latitudes.values(), &calibration);
         Ok((calibration, flight_result, residuals))
     })
     .await?
@@ -253,7 +253,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     let previous = store.current_calibration(job.sensor_key).await?;
     let context = VersionContext {
         window: (job.start, job.end),
-        samples: (first, last, times.len()),
+        samples: (first, last, sample_count),
         ephemerides: &served,
         earth_orientation: eop_record.as_ref(),
         input_sha256: &input_sha256,
@@ -277,7 +277,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     };
     let version = complete(ctx, &new).await?;
     timer.lap("store");
-    tracing::info!(samples = times.len(), stages = %timer, "job stage timings");
+    tracing::info!(samples = sample_count, stages = %timer, "job stage timings");
     Ok(version)
 }
 

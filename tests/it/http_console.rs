@@ -99,22 +99,7 @@ async fn a_job_stores_residuals_that_the_route_rebins() {
     server
         .create_sensor("sat", "mag", Some(data.sigma_nt))
         .await;
-    let (s, r) = server
-        .post_body(
-            "/satellites/sat/sensors/mag/telemetry",
-            "text/csv",
-            data.telemetry_csv.clone(),
-        )
-        .await;
-    assert_eq!(s, 200, "{r}");
-    let (s, r) = server
-        .post_body(
-            "/satellites/sat/ephemerides",
-            "text/plain",
-            data.oem.clone(),
-        )
-        .await;
-    assert_eq!(s, 201, "{r}");
+    server.upload_dataset("sat", "mag", &data).await;
     let job = server
         .run_job(
             json!({"satellite": "sat", "sensor": "mag", "start": data.first.to_rfc3339(),

@@ -175,22 +175,7 @@ async fn jobs_use_the_upload_in_force_and_versions_record_it() {
     server
         .create_sensor("sat", "mag", Some(data.sigma_nt))
         .await;
-    let (s, r) = server
-        .post_body(
-            "/satellites/sat/sensors/mag/telemetry",
-            "text/csv",
-            data.telemetry_csv.clone(),
-        )
-        .await;
-    assert_eq!(s, 200, "{r}");
-    let (s, r) = server
-        .post_body(
-            "/satellites/sat/ephemerides",
-            "text/plain",
-            data.oem.clone(),
-        )
-        .await;
-    assert_eq!(s, 201, "{r}");
+    server.upload_dataset("sat", "mag", &data).await;
 
     // Before any upload (and without --eop): no table, none recorded.
     let before = job_version(&server, "sat", &data).await;

@@ -34,22 +34,7 @@ async fn the_fleet_summary_names_each_sensors_versions_job_and_next_run() {
         .post_json("/satellites", json!({"id": "sat-b", "name": "Bare"}))
         .await;
     assert_eq!(s, 201);
-    let (s, r) = server
-        .post_body(
-            "/satellites/sat-a/sensors/mag/telemetry",
-            "text/csv",
-            data.telemetry_csv.clone(),
-        )
-        .await;
-    assert_eq!(s, 200, "{r}");
-    let (s, r) = server
-        .post_body(
-            "/satellites/sat-a/ephemerides",
-            "text/plain",
-            data.oem.clone(),
-        )
-        .await;
-    assert_eq!(s, 201, "{r}");
+    server.upload_dataset("sat-a", "mag", &data).await;
     let window = |sensor: &str| {
         json!({"satellite": "sat-a", "sensor": sensor, "start": data.first.to_rfc3339(),
                "end": data.last.checked_add_ns(1).unwrap().to_rfc3339()})

@@ -319,6 +319,27 @@ impl TestServer {
         assert_eq!(s, 201, "sensor: {b}");
     }
 
+    /// Uploads a dataset's telemetry (CSV) to `sat`/`sensor` and its OEM to `sat`; both must
+    /// succeed.
+    pub async fn upload_dataset(&self, sat: &str, sensor: &str, data: &Dataset) {
+        let (s, r) = self
+            .post_body(
+                &format!("/satellites/{sat}/sensors/{sensor}/telemetry"),
+                "text/csv",
+                data.telemetry_csv.clone(),
+            )
+            .await;
+        assert_eq!(s, 200, "{r}");
+        let (s, r) = self
+            .post_body(
+                &format!("/satellites/{sat}/ephemerides"),
+                "text/plain",
+                data.oem.clone(),
+            )
+            .await;
+        assert_eq!(s, 201, "{r}");
+    }
+
     /// Submits the job `body` (`POST /jobs`), waits for it (at most 60 s) and returns its end
     /// state.
     pub async fn run_job(&self, body: serde_json::Value) -> serde_json::Value {
