@@ -32,6 +32,7 @@ pub mod residuals;
 pub mod satellites;
 pub mod schedules;
 pub mod telemetry;
+pub mod telemetry_read;
 pub mod tokens;
 pub mod ui;
 
@@ -110,6 +111,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(satellites::router())
         .merge(fleet::router())
         .merge(telemetry::router())
+        .merge(telemetry_read::router())
         .merge(mcap::router())
         .merge(ephemerides::router())
         .merge(field::router())

@@ -1,5 +1,5 @@
-//! Telemetry of a sensor: `POST` ingest (CSV, JSON, NDJSON; all or nothing) and `GET` read-back
-//! by time window, under `/satellites/{sat}/sensors/{sensor}/telemetry`.
+//! Telemetry ingest of a sensor: `POST /satellites/{sat}/sensors/{sensor}/telemetry` (CSV,
+//! JSON, NDJSON; all or nothing). The read-back of the same path is [`super::telemetry_read`].
 //!
 //! CSV and NDJSON bodies are parsed line by line as they arrive, so the text is never held;
 //! the parsed samples (32 bytes each, plus 8 bytes per auxiliary channel) are stored in one
@@ -11,36 +11,30 @@
 //! sample lacks a channel others in the page have).
 
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 
 use axum::Json;
 use axum::body::Body;
-use axum::extract::{Path, Query, State};
-use axum::http::{HeaderMap, HeaderName, HeaderValue, header};
-use axum::response::{IntoResponse, Response};
+use axum::extract::{Path, State};
+use axum::http::HeaderMap;
 use futures_util::StreamExt;
-use serde::{Deserialize, Serialize};
-use utoipa::{IntoParams, ToSchema};
+use serde::Serialize;
+use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth;
 use super::error::ErrorBody;
 use super::{
-    ApiError, AppState, Gate, blocking, check_content_length, media_type, parse_time, read_body,
-    too_large,
+    ApiError, AppState, Gate, blocking, check_content_length, media_type, read_body, too_large,
 };
 use crate::store::Role;
 use crate::telemetry::csv::CsvTelemetry;
 use crate::telemetry::json::{NdjsonTelemetry, parse_array};
 use crate::telemetry::{LineSplitter, TelemetryBatch, TelemetryError};
-use crate::time::Epoch;
 
 /// The routes of this resource.
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::default()
-        .routes(auth::role(Role::Operator, routes!(ingest_telemetry)))
-        .routes(auth::role(Role::Viewer, routes!(read_telemetry)))
+    OpenApiRouter::default().routes(auth::role(Role::Operator, routes!(ingest_telemetry)))
 }
 
 /// Telemetry as CSV: a header line naming `time`, `bx_nt`, `by_nt`,
@@ -225,26 +219,6 @@ async fn read_lines(body: Body, limit: u64, format: Format) -> Result<TelemetryB
     Ok(TelemetryBatch { samples, aux })
 }
 
-/// Query of the read-back.
-#[derive(Debug, Deserialize, IntoParams)]
-#[into_params(parameter_in = Query)]
-pub struct WindowQuery {
-    /// Window start, RFC 3339 (inclusive; default: the beginning).
-    #[param(format = DateTime)]
-    pub start: Option<String>,
-    /// Window end, RFC 3339 (exclusive; default: the end of time).
-    #[param(format = DateTime)]
-    pub end: Option<String>,
-    /// `json` (default) or `csv`; without it, `Accept: text/csv` selects CSV.
-    #[param(pattern = "^(json|csv)$")]
-    pub format: Option<String>,
-    /// At most this many samples (default and maximum: the service's `--max-readback-samples`,
-    /// 100 000 unless configured). When more remain in the window, the answer carries
-    /// `X-Next-Start`: pass it as `start` to read the next page.
-    #[param(minimum = 1)]
-    pub limit: Option<u64>,
-}
-
 /// One sample in JSON (the element of a JSON ingest and of the JSON read-back).
 #[derive(Debug, Serialize, ToSchema)]
 pub struct SampleView {
@@ -259,140 +233,4 @@ pub struct SampleView {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(example = json!({"temp_c": 21.5}))]
     pub aux: Option<BTreeMap<String, f64>>,
-}
-
-/// Reads back the stored samples of a sensor in a time window, in time order.
-#[utoipa::path(
-    get,
-    path = "/satellites/{sat}/sensors/{sensor}/telemetry",
-    tag = "telemetry",
-    params(
-        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
-        ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
-        WindowQuery,
-    ),
-    responses(
-        (status = 200, description = "The first `limit` samples with `start <= time < end`, in time order.", content(
-            (Vec<SampleView> = "application/json"),
-            (TelemetryCsv = "text/csv"),
-        ), headers(
-            ("X-Next-Start" = String, description = "Present when the window holds more samples than this page: the `start` (RFC 3339) of the next page, 1 ns after the last sample of this one."),
-        )),
-        (status = 400, description = "`start` or `end` is not RFC 3339, `format` is not `json` or `csv`, or `limit` is not a positive integer.", body = ErrorBody),
-        (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
-        (status = 422, description = "`start` is after `end`, or `limit` is above the service's maximum.", body = ErrorBody),
-    )
-)]
-async fn read_telemetry(
-    State(state): State<AppState>,
-    Path((sat, sensor)): Path<(String, String)>,
-    Query(q): Query<WindowQuery>,
-    headers: HeaderMap,
-) -> Result<Response, ApiError> {
-    let sensor = state.store.sensor(&sat, &sensor).await?;
-    let start = q
-        .start
-        .as_deref()
-        .map(|v| parse_time("start", v))
-        .transpose()?
-        .unwrap_or(Epoch::from_unix_ns(i64::MIN));
-    let end = q
-        .end
-        .as_deref()
-        .map(|v| parse_time("end", v))
-        .transpose()?
-        .unwrap_or(Epoch::from_unix_ns(i64::MAX));
-    let wants_csv = match q.format.as_deref() {
-        Some("csv") => true,
-        Some("json") => false,
-        Some(other) => {
-            return Err(ApiError::BadRequest(format!(
-                "format must be csv or json, not {other:?}"
-            )));
-        }
-        None => headers
-            .get(header::ACCEPT)
-            .and_then(|v| v.to_str().ok())
-            .is_some_and(|v| v.contains("text/csv")),
-    };
-    if start > end {
-        return Err(ApiError::Unprocessable(format!(
-            "start {start} is after end {end}"
-        )));
-    }
-    let max = state.config.max_readback_samples;
-    let limit = match q.limit {
-        None => max,
-        Some(0) => return Err(ApiError::BadRequest("limit must be at least 1".into())),
-        Some(l) if l > max => {
-            return Err(ApiError::Unprocessable(format!(
-                "limit {l} is above this service's maximum of {max} samples per read-back"
-            )));
-        }
-        Some(l) => l,
-    };
-    let mut batch = state
-        .store
-        .telemetry_batch_page(sensor.key, start, end, Some(limit.saturating_add(1)))
-        .await?;
-    let next_start = if batch.samples.len() as u64 > limit {
-        let keep = usize::try_from(limit).unwrap_or(usize::MAX);
-        batch.samples.truncate(keep);
-        batch.aux.truncate(keep);
-        batch
-            .samples
-            .last()
-            .and_then(|s| s.time.checked_add_ns(1))
-            .map(Epoch::to_rfc3339)
-    } else {
-        None
-    };
-    let mut response = render(&batch, wants_csv);
-    if let Some(next) = next_start.and_then(|n| HeaderValue::from_str(&n).ok()) {
-        response
-            .headers_mut()
-            .insert(HeaderName::from_static("x-next-start"), next);
-    }
-    Ok(response)
-}
-
-/// The read-back body: CSV (a column per channel of the page, empty where a sample lacks
-/// it) or a JSON array (`aux` on the samples that have channels).
-fn render(batch: &TelemetryBatch, wants_csv: bool) -> Response {
-    let (samples, aux) = (&batch.samples, &batch.aux);
-    if wants_csv {
-        let channels = aux.channels();
-        let mut text = String::with_capacity(samples.len() * (64 + 16 * channels.len()) + 32);
-        text.push_str("time,bx_nt,by_nt,bz_nt");
-        for c in channels {
-            text.push(',');
-            text.push_str(&c.name);
-        }
-        text.push('\n');
-        for (k, s) in samples.iter().enumerate() {
-            let _ = write!(text, "{},{},{},{}", s.time, s.b_nt[0], s.b_nt[1], s.b_nt[2]);
-            for c in channels {
-                text.push(',');
-                if let Some(v) = c.values.get(k).filter(|v| !v.is_nan()) {
-                    let _ = write!(text, "{v}");
-                }
-            }
-            text.push('\n');
-        }
-        return ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], text).into_response();
-    }
-    let view: Vec<SampleView> = samples
-        .iter()
-        .enumerate()
-        .map(|(k, s)| {
-            let channels: BTreeMap<String, f64> =
-                aux.row(k).map(|(n, v)| (n.to_string(), v)).collect();
-            SampleView {
-                time: s.time.to_rfc3339(),
-                b_nt: s.b_nt,
-                aux: (!channels.is_empty()).then_some(channels),
-            }
-        })
-        .collect();
-    Json(view).into_response()
 }

@@ -25,6 +25,7 @@ mod schedules;
 mod telemetry;
 mod telemetry_aux;
 mod telemetry_blocks;
+mod telemetry_page;
 mod telemetry_read;
 mod tokens;
 mod version_document;
@@ -50,6 +51,7 @@ pub use jobs::{Job, JobStatus, NewJob};
 pub use satellites::{Satellite, Sensor};
 pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
+pub use telemetry_page::TelemetryPage;
 pub use tokens::{Role, Token};
 pub use version_document::{
     Difference, EarthOrientationSource, EarthOrientationUsed, EphemerisSpanUsed, EphemerisUsed,

@@ -52,5 +52,6 @@ mod simulation;
 mod store_migration;
 mod store_migration_blocks;
 mod telemetry_blocks;
+mod telemetry_readback;
 mod timescale_satkit;
 mod uplink;

@@ -1,0 +1,213 @@
+//! One page of a sensor's telemetry for a streamed read-back: the stored blocks of the page,
+//! read in one snapshot and kept compressed (about 12 bytes a sample), then decoded one block
+//! at a time as the response is written.
+//!
+//! The read first surveys the page: how many samples it holds (at most the limit), which
+//! channels appear in it, and whether the window holds more. That is all a response needs
+//! before its first byte (the CSV header, `X-Next-Start`). The connection goes back to the
+//! pool before the body is written, so a slow client holds no database connection and no
+//! read snapshot; the page's memory is its compressed blocks plus one decoded block.
+
+use std::ops::Range;
+
+use futures_util::TryStreamExt;
+use sqlx::Row;
+
+use super::telemetry_aux::{Dictionary, name_columns};
+use super::telemetry_blocks::decode_row;
+use super::{Store, StoreError};
+use crate::telemetry::block::Block;
+use crate::telemetry::{TelemetryBatch, TelemetrySample};
+use crate::time::Epoch;
+
+/// The blocks of a sensor from the one holding `start` (or the first after it) that begin
+/// before `end`, in time order.
+const PAGE_SQL: &str = "SELECT first_ns, data FROM telemetry_blocks \
+     WHERE sensor_key = ? AND first_ns < ? AND last_ns >= ? \
+     AND first_ns >= COALESCE((SELECT MAX(first_ns) FROM telemetry_blocks \
+     WHERE sensor_key = ? AND first_ns <= ?), ?) ORDER BY first_ns";
+
+/// A stored block of the page and the range of its samples inside the page.
+#[derive(Debug)]
+struct PageBlock {
+    first_ns: i64,
+    data: Vec<u8>,
+    range: Range<usize>,
+}
+
+/// One page of telemetry, surveyed and ready to be decoded block by block.
+#[derive(Debug)]
+pub struct TelemetryPage {
+    sensor_key: i64,
+    blocks: Vec<PageBlock>,
+    dictionary: Dictionary,
+    samples: usize,
+    channels: Vec<String>,
+    next_start: Option<Epoch>,
+}
+
+impl TelemetryPage {
+    /// Number of samples in the page (at most the limit it was read with).
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// The channels with at least one value in the page, in the order they first arrived at
+    /// the sensor (the columns of a CSV page).
+    pub fn channels(&self) -> &[String] {
+        &self.channels
+    }
+
+    /// Where the next page starts (1 ns after this page's last sample) when the window holds
+    /// more samples than this page; `None` when the page ends the window.
+    pub fn next_start(&self) -> Option<Epoch> {
+        self.next_start
+    }
+
+    /// The page as consecutive batches, one per stored block, in time order. A batch's `aux`
+    /// holds the channels present in that batch (a subset of [`Self::channels`], in the same
+    /// order). The blocks decoded once already, so an error here means the stored bytes
+    /// changed under the page: it is reported, never a panic.
+    pub fn batches(self) -> impl Iterator<Item = Result<TelemetryBatch, StoreError>> + Send {
+        let Self {
+            sensor_key,
+            blocks,
+            dictionary,
+            ..
+        } = self;
+        blocks.into_iter().map(move |b| {
+            let block = decode_row(sensor_key, b.first_ns, &b.data)?;
+            batch_of(&block, b.range, &dictionary)
+        })
+    }
+}
+
+/// The samples `range` of a decoded block with their channels, named.
+fn batch_of(
+    block: &Block,
+    range: Range<usize>,
+    dictionary: &Dictionary,
+) -> Result<TelemetryBatch, StoreError> {
+    let samples: Vec<TelemetrySample> = block
+        .samples
+        .get(range.clone())
+        .unwrap_or_default()
+        .to_vec();
+    let columns = block
+        .channels
+        .iter()
+        .map(|c| {
+            (
+                c.id,
+                c.values.get(range.clone()).unwrap_or_default().to_vec(),
+            )
+        })
+        .collect();
+    let aux = name_columns(samples.len(), columns, dictionary)?;
+    Ok(TelemetryBatch { samples, aux })
+}
+
+/// The range of `block`'s samples with `start_ns <= t < end_ns`.
+fn window_range(block: &Block, start_ns: i64, end_ns: i64) -> Range<usize> {
+    let from = block
+        .samples
+        .partition_point(|s| s.time.unix_ns() < start_ns);
+    let to = block.samples.partition_point(|s| s.time.unix_ns() < end_ns);
+    from..to.max(from)
+}
+
+impl Store {
+    /// Reads the page of at most `limit` samples (at least 1) of a sensor with
+    /// `start <= time < end`, in one consistent read, for a streamed read-back: the blocks stay
+    /// compressed until [`TelemetryPage::batches`] decodes them.
+    pub async fn telemetry_page_blocks(
+        &self,
+        sensor_key: i64,
+        start: Epoch,
+        end: Epoch,
+        limit: u64,
+    ) -> Result<TelemetryPage, StoreError> {
+        let limit = usize::try_from(limit.max(1)).unwrap_or(usize::MAX);
+        let (start_ns, end_ns) = (start.unix_ns(), end.unix_ns());
+        let mut page = TelemetryPage {
+            sensor_key,
+            blocks: Vec::new(),
+            dictionary: Dictionary::default(),
+            samples: 0,
+            channels: Vec::new(),
+            next_start: None,
+        };
+        if end_ns <= start_ns {
+            return Ok(page);
+        }
+        let mut tx = self.pool().begin().await?;
+        let mut rows = sqlx::query(PAGE_SQL)
+            .bind(sensor_key)
+            .bind(end_ns)
+            .bind(start_ns)
+            .bind(sensor_key)
+            .bind(start_ns)
+            .bind(start_ns)
+            .fetch(&mut *tx);
+        let mut channel_ids: Vec<u16> = Vec::new();
+        let mut last: Option<Epoch> = None;
+        while let Some(row) = rows.try_next().await? {
+            let first_ns: i64 = row.try_get(0)?;
+            let data: Vec<u8> = row.try_get(1)?;
+            let block = decode_row(sensor_key, first_ns, &data)?;
+            let range = window_range(&block, start_ns, end_ns);
+            if range.is_empty() {
+                continue;
+            }
+            if page.samples == limit {
+                // The window goes on past a full page.
+                page.next_start = last.and_then(|t| t.checked_add_ns(1));
+                break;
+            }
+            let take = range.start
+                ..range
+                    .end
+                    .min(range.start.saturating_add(limit - page.samples));
+            for c in &block.channels {
+                let present = c
+                    .values
+                    .get(take.clone())
+                    .is_some_and(|v| v.iter().any(|x| !x.is_nan()));
+                if present && !channel_ids.contains(&c.id) {
+                    channel_ids.push(c.id);
+                }
+            }
+            page.samples += take.len();
+            last = block.samples.get(take.end - 1).map(|s| s.time);
+            if take.end < range.end {
+                page.next_start = last.and_then(|t| t.checked_add_ns(1));
+            }
+            page.blocks.push(PageBlock {
+                first_ns,
+                data,
+                range: take,
+            });
+            if page.next_start.is_some() {
+                break;
+            }
+        }
+        drop(rows);
+        if !channel_ids.is_empty() {
+            page.dictionary = Dictionary::load(&mut tx, sensor_key).await?;
+            channel_ids.sort_unstable();
+            page.channels = channel_ids
+                .iter()
+                .map(|id| {
+                    page.dictionary
+                        .name(*id)
+                        .map(str::to_string)
+                        .ok_or_else(|| {
+                            StoreError::Corrupt(format!("telemetry channel id {id} has no name"))
+                        })
+                })
+                .collect::<Result<_, _>>()?;
+        }
+        tx.commit().await?;
+        Ok(page)
+    }
+}
