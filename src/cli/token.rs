@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use super::CliError;
 use crate::store::{Role, Store, StoreError};
+use crate::time::Epoch;
 
 /// Arguments of `magcal token`.
 #[derive(Debug, clap::Args)]
@@ -32,6 +33,10 @@ pub enum Action {
         /// viewer, operator, approver or admin.
         #[arg(long)]
         role: String,
+        /// The instant (RFC 3339, in the future) from which the token is refused; without it,
+        /// the token never expires.
+        #[arg(long)]
+        expires: Option<String>,
     },
     /// List the tokens (names, roles, state; never the secrets).
     List,
@@ -50,6 +55,18 @@ fn store_error(e: StoreError) -> CliError {
     }
 }
 
+/// The `--expires` instant: RFC 3339 and after now.
+fn future_instant(text: &str) -> Result<Epoch, CliError> {
+    let at = Epoch::parse_rfc3339(text)
+        .map_err(|e| CliError::BadInput(format!("--expires {text:?}: {e}")))?;
+    if at <= crate::store::now() {
+        return Err(CliError::BadInput(format!(
+            "--expires {text:?} is not in the future"
+        )));
+    }
+    Ok(at)
+}
+
 /// Runs `magcal token`.
 pub fn run(args: &Args) -> Result<(), CliError> {
     let runtime = tokio::runtime::Builder::new_current_thread()
@@ -61,11 +78,19 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             .await
             .map_err(|e| CliError::Failed(format!("{}: {e}", args.database.display())))?;
         let result = match &args.action {
-            Action::Create { name, role } => {
+            Action::Create {
+                name,
+                role,
+                expires,
+            } => {
                 let role: Role = role.parse().map_err(CliError::BadInput)?;
                 crate::http::check_id("token", name)
                     .map_err(|e| CliError::BadInput(e.to_string()))?;
-                let (token, secret) = store.create_token(name, role).await.map_err(store_error)?;
+                let expires = expires.as_deref().map(future_instant).transpose()?;
+                let (token, secret) = store
+                    .create_expiring_token(name, role, expires)
+                    .await
+                    .map_err(store_error)?;
                 eprintln!(
                     "magcal: token {:?} with role {} created; it is shown once:",
                     token.name, token.role
@@ -74,17 +99,19 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                 Ok(())
             }
             Action::List => {
-                println!("{:<24} {:<9} {:<32} revoked", "name", "role", "created");
+                println!(
+                    "{:<24} {:<9} {:<32} {:<32} revoked",
+                    "name", "role", "created", "expires"
+                );
+                let or_dash = |e: Option<Epoch>| e.map_or_else(|| "-".into(), Epoch::to_rfc3339);
                 for t in store.tokens().await.map_err(store_error)? {
-                    let revoked = t
-                        .revoked
-                        .map(|e| e.to_rfc3339())
-                        .unwrap_or_else(|| "-".into());
                     println!(
-                        "{:<24} {:<9} {:<32} {revoked}",
+                        "{:<24} {:<9} {:<32} {:<32} {}",
                         t.name,
                         t.role,
-                        t.created.to_rfc3339()
+                        t.created.to_rfc3339(),
+                        or_dash(t.expires),
+                        or_dash(t.revoked)
                     );
                 }
                 Ok(())

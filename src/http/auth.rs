@@ -47,7 +47,7 @@ use utoipa_axum::router::UtoipaMethodRouter;
 
 use super::openapi::operations_mut;
 use super::{ApiError, AppState};
-use crate::store::{Role, Token};
+use crate::store::{Presented, Role, Token};
 
 /// Who is calling: the name and role of the token presented.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -261,7 +261,7 @@ pub async fn authorize(
 }
 
 /// The token of the request's `Authorization: Bearer` header (401 when absent, malformed,
-/// unknown or revoked).
+/// unknown, revoked or expired).
 async fn authenticate(state: &AppState, headers: &HeaderMap) -> Result<Token, ApiError> {
     let header = headers
         .get(header::AUTHORIZATION)
@@ -281,11 +281,18 @@ async fn authenticate(state: &AppState, headers: &HeaderMap) -> Result<Token, Ap
                 ApiError::Unauthorized("the Authorization header must be Bearer <token>".into())
             })?,
     };
-    state
-        .store
-        .authenticate(secret)
-        .await?
-        .ok_or_else(|| ApiError::Unauthorized("unknown or revoked token".into()))
+    match state.store.authenticate(secret).await? {
+        Presented::Live(token) => Ok(token),
+        Presented::Unknown => Err(ApiError::Unauthorized("unknown token".into())),
+        Presented::Revoked(at) => Err(ApiError::Unauthorized(format!(
+            "this token was revoked at {}",
+            at.to_rfc3339()
+        ))),
+        Presented::Expired(at) => Err(ApiError::Unauthorized(format!(
+            "this token expired at {}",
+            at.to_rfc3339()
+        ))),
+    }
 }
 
 /// A bare 405 with the `Allow` header, as axum's method router answers it (the JSON body is

@@ -116,7 +116,7 @@ impl utoipa::Modify for Frame {
 const SHARED_RESPONSES: &[(&str, &str)] = &[
     (
         "Unauthorized",
-        "No `Authorization: Bearer <token>` header, or an unknown or revoked token.",
+        "No `Authorization: Bearer <token>` header, or an unknown, revoked or expired token.",
     ),
     (
         "Forbidden",

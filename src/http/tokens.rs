@@ -1,5 +1,5 @@
-//! API tokens: `GET /tokens`, `POST /tokens` `{name, role}` (the token is in the answer,
-//! once), `DELETE /tokens/{name}` (revokes), all admin only; and `GET /tokens/me` (any role):
+//! API tokens: `GET /tokens`, `POST /tokens` `{name, role, expires?}` (the token is in the
+//! answer, once; with `expires` it is refused from that instant on), `DELETE /tokens/{name}` (revokes), all admin only; and `GET /tokens/me` (any role):
 //! the name and role of the token of the request, which is how a client (the console) learns
 //! what it may offer. The name `me` is therefore reserved: no token can be created with it.
 
@@ -13,7 +13,7 @@ use utoipa_axum::routes;
 
 use super::auth::{self, Caller};
 use super::error::ErrorBody;
-use super::{ApiError, ApiJson, AppState, Gate, check_id};
+use super::{ApiError, ApiJson, AppState, Gate, check_id, parse_time};
 use crate::store::{Role, Token};
 
 /// The routes of this resource.
@@ -70,6 +70,10 @@ pub struct NewToken {
     /// `viewer`, `operator`, `approver` or `admin`.
     #[schema(value_type = Role, example = "operator")]
     pub role: String,
+    /// The instant (RFC 3339, in the future) from which the token is refused with 401; absent:
+    /// it never expires.
+    #[schema(format = DateTime, example = "2027-01-31T00:00:00Z")]
+    pub expires: Option<String>,
 }
 
 /// A token as listed (never the secret).
@@ -85,6 +89,9 @@ pub struct TokenView {
     /// Revocation instant, RFC 3339, if revoked.
     #[schema(format = DateTime)]
     pub revoked: Option<String>,
+    /// Expiry instant, RFC 3339, if the token expires (it is refused from then on).
+    #[schema(format = DateTime)]
+    pub expires: Option<String>,
 }
 
 impl From<Token> for TokenView {
@@ -94,6 +101,7 @@ impl From<Token> for TokenView {
             role: t.role,
             created: t.created.to_rfc3339(),
             revoked: t.revoked.map(|e| e.to_rfc3339()),
+            expires: t.expires.map(|e| e.to_rfc3339()),
         }
     }
 }
@@ -141,7 +149,8 @@ async fn list_tokens(State(state): State<AppState>) -> Result<Json<Vec<TokenView
         (status = 409, description = "A token with this name exists.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "The name is not a valid slug, is the reserved `me`, or an unknown role.", body = ErrorBody),
+        (status = 400, description = "`expires` is not RFC 3339.", body = ErrorBody),
+        (status = 422, description = "The name is not a valid slug, is the reserved `me`, an unknown role, or `expires` is not in the future.", body = ErrorBody),
     )
 )]
 async fn create_token(
@@ -156,8 +165,26 @@ async fn create_token(
         )));
     }
     let role: Role = body.role.parse().map_err(ApiError::Unprocessable)?;
+    let expires = body
+        .expires
+        .as_deref()
+        .map(|v| parse_time("expires", v))
+        .transpose()?;
+    if let Some(at) = expires {
+        let now = crate::store::now();
+        if at <= now {
+            return Err(ApiError::Unprocessable(format!(
+                "expires {} is not in the future (now is {})",
+                at.to_rfc3339(),
+                now.to_rfc3339()
+            )));
+        }
+    }
     gate.commit()?;
-    let (token, secret) = state.store.create_token(&body.name, role).await?;
+    let (token, secret) = state
+        .store
+        .create_expiring_token(&body.name, role, expires)
+        .await?;
     Ok((
         StatusCode::CREATED,
         Json(CreatedToken {

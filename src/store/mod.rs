@@ -52,7 +52,7 @@ pub use satellites::{Satellite, Sensor};
 pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
 pub use telemetry_page::TelemetryPage;
-pub use tokens::{Role, Token};
+pub use tokens::{Presented, Role, Token};
 pub use version_document::{
     Difference, EarthOrientationSource, EarthOrientationUsed, EphemerisSpanUsed, EphemerisUsed,
     IndexUsed, NamedParameter, ParameterDifference, StoredVersion, VersionModel, VersionWindow,
@@ -365,6 +365,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         15,
         "calibration residuals",
         include_str!("../../migrations/0015_calibration_residuals.sql"),
+    ),
+    (
+        16,
+        "token expiry",
+        include_str!("../../migrations/0016_token_expiry.sql"),
     ),
 ];
 

@@ -1,5 +1,6 @@
-//! API tokens: creation (the secret is returned once, only its SHA-256 is stored), lookup by
-//! secret, listing and revocation.
+//! API tokens: creation (the secret is returned once, only its SHA-256 is stored; optionally
+//! with an expiry instant), lookup by secret, listing and revocation. A token is live while it
+//! is neither revoked nor expired.
 
 use std::fmt;
 use std::str::FromStr;
@@ -82,6 +83,28 @@ pub struct Token {
     pub created: Epoch,
     /// Revocation instant, if revoked.
     pub revoked: Option<Epoch>,
+    /// The instant from which the token is refused, if it expires.
+    pub expires: Option<Epoch>,
+}
+
+impl Token {
+    /// Whether the token is accepted at `at`: not revoked and not expired.
+    pub fn is_live(&self, at: Epoch) -> bool {
+        self.revoked.is_none() && self.expires.is_none_or(|e| at < e)
+    }
+}
+
+/// What a secret presented at some instant is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Presented {
+    /// No token has this secret.
+    Unknown,
+    /// The token was revoked at this instant.
+    Revoked(Epoch),
+    /// The token expired at this instant.
+    Expired(Epoch),
+    /// A live token.
+    Live(Token),
 }
 
 /// A `tokens` row (without the hash).
@@ -91,6 +114,7 @@ struct TokenRow {
     role: String,
     created_ns: i64,
     revoked_ns: Option<i64>,
+    expires_ns: Option<i64>,
 }
 
 impl TryFrom<TokenRow> for Token {
@@ -101,6 +125,7 @@ impl TryFrom<TokenRow> for Token {
             role: decode(&row.role, "role")?,
             created: Epoch::from_unix_ns(row.created_ns),
             revoked: row.revoked_ns.map(Epoch::from_unix_ns),
+            expires: row.expires_ns.map(Epoch::from_unix_ns),
         })
     }
 }
@@ -115,19 +140,34 @@ fn new_secret() -> String {
 }
 
 impl Store {
-    /// Creates a token; returns its record and the secret (shown once, stored only as a hash).
+    /// Creates a token that never expires; returns its record and the secret (shown once,
+    /// stored only as a hash).
     pub async fn create_token(
         &self,
         name: &str,
         role: Role,
     ) -> Result<(Token, String), StoreError> {
+        self.create_expiring_token(name, role, None).await
+    }
+
+    /// Creates a token refused from `expires` on (`None`: never); returns its record and the
+    /// secret. The caller checks that `expires` is in the future.
+    pub async fn create_expiring_token(
+        &self,
+        name: &str,
+        role: Role,
+        expires: Option<Epoch>,
+    ) -> Result<(Token, String), StoreError> {
         let secret = new_secret();
         let created = now();
-        sqlx::query("INSERT INTO tokens (name, role, sha256, created_ns) VALUES (?, ?, ?, ?)")
-            .bind(name)
-            .bind(role.as_str())
-            .bind(sha256_hex(secret.as_bytes()))
-            .bind(created.unix_ns())
+        sqlx::query(
+            "INSERT INTO tokens (name, role, sha256, created_ns, expires_ns) VALUES (?, ?, ?, ?, ?)",
+        )
+        .bind(name)
+        .bind(role.as_str())
+        .bind(sha256_hex(secret.as_bytes()))
+        .bind(created.unix_ns())
+        .bind(expires.map(Epoch::unix_ns))
             .execute(self.pool())
             .await
             .map_err(|e| {
@@ -143,49 +183,63 @@ impl Store {
                 role,
                 created,
                 revoked: None,
+                expires,
             },
             secret,
         ))
     }
 
-    /// The live (not revoked) token with this secret.
-    pub async fn authenticate(&self, secret: &str) -> Result<Option<Token>, StoreError> {
-        let row: Option<TokenRow> = sqlx::query_as("SELECT name, role, created_ns, revoked_ns FROM tokens WHERE sha256 = ? AND revoked_ns IS NULL")
-            .bind(sha256_hex(secret.as_bytes()))
-            .fetch_optional(self.pool())
-            .await?;
-        row.map(Token::try_from).transpose()
+    /// What the token with this secret is now: unknown, revoked, expired or live.
+    pub async fn authenticate(&self, secret: &str) -> Result<Presented, StoreError> {
+        let row: Option<TokenRow> = sqlx::query_as(
+            "SELECT name, role, created_ns, revoked_ns, expires_ns FROM tokens WHERE sha256 = ?",
+        )
+        .bind(sha256_hex(secret.as_bytes()))
+        .fetch_optional(self.pool())
+        .await?;
+        let Some(token) = row.map(Token::try_from).transpose()? else {
+            return Ok(Presented::Unknown);
+        };
+        Ok(match (token.revoked, token.expires) {
+            (Some(at), _) => Presented::Revoked(at),
+            (None, Some(at)) if now() >= at => Presented::Expired(at),
+            _ => Presented::Live(token),
+        })
     }
 
     /// All tokens, oldest first.
     pub async fn tokens(&self) -> Result<Vec<Token>, StoreError> {
         let rows: Vec<TokenRow> = sqlx::query_as(
-            "SELECT name, role, created_ns, revoked_ns FROM tokens ORDER BY created_ns, id",
+            "SELECT name, role, created_ns, revoked_ns, expires_ns FROM tokens ORDER BY created_ns, id",
         )
         .fetch_all(self.pool())
         .await?;
         rows.into_iter().map(Token::try_from).collect()
     }
 
-    /// Number of live tokens.
+    /// Number of live tokens (neither revoked nor expired).
     pub async fn live_token_count(&self) -> Result<i64, StoreError> {
-        Ok(
-            sqlx::query_scalar("SELECT COUNT(*) FROM tokens WHERE revoked_ns IS NULL")
-                .fetch_one(self.pool())
-                .await?,
+        Ok(sqlx::query_scalar(
+            "SELECT COUNT(*) FROM tokens WHERE revoked_ns IS NULL \
+             AND (expires_ns IS NULL OR expires_ns > ?)",
         )
+        .bind(now().unix_ns())
+        .fetch_one(self.pool())
+        .await?)
     }
 
     /// Revokes a token by name; `NotFound` if there is none, `Conflict` if already revoked or
-    /// if it is the last live admin token (nobody could manage tokens any more).
+    /// if no other live admin token that never expires would remain (nobody could manage
+    /// tokens any more, now or once the expiring ones expire).
     pub async fn revoke_token(&self, name: &str) -> Result<Token, StoreError> {
         let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let row: TokenRow =
-            sqlx::query_as("SELECT name, role, created_ns, revoked_ns FROM tokens WHERE name = ?")
-                .bind(name)
-                .fetch_optional(&mut *tx)
-                .await?
-                .ok_or_else(|| StoreError::NotFound(format!("token {name:?}")))?;
+        let row: TokenRow = sqlx::query_as(
+            "SELECT name, role, created_ns, revoked_ns, expires_ns FROM tokens WHERE name = ?",
+        )
+        .bind(name)
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or_else(|| StoreError::NotFound(format!("token {name:?}")))?;
         let token = Token::try_from(row)?;
         if token.revoked.is_some() {
             return Err(StoreError::Conflict(format!(
@@ -193,14 +247,16 @@ impl Store {
             )));
         }
         if token.role == Role::Admin {
-            let admins: i64 = sqlx::query_scalar(
-                "SELECT COUNT(*) FROM tokens WHERE role = 'admin' AND revoked_ns IS NULL",
+            let lasting: i64 = sqlx::query_scalar(
+                "SELECT COUNT(*) FROM tokens WHERE role = 'admin' AND revoked_ns IS NULL \
+                 AND expires_ns IS NULL AND name <> ?",
             )
+            .bind(name)
             .fetch_one(&mut *tx)
             .await?;
-            if admins <= 1 {
+            if lasting == 0 {
                 return Err(StoreError::Conflict(format!(
-                    "token {name:?} is the last live admin token: create another admin token before revoking it"
+                    "token {name:?} is the last live admin token that does not expire: create another admin token without expiry before revoking it"
                 )));
             }
         }

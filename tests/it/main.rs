@@ -54,4 +54,5 @@ mod store_migration_blocks;
 mod telemetry_blocks;
 mod telemetry_readback;
 mod timescale_satkit;
+mod token_expiry;
 mod uplink;

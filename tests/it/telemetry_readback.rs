@@ -70,7 +70,10 @@ async fn pages_followed_by_next_start_give_back_the_upload_in_csv_json_and_ndjso
             None => "format=csv&limit=5000".to_string(),
         };
         let (body, next, length) = page(&server, &query).await;
-        assert_eq!(length, None, "a multi-block page is streamed without a length");
+        assert_eq!(
+            length, None,
+            "a multi-block page is streamed without a length"
+        );
         let mut body_lines = body.lines();
         let header = body_lines.next().unwrap();
         let rows: Vec<&str> = body_lines.collect();
@@ -127,7 +130,11 @@ async fn pages_followed_by_next_start_give_back_the_upload_in_csv_json_and_ndjso
         let b: Vec<f64> = cells[1..4].iter().map(|c| c.parse().unwrap()).collect();
         assert_eq!(row["b_nt"], serde_json::json!(b), "sample {k}");
         assert_eq!(row["aux"]["temp_c"].as_f64(), cells[4].parse().ok());
-        assert_eq!(row["aux"]["coil_ma"].as_f64(), cells[5].parse().ok(), "{row}");
+        assert_eq!(
+            row["aux"]["coil_ma"].as_f64(),
+            cells[5].parse().ok(),
+            "{row}"
+        );
     }
 
     // An empty window is an empty array, a bare header, an empty NDJSON body.
@@ -140,6 +147,9 @@ async fn pages_followed_by_next_start_give_back_the_upload_in_csv_json_and_ndjso
     assert_eq!(page(&server, &format!("{after}&format=ndjson")).await.0, "");
     let (s, e) = server.get(&format!("{PATH}?format=xml")).await;
     assert_eq!(s, 400);
-    assert!(e["error"]["message"].as_str().unwrap().contains("ndjson"), "{e}");
+    assert!(
+        e["error"]["message"].as_str().unwrap().contains("ndjson"),
+        "{e}"
+    );
     server.stop().await;
 }

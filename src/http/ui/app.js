@@ -119,7 +119,7 @@ document.getElementById("login-form").addEventListener("submit", async (e) => {
     error.textContent = "";
     render();
   } catch (err) {
-    showLogin(err.status === 401 ? "That token is unknown or revoked." : err.message);
+    showLogin(err.status === 401 ? `Refused: ${err.message}` : err.message);
   }
 });
 

@@ -1,6 +1,7 @@
-//! What the console offers a role and what happens to a revoked token, in headless Chromium:
-//! a viewer sees no approve button or job form, and an API call forced from its page is 403;
-//! a revoked token, or one that stops working while a page is open, returns to the login; a
+//! What the console offers a role and what happens to a revoked or expired token, in headless
+//! Chromium: a viewer sees no approve button or job form, and an API call forced from its page
+//! is 403; a revoked token, or one that is revoked or expires while a page is open, returns to
+//! the login with the service's reason; a
 //! 409 on approve (the version changed behind the page) shows the service's message.
 
 use std::time::Duration;
@@ -80,6 +81,66 @@ async fn a_viewer_is_offered_no_action_and_a_forced_call_is_forbidden() {
 }
 
 #[tokio::test]
+async fn a_token_that_expires_while_a_page_is_open_returns_to_the_login() {
+    let server = TestServer::start(0, 1 << 20).await;
+    let now_ns = magcal::store::now().unix_ns();
+    let expires = magcal::time::Epoch::from_unix_ns(now_ns + 4_000_000_000).to_rfc3339();
+    let (s, t) = server
+        .post_json(
+            "/tokens",
+            json!({"name": "day-pass", "role": "operator", "expires": expires}),
+        )
+        .await;
+    assert_eq!(s, 201, "{t}");
+    let day_pass = t["token"].as_str().unwrap().to_string();
+    let browser = Browser::start().await;
+    browser.login(&server.root, &day_pass).await;
+    browser.goto(&format!("{}/ui/jobs", server.root)).await;
+    browser.wait("#submit-job").await;
+    // The jobs page polls every second: the first poll after the expiry is a 401.
+    browser
+        .until(
+            "return !document.querySelector('#login').hidden && document.querySelector('#page').hidden",
+            Duration::from_secs(15),
+            "the login after the token expired",
+        )
+        .await;
+    let message = browser.wait("#login-error").await.text().await.unwrap();
+    assert!(
+        message.contains("Logged out") && message.contains("expired at"),
+        "{message}"
+    );
+    assert_eq!(
+        browser
+            .js("return sessionStorage.getItem('magcal.token')", vec![])
+            .await,
+        Value::Null
+    );
+    // Logging in again with it is refused with the same reason.
+    browser
+        .wait("#token-input")
+        .await
+        .send_keys(&day_pass)
+        .await
+        .unwrap();
+    browser
+        .wait("#login-form button[type=\"submit\"]")
+        .await
+        .click()
+        .await
+        .unwrap();
+    browser
+        .until(
+            "return document.querySelector('#login-error').textContent.includes('Refused: this token expired at')",
+            Duration::from_secs(10),
+            "the refusal of an expired token",
+        )
+        .await;
+    browser.close().await;
+    server.stop().await;
+}
+
+#[tokio::test]
 async fn a_revoked_token_returns_to_the_login() {
     let server = TestServer::start(0, 1 << 20).await;
     let operator = token(&server, "night-shift", "operator").await;
@@ -145,7 +206,7 @@ async fn a_revoked_token_returns_to_the_login() {
         .unwrap();
     browser
         .until(
-            "return document.querySelector('#login-error').textContent.includes('unknown or revoked')",
+            "return document.querySelector('#login-error').textContent.includes('revoked at')",
             Duration::from_secs(10),
             "the refusal of a revoked token",
         )
