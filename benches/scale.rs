@@ -7,6 +7,8 @@
 //! - an N-sample job from submission to success, and the server's RSS growth during it: the
 //!   high-water mark after the job (`VmHWM`, reset through `/proc/PID/clear_refs` before it)
 //!   minus `VmRSS` before;
+//! - the streamed read-back of all N samples as CSV in one page (samples/s, and the server's
+//!   RSS growth during it, as for a job);
 //! - the idle RSS after the jobs (what the allocator keeps);
 //! - the latency of POST /jobs (p50, p99, max) while 32 clients ingest;
 //! - with `MAGCAL_BENCH_BIG=10000000`, one job of that many samples (ingested in bodies of
@@ -136,6 +138,31 @@ async fn job(server: &Binary, sensor: &str, data: &Dataset) -> (f64, u64) {
     (secs, peak.saturating_sub(before))
 }
 
+/// Reads the whole sensor back as one CSV page; returns (seconds, RSS growth in KiB, lines).
+async fn read_back(server: &Binary, sensor: &str, samples: usize) -> (f64, u64, usize) {
+    let pid = server.child.id();
+    std::fs::write(format!("/proc/{pid}/clear_refs"), "5").unwrap();
+    let before = status_kib(pid, "VmRSS:");
+    let t = Instant::now();
+    let mut r = server
+        .client
+        .get(format!(
+            "{}/satellites/sat/sensors/{sensor}/telemetry?format=csv&limit={samples}",
+            server.api
+        ))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let mut lines = 0;
+    while let Some(chunk) = r.chunk().await.unwrap() {
+        lines += chunk.iter().filter(|&&b| b == b'\n').count();
+    }
+    let secs = t.elapsed().as_secs_f64();
+    let peak = status_kib(pid, "VmHWM:");
+    (secs, peak.saturating_sub(before), lines)
+}
+
 /// Bytes per stored sample: the pages in use of the database (as a reader sees it, the WAL
 /// included), divided by the samples.
 async fn stored_bytes(server: &Binary, samples: usize) -> f64 {
@@ -241,8 +268,17 @@ fn main() {
             "scale/stored_bytes_per_sample/{n}: {:.1}",
             stored_bytes(&server, n).await
         );
-        // A fresh process for the jobs, so that their RSS growth is not hidden by memory the
-        // allocator kept from the ingest.
+        // A fresh process for the read-back and one for the jobs, so that their RSS growth is
+        // not hidden by memory the allocator kept from what came before.
+        let limit = n.to_string();
+        let server = server.restart(&["--max-readback-samples", &limit]);
+        let (secs, kib, lines) = read_back(&server, "mag", n).await;
+        assert_eq!(lines, n + 1, "the header and every sample");
+        println!(
+            "scale/read_back_csv/{n}: {:.0} samples/s ({secs:.2} s); RSS growth {:.0} MiB",
+            n as f64 / secs,
+            mib(kib)
+        );
         let server = server.restart(&[]);
         let pid = server.child.id();
         let idle = status_kib(pid, "VmRSS:");

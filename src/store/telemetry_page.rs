@@ -10,22 +10,13 @@
 
 use std::ops::Range;
 
-use futures_util::TryStreamExt;
-use sqlx::Row;
-
 use super::telemetry_aux::{Dictionary, name_columns};
 use super::telemetry_blocks::decode_row;
+use super::telemetry_read::for_each_block;
 use super::{Store, StoreError};
 use crate::telemetry::block::Block;
 use crate::telemetry::{TelemetryBatch, TelemetrySample};
 use crate::time::Epoch;
-
-/// The blocks of a sensor from the one holding `start` (or the first after it) that begin
-/// before `end`, in time order.
-const PAGE_SQL: &str = "SELECT first_ns, data FROM telemetry_blocks \
-     WHERE sensor_key = ? AND first_ns < ? AND last_ns >= ? \
-     AND first_ns >= COALESCE((SELECT MAX(first_ns) FROM telemetry_blocks \
-     WHERE sensor_key = ? AND first_ns <= ?), ?) ORDER BY first_ns";
 
 /// A stored block of the page and the range of its samples inside the page.
 #[derive(Debug)]
@@ -107,15 +98,6 @@ fn batch_of(
     Ok(TelemetryBatch { samples, aux })
 }
 
-/// The range of `block`'s samples with `start_ns <= t < end_ns`.
-fn window_range(block: &Block, start_ns: i64, end_ns: i64) -> Range<usize> {
-    let from = block
-        .samples
-        .partition_point(|s| s.time.unix_ns() < start_ns);
-    let to = block.samples.partition_point(|s| s.time.unix_ns() < end_ns);
-    from..to.max(from)
-}
-
 impl Store {
     /// Reads the page of at most `limit` samples (at least 1) of a sensor with
     /// `start <= time < end`, in one consistent read, for a streamed read-back: the blocks stay
@@ -141,28 +123,13 @@ impl Store {
             return Ok(page);
         }
         let mut tx = self.pool().begin().await?;
-        let mut rows = sqlx::query(PAGE_SQL)
-            .bind(sensor_key)
-            .bind(end_ns)
-            .bind(start_ns)
-            .bind(sensor_key)
-            .bind(start_ns)
-            .bind(start_ns)
-            .fetch(&mut *tx);
         let mut channel_ids: Vec<u16> = Vec::new();
         let mut last: Option<Epoch> = None;
-        while let Some(row) = rows.try_next().await? {
-            let first_ns: i64 = row.try_get(0)?;
-            let data: Vec<u8> = row.try_get(1)?;
-            let block = decode_row(sensor_key, first_ns, &data)?;
-            let range = window_range(&block, start_ns, end_ns);
-            if range.is_empty() {
-                continue;
-            }
+        for_each_block(&mut tx, sensor_key, start, end, |block, range, data| {
             if page.samples == limit {
                 // The window goes on past a full page.
                 page.next_start = last.and_then(|t| t.checked_add_ns(1));
-                break;
+                return Ok(false);
             }
             let take = range.start
                 ..range
@@ -183,15 +150,13 @@ impl Store {
                 page.next_start = last.and_then(|t| t.checked_add_ns(1));
             }
             page.blocks.push(PageBlock {
-                first_ns,
-                data,
+                first_ns: block.samples.first().map_or(start_ns, |s| s.time.unix_ns()),
+                data: data.to_vec(),
                 range: take,
             });
-            if page.next_start.is_some() {
-                break;
-            }
-        }
-        drop(rows);
+            Ok(page.next_start.is_none())
+        })
+        .await?;
         if !channel_ids.is_empty() {
             page.dictionary = Dictionary::load(&mut tx, sensor_key).await?;
             channel_ids.sort_unstable();

@@ -70,14 +70,14 @@ fn window_range(block: &Block, start_ns: i64, end_ns: i64) -> std::ops::Range<us
     from..to.max(from)
 }
 
-/// Calls `f` with every block of the window (decoded) and the range of its samples inside
-/// it, in time order, until `f` returns false.
-async fn for_each_block(
+/// Calls `f` with every block of the window (decoded), the range of its samples inside it
+/// and its stored bytes, in time order, until `f` returns false.
+pub(super) async fn for_each_block(
     conn: &mut SqliteConnection,
     sensor_key: i64,
     start: Epoch,
     end: Epoch,
-    mut f: impl FnMut(&Block, std::ops::Range<usize>) -> Result<bool, StoreError>,
+    mut f: impl FnMut(&Block, std::ops::Range<usize>, &[u8]) -> Result<bool, StoreError>,
 ) -> Result<(), StoreError> {
     let (start_ns, end_ns) = (start.unix_ns(), end.unix_ns());
     if end_ns <= start_ns {
@@ -96,7 +96,7 @@ async fn for_each_block(
         let data: &[u8] = row.try_get(3)?;
         let block = decode_row(sensor_key, first_ns, data)?;
         let range = window_range(&block, start_ns, end_ns);
-        if !range.is_empty() && !f(&block, range)? {
+        if !range.is_empty() && !f(&block, range, data)? {
             break;
         }
     }
@@ -126,7 +126,7 @@ impl Store {
         let limit = limit.map_or(usize::MAX, |l| usize::try_from(l).unwrap_or(usize::MAX));
         let mut samples = Vec::new();
         let mut conn = self.pool().acquire().await?;
-        for_each_block(&mut conn, sensor_key, start, end, |block, range| {
+        for_each_block(&mut conn, sensor_key, start, end, |block, range, _| {
             let room = limit.saturating_sub(samples.len());
             let take = range.start..range.end.min(range.start.saturating_add(room));
             samples.extend_from_slice(block.samples.get(take).unwrap_or_default());
@@ -152,7 +152,7 @@ impl Store {
         // One read transaction: the blocks and the dictionary from the same snapshot.
         let mut tx = self.pool().begin().await?;
         let mut builder = BatchBuilder::default();
-        for_each_block(&mut tx, sensor_key, start, end, |block, range| {
+        for_each_block(&mut tx, sensor_key, start, end, |block, range, _| {
             let room = limit.saturating_sub(builder.samples.len());
             builder.extend(
                 block,
@@ -200,7 +200,7 @@ impl Store {
         let dictionary = Dictionary::load(&mut tx, sensor_key).await?;
         let mut builder = BatchBuilder::default();
         let mut failure: Option<E> = None;
-        let read = for_each_block(&mut tx, sensor_key, start, end, |block, range| {
+        let read = for_each_block(&mut tx, sensor_key, start, end, |block, range, _| {
             let mut from = range.start;
             while from < range.end {
                 let room = max - builder.samples.len();
