@@ -84,6 +84,17 @@ impl ReferenceError {
             }
         }
     }
+
+    /// The same error with its index moved by `offset`: an error of a slice of the input
+    /// starting at `offset`, made an error of the whole input.
+    pub fn offset(mut self, offset: usize) -> Self {
+        match &mut self {
+            Self::Orbit { index, .. } | Self::Geodesy { index, .. } | Self::Field { index, .. } => {
+                *index += offset;
+            }
+        }
+        self
+    }
 }
 
 /// The reference field at every instant of `times` (any order; sorted is fastest).

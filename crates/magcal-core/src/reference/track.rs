@@ -79,7 +79,8 @@ pub fn along_track(
         });
     }
     for (c, chunk) in times.chunks(EXACT_CHUNK).enumerate() {
-        let field = reference_field(ephemeris, model, chunk).map_err(|e| shift(e, c))?;
+        let field =
+            reference_field(ephemeris, model, chunk).map_err(|e| e.offset(c * EXACT_CHUNK))?;
         for (i, r) in field.iter().enumerate() {
             let point = TrackPoint {
                 field_ecef_nt: r.field_ecef_nt,
@@ -89,37 +90,6 @@ pub fn along_track(
         }
     }
     Ok(Evaluation::Exact)
-}
-
-/// The error of chunk `c` with its index made an index into the whole run.
-fn shift(e: ReferenceError, c: usize) -> ReferenceError {
-    let offset = c * EXACT_CHUNK;
-    match e {
-        ReferenceError::Orbit { index, source } => ReferenceError::Orbit {
-            index: index + offset,
-            source,
-        },
-        ReferenceError::Geodesy {
-            index,
-            instant,
-            source,
-        } => ReferenceError::Geodesy {
-            index: index + offset,
-            instant,
-            source,
-        },
-        ReferenceError::Field {
-            index,
-            instant,
-            model,
-            source,
-        } => ReferenceError::Field {
-            index: index + offset,
-            instant,
-            model,
-            source,
-        },
-    }
 }
 
 /// The exact nodes of a run.
@@ -326,12 +296,12 @@ mod tests {
             })
             .collect();
         assert_eq!(worst_errors(&eph, &short).0, Evaluation::Exact);
-        // A dense run leaving the ephemeris: exact, and the error names the first instant
-        // outside (index 1200 + 2 hours' worth is past the end).
+        // A dense run leaving the ephemeris (2 hours long): exact, and the error names the
+        // first instant outside, in the second chunk of exact evaluations (index 71 000).
         let leaving: Vec<Epoch> = (0..80_000)
             .map(|k| {
                 start
-                    .checked_add_ns(7_000_000_000_000 + k * 100_000_000)
+                    .checked_add_ns(100_000_000_000 + k * 100_000_000)
                     .unwrap()
             })
             .collect();
@@ -340,6 +310,7 @@ mod tests {
             .iter()
             .position(|t| *t > start.checked_add_ns(7_200_000_000_000).unwrap())
             .unwrap();
+        assert!(outside > EXACT_CHUNK, "{outside}");
         assert_eq!(e.index(), outside, "{e}");
     }
 }
