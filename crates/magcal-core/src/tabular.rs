@@ -240,6 +240,72 @@ impl<'a> Table<'a> {
     }
 }
 
+/// Exact powers of ten, `10^k` for `k` in 0..=22 (all exactly representable in `f64`).
+const POW10_F64: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// The fast path of `str::parse::<f64>` for short plain decimals: an optional sign, digits,
+/// optionally a `.` and more digits (at least one digit on each side of the point), at most 19
+/// digits in all, no exponent, as ASCII bytes without surrounding whitespace.
+///
+/// The digits form an integer mantissa `m` and the fraction a power of ten `10^k`. When
+/// `m <= 2^53` and `k <= 22` both are exact in `f64`, so `m / 10^k`, one correctly rounded
+/// division, is the correctly rounded value: bit for bit what `str::parse` gives (Clinger's
+/// fast path). `None` for any other text (then `str::parse` decides).
+pub fn parse_short_decimal(text: &[u8]) -> Option<f64> {
+    let (negative, digits) = match text {
+        [b'-', rest @ ..] => (true, rest),
+        [b'+', rest @ ..] => (false, rest),
+        _ => (false, text),
+    };
+    let mut mantissa: u64 = 0;
+    let mut count = 0_usize;
+    let mut fraction: Option<usize> = None;
+    for &b in digits {
+        let d = b.wrapping_sub(b'0');
+        if d <= 9 {
+            count += 1;
+            if count > 19 {
+                return None;
+            }
+            mantissa = mantissa * 10 + u64::from(d);
+        } else if b == b'.' && fraction.is_none() && count > 0 {
+            fraction = Some(count);
+        } else {
+            return None;
+        }
+    }
+    let scale = match fraction {
+        None if count > 0 => 0,
+        Some(before) if count > before => count - before,
+        _ => return None,
+    };
+    if mantissa > 1 << 53 {
+        return None;
+    }
+    let value = mantissa as f64 / *POW10_F64.get(scale)?;
+    Some(if negative { -value } else { value })
+}
+
+/// Whether `b` is an ASCII character that `str::trim` removes (Unicode `White_Space`).
+pub fn is_trimmed_ascii(b: u8) -> bool {
+    matches!(b, b' ' | b'\t' | b'\n' | b'\x0B' | b'\x0C' | b'\r')
+}
+
+/// `text` without the leading and trailing bytes [`is_trimmed_ascii`] names: `str::trim` for
+/// ASCII text.
+pub fn trim_ascii_cell(text: &[u8]) -> &[u8] {
+    let start = text.iter().position(|&b| !is_trimmed_ascii(b));
+    let Some(start) = start else { return &[] };
+    let end = text
+        .iter()
+        .rposition(|&b| !is_trimmed_ascii(b))
+        .map_or(start, |e| e + 1);
+    text.get(start..end).unwrap_or_default()
+}
+
 /// An error naming `line` when `text` is longer than [`MAX_LINE_BYTES`].
 pub fn check_line_length(text: &str, line: usize) -> Result<(), CsvError> {
     if text.len() > MAX_LINE_BYTES {
@@ -275,6 +341,87 @@ mod tests {
         assert_eq!(rec.line(), 4);
         assert_eq!(rec.finite(a).unwrap(), 1.5);
         assert_eq!(rec.epoch(0).unwrap().unix_ns(), 1_767_225_600_000_000_000);
+    }
+
+    #[test]
+    fn ascii_trimming_is_str_trim() {
+        for b in 0_u8..128 {
+            assert_eq!(
+                is_trimmed_ascii(b),
+                char::from(b).is_whitespace(),
+                "byte {b}"
+            );
+        }
+        for text in ["", " ", " a ", "\t1,2\x0B", "ab", " \x0Cx y\r"] {
+            assert_eq!(
+                trim_ascii_cell(text.as_bytes()),
+                text.trim().as_bytes(),
+                "{text:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn short_decimals_take_the_fast_path_and_others_do_not() {
+        for (text, value) in [("1", 1.0), ("-0.000", -0.0), ("+12.5", 12.5), ("0.1", 0.1)] {
+            let fast = parse_short_decimal(text.as_bytes()).unwrap();
+            assert_eq!(fast.to_bits(), f64::to_bits(value), "{text}");
+        }
+        for text in [
+            "",
+            "-",
+            ".5",
+            "5.",
+            "1e3",
+            "1.2.3",
+            "nan",
+            "inf",
+            "12345678901234567890",
+        ] {
+            assert_eq!(parse_short_decimal(text.as_bytes()), None, "{text}");
+        }
+    }
+
+    proptest::proptest! {
+        /// Bit for bit `str::parse` wherever the fast path answers; and it answers for every
+        /// decimal of at most 15 significant digits and 22 fractional digits.
+        #[test]
+        fn the_short_decimal_fast_path_is_str_parse(
+            sign in proptest::sample::select(vec!["", "-", "+"]),
+            int in "[0-9]{1,12}",
+            frac in proptest::option::of("[0-9]{1,12}"),
+        ) {
+            let text = match &frac {
+                Some(f) => format!("{sign}{int}.{f}"),
+                None => format!("{sign}{int}"),
+            };
+            let std: f64 = text.parse().unwrap();
+            let fast = parse_short_decimal(text.as_bytes());
+            if let Some(v) = fast {
+                proptest::prop_assert_eq!(v.to_bits(), std.to_bits(), "{}", text);
+            }
+            let digits = int.len() + frac.as_ref().map_or(0, String::len);
+            proptest::prop_assert!(digits > 15 || fast.is_some(), "{} declined", text);
+        }
+
+        /// Any short ASCII text: the fast path answers only what `str::parse` answers.
+        #[test]
+        fn the_short_decimal_fast_path_never_disagrees(text in "[-+0-9.eE]{0,24}") {
+            if let Some(v) = parse_short_decimal(text.as_bytes()) {
+                let std: f64 = text.parse().unwrap();
+                proptest::prop_assert_eq!(v.to_bits(), std.to_bits(), "{}", text);
+            }
+        }
+
+        /// Values written the way `magcal simulate` and the read-back write them.
+        #[test]
+        fn printed_values_parse_bit_for_bit(v in -1e6_f64..1e6, places in 0_usize..10) {
+            let text = format!("{v:.places$}");
+            let std: f64 = text.parse().unwrap();
+            if let Some(fast) = parse_short_decimal(text.as_bytes()) {
+                proptest::prop_assert_eq!(fast.to_bits(), std.to_bits(), "{}", text);
+            }
+        }
     }
 
     #[test]

@@ -121,6 +121,75 @@ impl Epoch {
             .ok_or(TimeError::OutOfRange { text: text.into() })
     }
 
+    /// The fast path of [`Self::parse_rfc3339`] for the layout telemetry uses,
+    /// `YYYY-MM-DDTHH:MM:SS[.f]Z` with 1 to 9 fractional digits, given as ASCII bytes with no
+    /// surrounding whitespace. `None` for any other text, for an invalid date or time, or out
+    /// of range: the general parser then decides (and names the problem). Whenever it returns
+    /// an instant, it is the one [`Self::parse_rfc3339`] returns.
+    pub fn parse_rfc3339_fixed(text: &[u8]) -> Option<Self> {
+        let &[
+            y0,
+            y1,
+            y2,
+            y3,
+            b'-',
+            m0,
+            m1,
+            b'-',
+            d0,
+            d1,
+            b'T',
+            h0,
+            h1,
+            b':',
+            i0,
+            i1,
+            b':',
+            s0,
+            s1,
+            ref rest @ ..,
+        ] = text
+        else {
+            return None;
+        };
+        let year = two_digits(y0, y1)? * 100 + two_digits(y2, y3)?;
+        let month = u32::try_from(two_digits(m0, m1)?).ok()?;
+        let day = u32::try_from(two_digits(d0, d1)?).ok()?;
+        let (hour, minute, second) = (
+            two_digits(h0, h1)?,
+            two_digits(i0, i1)?,
+            two_digits(s0, s1)?,
+        );
+        if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
+            return None;
+        }
+        if hour > 23 || minute > 59 || second > 59 {
+            return None;
+        }
+        let nanos = match rest {
+            [b'Z'] => 0,
+            [b'.', frac @ .., b'Z'] if (1..=9).contains(&frac.len()) => {
+                let mut value = 0_i64;
+                for &b in frac {
+                    let d = b.wrapping_sub(b'0');
+                    if d > 9 {
+                        return None;
+                    }
+                    value = value * 10 + i64::from(d);
+                }
+                value * POW10_I64.get(9 - frac.len()).copied()?
+            }
+            _ => return None,
+        };
+        let secs = days_from_civil(year, month, day) * SECONDS_PER_DAY
+            + hour * 3600
+            + minute * 60
+            + second;
+        secs.checked_mul(NANOS_PER_SECOND)
+            .and_then(|ns| ns.checked_add(nanos))
+            .map(Self::from_unix_ns)
+    }
+
     /// Parses a calendar date-time without a zone designator, `YYYY-MM-DDTHH:MM:SS[.f...]`, or
     /// the day-of-year form `YYYY-DDDTHH:MM:SS[.f...]` (CCSDS ASCII time code A and B), with
     /// an optional trailing `Z`. The caller states the time scale; the value is read as given.
@@ -261,6 +330,20 @@ fn split_offset(s: &str) -> Option<(&str, i64)> {
     }
     Some((body, sign * (hh * 3600 + mm * 60)))
 }
+
+/// `10^k` for `k` in 0..=9.
+const POW10_I64: [i64; 10] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+];
 
 /// The value of two ASCII decimal digits, or `None` when either is not a digit.
 fn two_digits(tens: u8, ones: u8) -> Option<i64> {
@@ -464,6 +547,38 @@ mod tests {
             "2024-12-31T12:00:00Z"
         );
         assert!(Epoch::parse_ccsds("2025-366T12:00:00").is_err());
+    }
+
+    proptest::proptest! {
+        /// The fast path agrees with the general parser on every text of the fixed layout
+        /// (valid or not: it declines what the general parser rejects) and declines every
+        /// other layout.
+        #[test]
+        fn the_fixed_layout_fast_path_agrees_with_the_general_parser(
+            year in 0_u32..10_000,
+            month in 0_u32..14,
+            day in 0_u32..33,
+            hour in 0_u32..26,
+            minute in 0_u32..62,
+            second in 0_u32..62,
+            frac in "[0-9]{0,11}",
+            dot in proptest::bool::ANY,
+            sep in proptest::sample::select(vec!["T", "t", " "]),
+            zone in proptest::sample::select(vec!["Z", "z", "+00:00", "-01:30", ""]),
+        ) {
+            let frac = if dot { format!(".{frac}") } else { String::new() };
+            let text = format!(
+                "{year:04}-{month:02}-{day:02}{sep}{hour:02}:{minute:02}:{second:02}{frac}{zone}"
+            );
+            let fast = Epoch::parse_rfc3339_fixed(text.as_bytes());
+            let general = Epoch::parse_rfc3339(&text).ok();
+            let fixed = sep == "T" && zone == "Z" && (!dot || (1..=9).contains(&(frac.len() - 1)));
+            if fixed {
+                proptest::prop_assert_eq!(fast, general, "{}", text);
+            } else {
+                proptest::prop_assert_eq!(fast, None, "{}", text);
+            }
+        }
     }
 
     #[test]

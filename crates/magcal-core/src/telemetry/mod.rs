@@ -13,6 +13,7 @@ pub mod aux;
 pub mod block;
 pub mod cdr;
 pub mod csv;
+pub mod csv_chunks;
 pub mod json;
 pub mod mcap;
 pub mod rosbag2;
@@ -125,7 +126,7 @@ impl LineSplitter {
         mut f: impl FnMut(usize, &str) -> Result<(), E>,
     ) -> Result<(), E> {
         let mut rest = chunk;
-        while let Some(pos) = rest.iter().position(|&b| b == b'\n') {
+        while let Some(pos) = memchr::memchr(b'\n', rest) {
             let (head, tail) = rest.split_at(pos);
             self.check_length(head)?;
             self.line += 1;
