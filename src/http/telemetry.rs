@@ -1,16 +1,20 @@
 //! Telemetry of a sensor: `POST` ingest (CSV, JSON, NDJSON; all or nothing) and `GET` read-back
 //! by time window, under `/satellites/{sat}/sensors/{sensor}/telemetry`.
 //!
-//! CSV and NDJSON bodies are parsed line by line as they arrive, so the text is never held;
-//! the parsed samples (32 bytes each, plus 8 bytes per auxiliary channel) are stored in one
-//! transaction once the whole body is valid. A JSON array is held once (bounded by the body
-//! limit) and parsed at the end.
+//! CSV and NDJSON bodies are parsed as they arrive, so the text is never held whole. A CSV
+//! body is cut into pieces of about 1 MiB of whole lines, parsed on the blocking pool while
+//! the rest arrives (at most a few pieces in flight) and put together in order, so the result
+//! and the first error by line are those of reading it line by line. NDJSON is read line by
+//! line. The parsed samples (32 bytes each, plus 8 bytes per auxiliary channel) are sorted,
+//! deduplicated and encoded on the blocking pool, then stored in one transaction once the
+//! whole body is valid. A JSON array is held once (bounded by the body limit) and parsed at the
+//! end.
 //!
 //! Auxiliary channels: CSV columns beyond `time,bx_nt,by_nt,bz_nt`, the `aux` object of a JSON
 //! or NDJSON sample. They are read back the same way (an empty CSV cell, or no member, where a
 //! sample lacks a channel others in the page have).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::fmt::Write as _;
 
 use axum::Json;
@@ -31,7 +35,8 @@ use super::{
     too_large,
 };
 use crate::store::Role;
-use crate::telemetry::csv::CsvTelemetry;
+use crate::task::BlockingError;
+use crate::telemetry::csv_chunks::{CsvChunk, CsvIngest, CsvPiece};
 use crate::telemetry::json::{NdjsonTelemetry, parse_array};
 use crate::telemetry::{LineSplitter, TelemetryBatch, TelemetryError};
 use crate::time::Epoch;
@@ -147,7 +152,8 @@ async fn ingest_telemetry(
     let limit = state.config.max_body_bytes;
     check_content_length(&headers, limit)?;
     let TelemetryBatch { samples, aux } = match format {
-        Format::Csv | Format::Ndjson => read_lines(body, limit, format).await?,
+        Format::Csv => read_csv(body, limit).await?,
+        Format::Ndjson => read_ndjson(body, limit).await?,
         Format::Json => {
             let bytes = read_body(body, limit).await?;
             blocking(move || parse_array(&bytes))
@@ -165,9 +171,9 @@ async fn ingest_telemetry(
     };
     let store = state.store.gated(&gate);
     let key = sensor.key;
+    let batch = TelemetryBatch { samples, aux };
     let counts =
-        super::write(async move { store.insert_telemetry_with_aux(key, &samples, &aux).await })
-            .await?;
+        super::write(async move { store.insert_telemetry_batch(key, batch).await }).await?;
     state.metrics.add_samples(counts.stored as u64);
     tracing::info!(sensor = %sensor.id, stored = counts.stored, duplicates = counts.duplicates, conflicts = counts.conflicts, "telemetry ingested");
     Ok(Json(IngestResponse {
@@ -180,20 +186,115 @@ async fn ingest_telemetry(
     }))
 }
 
-/// Parses a line-oriented body (CSV or NDJSON) as it streams in.
-async fn read_lines(body: Body, limit: u64, format: Format) -> Result<TelemetryBatch, ApiError> {
+/// Pieces of a CSV body parsed at once on the blocking pool (two cores: two parse while a
+/// third arrives); the oldest is awaited before another is handed out, which bounds the text
+/// held to about this many pieces of
+/// [`PIECE_BYTES`](crate::telemetry::csv_chunks::PIECE_BYTES).
+const CSV_PIECES_IN_FLIGHT: usize = 3;
+
+/// A piece of a CSV body being parsed on the blocking pool.
+type Parsing = tokio::task::JoinHandle<Result<CsvChunk, TelemetryError>>;
+
+/// Takes the result of the oldest piece in flight (the order they were cut in).
+async fn accept_oldest(
+    ingest: &mut CsvIngest,
+    in_flight: &mut VecDeque<Parsing>,
+) -> Result<(), ApiError> {
+    let Some(task) = in_flight.pop_front() else {
+        return Ok(());
+    };
+    let parsed = task.await.map_err(|e| {
+        ApiError::from(if e.is_panic() {
+            BlockingError::Panicked("parsing a CSV piece".into())
+        } else {
+            BlockingError::Cancelled
+        })
+    })?;
+    ingest
+        .accept(parsed)
+        .map_err(|e| ApiError::BadRequest(e.to_string()))
+}
+
+/// Parses a CSV body as it streams in: the lines up to the header here, then pieces of about
+/// [`PIECE_BYTES`](crate::telemetry::csv_chunks::PIECE_BYTES) of whole lines on the blocking pool, in parallel with the arrival of the
+/// rest, put together in order (`magcal_core::telemetry::csv_chunks`). The answer is the one
+/// the line-by-line reader gives: the same samples, or the first error by line.
+async fn read_csv(body: Body, limit: u64) -> Result<TelemetryBatch, ApiError> {
+    let mut stream = body.into_data_stream();
+    let mut ingest = CsvIngest::default();
+    let mut in_flight: VecDeque<Parsing> = VecDeque::new();
+    let mut received = 0u64;
+    let mut ended = false;
+    let bad = |e: TelemetryError| ApiError::BadRequest(e.to_string());
+    while let Some(chunk) = stream.next().await {
+        let chunk =
+            chunk.map_err(|e| ApiError::BadRequest(format!("reading the request body: {e}")))?;
+        received += chunk.len() as u64;
+        if received > limit {
+            // A bad line that arrived before the limit was passed is the answer, as when
+            // every line is parsed on arrival.
+            in_flight.extend(ingest.flush().map(spawn_piece));
+            while !in_flight.is_empty() {
+                accept_oldest(&mut ingest, &mut in_flight).await?;
+            }
+            return Err(too_large(limit));
+        }
+        let piece = match ingest.push(&chunk) {
+            Ok(piece) => piece,
+            Err(e) => {
+                // Read the rest before answering: a server that closes with unread bytes makes
+                // the kernel reset the connection, and the client may never see the 400.
+                super::discard_rest(&mut stream, limit.saturating_sub(received)).await;
+                return Err(bad(e));
+            }
+        };
+        let Some(piece) = piece else { continue };
+        ended = piece.ends_input();
+        in_flight.push_back(spawn_piece(piece));
+        // Take what is done (an error ends the request early), and wait for the oldest when
+        // too many are in flight or when the input ends here.
+        loop {
+            let done = in_flight.front().is_some_and(|t| t.is_finished());
+            if in_flight.is_empty() || !(ended || done || in_flight.len() > CSV_PIECES_IN_FLIGHT) {
+                break;
+            }
+            if let Err(e) = accept_oldest(&mut ingest, &mut in_flight).await {
+                super::discard_rest(&mut stream, limit.saturating_sub(received)).await;
+                return Err(e);
+            }
+        }
+        if ended {
+            break;
+        }
+    }
+    if !ended {
+        in_flight.extend(ingest.finish().map_err(bad)?.map(spawn_piece));
+    }
+    while !in_flight.is_empty() {
+        accept_oldest(&mut ingest, &mut in_flight).await?;
+    }
+    if !ingest.has_header() {
+        return Err(ApiError::BadRequest(
+            "empty body: expected a CSV header time,bx_nt,by_nt,bz_nt".into(),
+        ));
+    }
+    ingest.into_batch().map_err(bad)
+}
+
+/// Starts parsing a piece on the blocking pool.
+fn spawn_piece(piece: CsvPiece) -> Parsing {
+    tokio::task::spawn_blocking(move || piece.parse())
+}
+
+/// Parses an NDJSON body line by line as it streams in.
+async fn read_ndjson(body: Body, limit: u64) -> Result<TelemetryBatch, ApiError> {
     let mut stream = body.into_data_stream();
     let mut splitter = LineSplitter::new();
-    let mut csv = CsvTelemetry::new();
     let mut ndjson = NdjsonTelemetry::new();
     let mut samples = Vec::new();
     let mut received = 0u64;
     let mut on_line = |line: usize, text: &str| -> Result<(), TelemetryError> {
-        let sample = match format {
-            Format::Csv => csv.line(line, text)?,
-            _ => ndjson.line(line, text)?,
-        };
-        samples.extend(sample);
+        samples.extend(ndjson.line(line, text)?);
         Ok(())
     };
     while let Some(chunk) = stream.next().await {
@@ -213,16 +314,10 @@ async fn read_lines(body: Body, limit: u64, format: Format) -> Result<TelemetryB
     splitter
         .finish(&mut on_line)
         .map_err(|e| ApiError::BadRequest(e.to_string()))?;
-    if matches!(format, Format::Csv) && !csv.has_header() {
-        return Err(ApiError::BadRequest(
-            "empty body: expected a CSV header time,bx_nt,by_nt,bz_nt".into(),
-        ));
-    }
-    let aux = match format {
-        Format::Csv => csv.into_aux(),
-        _ => ndjson.into_aux(),
-    };
-    Ok(TelemetryBatch { samples, aux })
+    Ok(TelemetryBatch {
+        samples,
+        aux: ndjson.into_aux(),
+    })
 }
 
 /// Query of the read-back.

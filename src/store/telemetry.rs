@@ -18,7 +18,7 @@ use super::telemetry_blocks::{
     load_block,
 };
 use super::{Store, StoreError};
-use crate::telemetry::{AuxColumns, TelemetrySample};
+use crate::telemetry::{AuxColumns, TelemetryBatch, TelemetrySample};
 
 /// What an ingest did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -42,11 +42,11 @@ pub struct IngestCounts {
 type Repeat = (usize, TelemetrySample, Vec<(u16, f64)>);
 
 /// A request's samples of one sensor, made ready outside the write lock.
-struct Prepared<'a> {
+struct Prepared {
     sensor_key: i64,
     received: usize,
     /// The request's channel names; column `c` of [`Self::rows`] has key `c`.
-    names: Vec<&'a str>,
+    names: Vec<String>,
     /// The first occurrence of every instant, in time order.
     rows: Rows,
     /// The later occurrences of instants.
@@ -55,12 +55,12 @@ struct Prepared<'a> {
     blocks: Option<(Vec<u16>, Vec<BlockRow>)>,
 }
 
-fn prepare<'a>(
+fn prepare(
     sensor_key: i64,
     samples: &[TelemetrySample],
-    aux: &'a AuxColumns,
+    aux: &AuxColumns,
     dictionary: Option<&Dictionary>,
-) -> Result<Prepared<'a>, StoreError> {
+) -> Result<Prepared, StoreError> {
     if !aux.is_empty() && aux.rows() != samples.len() {
         return Err(StoreError::Corrupt(format!(
             "auxiliary channels for {} samples given with {} samples",
@@ -97,9 +97,9 @@ fn prepare<'a>(
             _ => rows.push(*s, values(i)),
         }
     }
-    let names: Vec<&str> = aux.channels().iter().map(|c| c.name.as_str()).collect();
+    let names: Vec<String> = aux.channels().iter().map(|c| c.name.clone()).collect();
     let assumed = match dictionary {
-        Some(d) => d.assumed_ids(names.iter().copied()),
+        Some(d) => d.assumed_ids(names.iter().map(String::as_str)),
         None => Some(Vec::new()),
     };
     let blocks = match assumed {
@@ -127,14 +127,16 @@ fn id_at(ids: &[u16], c: u16) -> u16 {
 /// Stores a prepared request inside the caller's write transaction.
 async fn store_prepared(
     tx: &mut SqliteConnection,
-    p: &Prepared<'_>,
+    p: &Prepared,
 ) -> Result<IngestCounts, StoreError> {
     let key = p.sensor_key;
     let ids = if p.names.is_empty() {
         Vec::new()
     } else {
         let mut dictionary = Dictionary::load(tx, key).await?;
-        dictionary.ids_for(tx, key, p.names.iter().copied()).await?
+        dictionary
+            .ids_for(tx, key, p.names.iter().map(String::as_str))
+            .await?
     };
     let id_of = |c: u16| id_at(&ids, c);
     let rows = &p.rows;
@@ -308,10 +310,46 @@ impl Store {
                 prepare(key, samples, aux, dictionary)
             })
             .collect::<Result<Vec<_>, _>>()?;
+        self.write_prepared(&prepared).await
+    }
+
+    /// [`Self::insert_telemetry_with_aux`] for a batch the caller hands over: the sorting,
+    /// deduplication and block encoding run on the blocking pool (they are CPU work of the
+    /// order of the parsing), and the batch is freed there; then the write as there.
+    pub async fn insert_telemetry_batch(
+        &self,
+        sensor_key: i64,
+        batch: TelemetryBatch,
+    ) -> Result<IngestCounts, StoreError> {
+        let dictionary = if batch.aux.is_empty() {
+            None
+        } else {
+            let mut conn = self.pool().acquire().await?;
+            Some(Dictionary::load(&mut conn, sensor_key).await?)
+        };
+        let task = tokio::task::spawn_blocking(move || {
+            prepare(sensor_key, &batch.samples, &batch.aux, dictionary.as_ref())
+        });
+        let prepared = match task.await {
+            Ok(prepared) => prepared?,
+            // As if `prepare` had run here: its panic is this task's.
+            Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+            // Cancelled: only when the runtime shuts down, the pool with it.
+            Err(_) => return Err(StoreError::Database(sqlx::Error::PoolClosed)),
+        };
+        let counts = self.write_prepared(std::slice::from_ref(&prepared)).await?;
+        counts
+            .first()
+            .copied()
+            .ok_or_else(|| StoreError::Corrupt("no counts for the batch".into()))
+    }
+
+    /// Writes prepared requests in one transaction, in turn with the other bulk writes.
+    async fn write_prepared(&self, prepared: &[Prepared]) -> Result<Vec<IngestCounts>, StoreError> {
         let _turn = self.queued_bulk_write().await;
         let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
         let mut counts = Vec::with_capacity(prepared.len());
-        for p in &prepared {
+        for p in prepared {
             counts.push(store_prepared(&mut tx, p).await?);
         }
         self.begin_commit()?;

@@ -25,6 +25,7 @@ mod http_flight;
 mod http_flow;
 mod http_hardening;
 mod http_ingest;
+mod http_ingest_pieces;
 mod http_jobs;
 mod http_ops;
 mod http_schedules;
