@@ -80,13 +80,20 @@ fn pieces(bytes: &[u8]) -> (CsvIngest, Vec<CsvPiece>) {
 fn by_pieces(bytes: &[u8], threads: usize) -> TelemetryBatch {
     let (mut ingest, pieces) = pieces(bytes);
     let results: Vec<Result<CsvChunk, TelemetryError>> = if threads <= 1 {
-        pieces.iter().map(CsvPiece::parse).collect()
+        pieces.into_iter().map(CsvPiece::parse).collect()
     } else {
-        let per = pieces.len().div_ceil(threads);
+        let per = pieces.len().div_ceil(threads).max(1);
+        let mut groups: Vec<Vec<CsvPiece>> = Vec::new();
+        let mut pieces = pieces.into_iter().peekable();
+        while pieces.peek().is_some() {
+            groups.push(pieces.by_ref().take(per).collect());
+        }
         std::thread::scope(|s| {
-            let handles: Vec<_> = pieces
-                .chunks(per.max(1))
-                .map(|group| s.spawn(move || group.iter().map(CsvPiece::parse).collect::<Vec<_>>()))
+            let handles: Vec<_> = groups
+                .into_iter()
+                .map(|group| {
+                    s.spawn(move || group.into_iter().map(CsvPiece::parse).collect::<Vec<_>>())
+                })
                 .collect();
             handles
                 .into_iter()

@@ -119,6 +119,37 @@ fn prepare(
     })
 }
 
+/// [`prepare`] for a batch handed over. In the common append (no channels, every instant once
+/// and in order) the rows are the samples themselves, not a copy.
+fn prepare_owned(
+    sensor_key: i64,
+    batch: TelemetryBatch,
+    dictionary: Option<&Dictionary>,
+) -> Result<Prepared, StoreError> {
+    let TelemetryBatch { samples, aux } = batch;
+    let strictly_sorted = samples
+        .iter()
+        .zip(samples.iter().skip(1))
+        .all(|(a, b)| a.time < b.time);
+    if !aux.is_empty() || !strictly_sorted {
+        return prepare(sensor_key, &samples, &aux, dictionary);
+    }
+    let received = samples.len();
+    let rows = Rows {
+        samples,
+        channels: Vec::new(),
+    };
+    let blocks = rows.encode(|c| id_at(&[], c))?;
+    Ok(Prepared {
+        sensor_key,
+        received,
+        names: Vec::new(),
+        rows,
+        repeats: Vec::new(),
+        blocks: Some((Vec::new(), blocks)),
+    })
+}
+
 /// The stored id of request column `c`.
 fn id_at(ids: &[u16], c: u16) -> u16 {
     ids.get(usize::from(c)).copied().unwrap_or(u16::MAX)
@@ -328,7 +359,7 @@ impl Store {
             Some(Dictionary::load(&mut conn, sensor_key).await?)
         };
         let task = tokio::task::spawn_blocking(move || {
-            prepare(sensor_key, &batch.samples, &batch.aux, dictionary.as_ref())
+            prepare_owned(sensor_key, batch, dictionary.as_ref())
         });
         let prepared = match task.await {
             Ok(prepared) => prepared?,

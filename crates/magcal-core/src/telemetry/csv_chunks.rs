@@ -28,6 +28,9 @@ pub struct CsvChunk {
     samples: Vec<TelemetrySample>,
     channels: Vec<Vec<f64>>,
     lines: usize,
+    /// The piece's text buffer, emptied, for [`CsvIngest`] to fill again (fresh memory costs
+    /// a page fault per page).
+    buffer: Vec<u8>,
 }
 
 impl CsvChunk {
@@ -72,7 +75,7 @@ impl CsvPiece {
 
     /// Parses the piece; lines are numbered from 1 within it ([`CsvIngest::accept`] renumbers
     /// an error). A last line without `\n` counts.
-    pub fn parse(&self) -> Result<CsvChunk, TelemetryError> {
+    pub fn parse(self) -> Result<CsvChunk, TelemetryError> {
         let layout = &*self.layout;
         let n = layout.channel_count();
         let estimate = self.bytes.len() / 40;
@@ -80,6 +83,7 @@ impl CsvPiece {
             samples: Vec::with_capacity(estimate),
             channels: (0..n).map(|_| Vec::with_capacity(estimate)).collect(),
             lines: 0,
+            buffer: Vec::new(),
         };
         let mut values = vec![f64::NAN; n];
         let mut rest: &[u8] = &self.bytes;
@@ -119,6 +123,9 @@ impl CsvPiece {
                 limit: self.max_line_bytes,
             });
         }
+        let mut buffer = self.bytes;
+        buffer.clear();
+        out.buffer = buffer;
         Ok(out)
     }
 }
@@ -138,7 +145,10 @@ pub struct CsvIngest {
     lines: usize,
     piece_bytes: usize,
     max_line_bytes: usize,
-    out: CsvChunk,
+    /// The results accepted, in order (put together once, at the end).
+    accepted: Vec<CsvChunk>,
+    /// Emptied piece buffers to cut the next pieces into.
+    spare: Vec<Vec<u8>>,
 }
 
 impl Default for CsvIngest {
@@ -160,7 +170,8 @@ impl CsvIngest {
             lines: 0,
             piece_bytes: piece_bytes.max(1),
             max_line_bytes,
-            out: CsvChunk::default(),
+            accepted: Vec::new(),
+            spare: Vec::new(),
         }
     }
 
@@ -175,6 +186,13 @@ impl CsvIngest {
     /// nothing handed out before it.
     pub fn push(&mut self, bytes: &[u8]) -> Result<Option<CsvPiece>, TelemetryError> {
         let before = self.pending.len();
+        let wanted = before + bytes.len();
+        if wanted > self.pending.capacity() && wanted > self.piece_bytes / 16 {
+            // Room for a whole piece at once: growing by doubling would copy it several times
+            // into fresh memory.
+            let room = wanted.max(self.piece_bytes + self.piece_bytes / 8);
+            self.pending.reserve_exact(room - before);
+        }
         self.pending.extend_from_slice(bytes);
         if let Some(p) = memchr::memrchr(b'\n', bytes) {
             self.complete = before + p + 1;
@@ -237,17 +255,13 @@ impl CsvIngest {
         parsed: Result<CsvChunk, TelemetryError>,
     ) -> Result<(), TelemetryError> {
         let base = self.lines;
-        let chunk = parsed.map_err(|e| shifted(e, base))?;
+        let mut chunk = parsed.map_err(|e| shifted(e, base))?;
         self.lines += chunk.lines;
-        if self.out.samples.is_empty() {
-            let lines = self.out.lines;
-            self.out = chunk;
-            self.out.lines += lines;
-            return Ok(());
+        if self.spare.len() < 4 {
+            self.spare.push(std::mem::take(&mut chunk.buffer));
         }
-        self.out.samples.extend_from_slice(&chunk.samples);
-        for (column, more) in self.out.channels.iter_mut().zip(&chunk.channels) {
-            column.extend_from_slice(more);
+        if !chunk.samples.is_empty() {
+            self.accepted.push(chunk);
         }
         Ok(())
     }
@@ -260,8 +274,22 @@ impl CsvIngest {
                 aux: AuxColumns::new(),
             });
         };
-        let rows = self.out.samples.len();
-        let mut columns = self.out.channels.into_iter();
+        let rows: usize = self.accepted.iter().map(|c| c.samples.len()).sum();
+        let mut chunks = self.accepted.into_iter();
+        let mut out = chunks.next().unwrap_or_default();
+        if chunks.len() > 0 {
+            out.samples.reserve_exact(rows - out.samples.len());
+            for column in &mut out.channels {
+                column.reserve_exact(rows - column.len());
+            }
+            for chunk in chunks {
+                out.samples.extend_from_slice(&chunk.samples);
+                for (column, more) in out.channels.iter_mut().zip(&chunk.channels) {
+                    column.extend_from_slice(more);
+                }
+            }
+        }
+        let mut columns = out.channels.into_iter();
         let channels: Vec<Channel> = layout
             .channel_names()
             .into_iter()
@@ -273,7 +301,7 @@ impl CsvIngest {
         let aux = AuxColumns::from_channels(rows, channels)
             .map_err(|m| TelemetryError::Csv(CsvError::at_line(0, m)))?;
         Ok(TelemetryBatch {
-            samples: self.out.samples,
+            samples: out.samples,
             aux,
         })
     }
@@ -331,9 +359,9 @@ impl CsvIngest {
     /// Hands out the whole lines of `pending`. Only called after the header.
     fn cut(&mut self, then_too_long: bool) -> Option<CsvPiece> {
         let layout = self.layout.clone()?;
-        let rest = self
-            .pending
-            .split_off(self.complete.min(self.pending.len()));
+        let mut rest = self.spare.pop().unwrap_or_default();
+        rest.extend_from_slice(self.pending.get(self.complete..).unwrap_or_default());
+        self.pending.truncate(self.complete);
         let bytes = std::mem::replace(&mut self.pending, rest);
         self.complete = 0;
         Some(CsvPiece {
