@@ -33,8 +33,8 @@
 //!   catches it);
 //! - a route that is served but not in the table (mounted with a plain `.route(…)`) is refused
 //!   by [`authorize`] with a 500 before its handler runs;
-//! - a method that a known path does not declare is answered 405 (after the token check),
-//!   without calling the router.
+//! - a method that a known path does not declare is answered 405 (after the token check,
+//!   unless every method of the path is public), without calling the router.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -236,7 +236,13 @@ pub async fn authorize(
         Lookup::Declared(Access::Public) => return Ok(next.run(request).await),
         Lookup::Declared(Access::Role(role)) => role,
         Lookup::OtherMethods(methods) => {
-            authenticate(&auth.state, request.headers()).await?;
+            // A path whose every method is public (the console's) needs no token to learn that.
+            let public = methods
+                .iter()
+                .all(|m| auth.table.access(m, &route) == Some(Access::Public));
+            if !public {
+                authenticate(&auth.state, request.headers()).await?;
+            }
             return Ok(method_not_allowed(&methods));
         }
         Lookup::Undeclared => {

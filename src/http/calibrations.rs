@@ -1,7 +1,11 @@
-//! Calibration versions of a sensor: list (newest first), one version with its audit trail,
+//! Calibration versions of a sensor: list (newest first, paged with `limit` and `before`, in
+//! full or as `view=summary` digests, see [`CalibrationSummaryView`]), one version with its
+//! audit trail,
 //! the lifecycle transitions approve, reject and uplinked, and the uplink export of approved
 //! versions (`GET .../{version}/uplink?format=json|csv|bin|h`), under
 //! `/satellites/{sat}/sensors/{sensor}/calibrations`.
+
+use std::collections::HashMap;
 
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
@@ -17,8 +21,11 @@ use super::auth;
 use super::auth::Caller;
 use super::error::ErrorBody;
 use super::{ApiError, AppState, Gate};
-use crate::store::Role;
-use crate::store::{CalibrationEvent, CalibrationRecord, CalibrationStatus, Sensor, StoredVersion};
+use crate::calibration::{Fit, Method, SampleCounts, WarningCode};
+use crate::store::{
+    CalibrationEvent, CalibrationRecord, CalibrationStatus, DigestRecord, Page, Role, Sensor,
+    StoredVersion, VersionWindow, largest_sigma_units,
+};
 use crate::uplink::{UplinkError, UplinkFormat};
 
 /// The routes of this resource.
@@ -54,6 +61,13 @@ pub struct CalibrationView {
     /// Parameters, covariance, diagnostics and provenance.
     #[serde(flatten)]
     pub body: StoredVersion,
+    /// Whether a residual series is stored with the version (`GET …/{version}/residuals`
+    /// answers 404 when not: versions stored before series existed, or whose series could
+    /// not be computed).
+    pub residuals: bool,
+    /// The sensor's version in force now (the newest approved or uplinked one), `null` when
+    /// none; compare with it for Δ/σ.
+    pub in_force: Option<i64>,
     /// The lifecycle changes, oldest first (single-version responses only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub history: Option<Vec<CalibrationEvent>>,
@@ -62,6 +76,7 @@ pub struct CalibrationView {
 fn view(
     sensor: &Sensor,
     r: CalibrationRecord,
+    in_force: Option<i64>,
     history: Option<Vec<CalibrationEvent>>,
 ) -> CalibrationView {
     CalibrationView {
@@ -72,11 +87,154 @@ fn view(
         job_id: r.job_id,
         created: r.created.to_rfc3339(),
         body: r.body,
+        residuals: r.has_residuals,
+        in_force,
         history,
     }
 }
 
-/// Lists the calibration versions of a sensor, newest first (without their history).
+/// A version in the summary form of the list (`view=summary`): what the console's sensor page
+/// shows, about 0.4 kB instead of the full document's 7 kB.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CalibrationSummaryView {
+    /// Version number.
+    pub version: i64,
+    /// Lifecycle state.
+    pub status: CalibrationStatus,
+    /// The job that produced it.
+    pub job_id: Option<String>,
+    /// Computation instant, RFC 3339.
+    #[schema(format = DateTime)]
+    pub created: String,
+    /// The estimator used.
+    pub method: Method,
+    /// The fit kind.
+    pub fit: Fit,
+    /// Whether it was computed with a flight model (extra parameters in the full document).
+    pub flight_model: bool,
+    /// The job's window and the samples in it.
+    pub window: VersionWindow,
+    /// Samples given, used and rejected.
+    pub samples: SampleCounts,
+    /// Bias b (b1, b2, b3), nT, sensor frame.
+    pub bias: [f64; 3],
+    /// 3σ of b, nT (0 where not estimated).
+    pub bias_sigma3: [f64; 3],
+    /// The diagonal of D (D11, D22, D33), dimensionless.
+    pub d_diagonal: [f64; 3],
+    /// 3σ of diag(D) (0 where not estimated).
+    pub d_diagonal_sigma3: [f64; 3],
+    /// The codes of its warnings (the messages are in the full document).
+    pub warnings: Vec<WarningCode>,
+    /// The largest |Δ/σ| over the nine parameters to the version in force now (σ =
+    /// sqrt(σ² + σ_in force²)); `null` for the version in force itself, when there is none, or
+    /// when neither estimated any parameter.
+    pub max_abs_sigma_units_to_in_force: Option<f64>,
+    /// Whether a residual series is stored with it.
+    pub residuals: bool,
+}
+
+/// The version list: full documents (`view=full`, the default) or digests (`view=summary`).
+#[derive(Debug, Serialize, ToSchema)]
+#[serde(untagged)]
+pub enum CalibrationList {
+    /// `view=full`: every version's record and document.
+    Full(Vec<CalibrationView>),
+    /// `view=summary`: every version's digest.
+    Summary(Vec<CalibrationSummaryView>),
+}
+
+/// The form of the version list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ListForm {
+    /// The full documents.
+    Full,
+    /// The digests of [`CalibrationSummaryView`].
+    Summary,
+}
+
+/// The most versions one list answer holds (`limit`).
+pub const MAX_LIST_LIMIT: u32 = 10_000;
+
+/// The list query: `view`, `limit` and `before`; an unknown parameter or a bad value is a 400
+/// naming it.
+fn list_query(q: &HashMap<String, String>) -> Result<(ListForm, Page), ApiError> {
+    if let Some(unknown) = q
+        .keys()
+        .find(|k| !["view", "limit", "before"].contains(&k.as_str()))
+    {
+        return Err(ApiError::BadRequest(format!(
+            "unknown query parameter {unknown:?} (known: view, limit, before)"
+        )));
+    }
+    let form = match q.get("view").map(String::as_str) {
+        None | Some("full") => ListForm::Full,
+        Some("summary") => ListForm::Summary,
+        Some(other) => {
+            return Err(ApiError::BadRequest(format!(
+                "view must be full or summary, not {other:?}"
+            )));
+        }
+    };
+    let limit = q
+        .get("limit")
+        .map(|l| {
+            l.parse::<u32>()
+                .ok()
+                .filter(|l| (1..=MAX_LIST_LIMIT).contains(l))
+                .ok_or_else(|| {
+                    ApiError::BadRequest(format!(
+                        "limit must be an integer from 1 to {MAX_LIST_LIMIT}, not {l:?}"
+                    ))
+                })
+        })
+        .transpose()?;
+    let before = q
+        .get("before")
+        .map(|b| {
+            b.parse::<i64>().ok().filter(|b| *b >= 1).ok_or_else(|| {
+                ApiError::BadRequest(format!(
+                    "before must be a version number (an integer of at least 1), not {b:?}"
+                ))
+            })
+        })
+        .transpose()?;
+    Ok((form, Page { before, limit }))
+}
+
+fn summary(d: DigestRecord, in_force: Option<&CalibrationRecord>) -> CalibrationSummaryView {
+    let g = &d.digest;
+    let p = g.parameters();
+    let s = g.sigma3;
+    let max_abs_sigma_units_to_in_force = in_force
+        .filter(|f| f.version != d.version)
+        .and_then(|f| largest_sigma_units(&p, &s, &f.body.parameters(), &f.body.sigma3));
+    CalibrationSummaryView {
+        version: d.version,
+        status: d.status,
+        created: d.created.to_rfc3339(),
+        method: g.method,
+        fit: g.fit,
+        flight_model: g.model.is_some(),
+        window: g.window,
+        samples: g.samples,
+        bias: [p[0], p[1], p[2]],
+        bias_sigma3: [s[0], s[1], s[2]],
+        d_diagonal: [p[3], p[4], p[5]],
+        d_diagonal_sigma3: [s[3], s[4], s[5]],
+        warnings: g.warnings.iter().map(|w| w.code).collect(),
+        max_abs_sigma_units_to_in_force,
+        residuals: d.has_residuals,
+        job_id: d.job_id,
+    }
+}
+
+/// Lists the calibration versions of a sensor, newest first (without their history): in full,
+/// or as digests with `view=summary`; paged with `limit` and `before`.
+///
+/// The next page of an answer that holds `limit` versions is `before=` the smallest version
+/// number in it; an answer with fewer is the last page.
 #[utoipa::path(
     get,
     path = "/satellites/{sat}/sensors/{sensor}/calibrations",
@@ -84,24 +242,45 @@ fn view(
     params(
         ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
         ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
+        ("view" = Option<ListForm>, Query, description = "`full` (default): the documents; `summary`: the digests of `CalibrationSummaryView`."),
+        ("limit" = Option<u32>, Query, minimum = 1, maximum = 10000, description = "At most this many versions (default: all)."),
+        ("before" = Option<i64>, Query, minimum = 1, description = "Only versions numbered below this one (the next page)."),
     ),
     responses(
-        (status = 200, description = "The versions, newest first.", body = Vec<CalibrationView>),
+        (status = 200, description = "The versions, newest first: `CalibrationView`s, or `CalibrationSummaryView`s with `view=summary`.", body = CalibrationList),
+        (status = 400, description = "An unknown query parameter, `view` not `full` or `summary`, `limit` not an integer from 1 to 10000, or `before` not an integer of at least 1.", body = ErrorBody),
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
     )
 )]
 async fn list_calibrations(
     State(state): State<AppState>,
     Path((sat, sensor)): Path<(String, String)>,
-) -> Result<Json<Vec<CalibrationView>>, ApiError> {
+    Query(q): Query<HashMap<String, String>>,
+) -> Result<Json<CalibrationList>, ApiError> {
+    let (form, page) = list_query(&q)?;
     let sensor = state.store.sensor(&sat, &sensor).await?;
-    let records = state.store.calibrations(sensor.key).await?;
-    Ok(Json(
-        records
-            .into_iter()
-            .map(|r| view(&sensor, r, None))
-            .collect(),
-    ))
+    let in_force = state.store.current_calibration(sensor.key).await?;
+    let in_force_version = in_force.as_ref().map(|f| f.version);
+    Ok(Json(match form {
+        ListForm::Full => CalibrationList::Full(
+            state
+                .store
+                .calibrations(sensor.key, page)
+                .await?
+                .into_iter()
+                .map(|r| view(&sensor, r, in_force_version, None))
+                .collect(),
+        ),
+        ListForm::Summary => CalibrationList::Summary(
+            state
+                .store
+                .calibration_digests(sensor.key, page)
+                .await?
+                .into_iter()
+                .map(|d| summary(d, in_force.as_ref()))
+                .collect(),
+        ),
+    }))
 }
 
 /// One calibration version with its lifecycle history.
@@ -127,7 +306,8 @@ async fn get_calibration(
     let sensor = state.store.sensor(&sat, &sensor).await?;
     let record = state.store.calibration(sensor.key, version).await?;
     let history = state.store.calibration_events(sensor.key, version).await?;
-    Ok(Json(view(&sensor, record, Some(history))))
+    let in_force = state.store.in_force_version(sensor.key).await?;
+    Ok(Json(view(&sensor, record, in_force, Some(history))))
 }
 
 /// Optional body of a lifecycle transition (empty, `null` or this object); the actor recorded
@@ -162,8 +342,9 @@ async fn transition(
         .transition_calibration(sensor.key, version, to, &actor, request.note.as_deref())
         .await?;
     let history = state.store.calibration_events(sensor.key, version).await?;
+    let in_force = state.store.in_force_version(sensor.key).await?;
     tracing::info!(sensor = %sensor.id, version, to = %to, %actor, "calibration lifecycle change");
-    Ok(Json(view(&sensor, record, Some(history))))
+    Ok(Json(view(&sensor, record, in_force, Some(history))))
 }
 
 /// Approves a version for uplink; the sensor's other approved version becomes `superseded`.
@@ -388,8 +569,9 @@ mod tests {
             end: Epoch::from_unix_ns(1),
             body: stored,
             created: Epoch::from_unix_ns(0),
+            has_residuals: false,
         };
-        let text = serde_json::to_string(&view(&sensor, record, None)).unwrap();
+        let text = serde_json::to_string(&view(&sensor, record, Some(2), None)).unwrap();
         for member in ["\"method\"", "\"fit\"", "\"status\"", "\"bias\""] {
             assert_eq!(text.matches(member).count(), 1, "{member} in {text}");
         }

@@ -7,7 +7,7 @@ use std::str::FromStr;
 
 use sqlx::{Sqlite, Transaction};
 
-use super::{Store, StoreError, StoredVersion, decode, now};
+use super::{Store, StoreError, StoredVersion, VersionDigest, decode, now};
 use crate::time::Epoch;
 use crate::uplink::{UplinkAux, UplinkError, UplinkFields, UplinkTable};
 
@@ -121,6 +121,9 @@ pub struct CalibrationRecord {
     pub body: StoredVersion,
     /// When it was computed.
     pub created: Epoch,
+    /// Whether a residual series is stored with it (none for versions stored before series
+    /// existed, or whose series could not be computed).
+    pub has_residuals: bool,
 }
 
 impl CalibrationRecord {
@@ -167,6 +170,44 @@ impl CalibrationRecord {
     }
 }
 
+/// A page of a sensor's version list (newest first): the versions numbered below `before`
+/// (all when `None`), at most `limit` of them (all when `None`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Page {
+    /// Only versions with a smaller number.
+    pub before: Option<i64>,
+    /// At most this many.
+    pub limit: Option<u32>,
+}
+
+impl Page {
+    fn before_or_all(self) -> i64 {
+        self.before.unwrap_or(i64::MAX)
+    }
+
+    /// SQLite's `LIMIT -1` is no limit.
+    fn limit_or_all(self) -> i64 {
+        self.limit.map_or(-1, i64::from)
+    }
+}
+
+/// A version's record columns with the digest of its document (the summary form of the list).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DigestRecord {
+    /// Version number.
+    pub version: i64,
+    /// Lifecycle state.
+    pub status: CalibrationStatus,
+    /// The job that produced it.
+    pub job_id: Option<String>,
+    /// When it was computed.
+    pub created: Epoch,
+    /// Whether a residual series is stored with it.
+    pub has_residuals: bool,
+    /// What the summary shows of the document.
+    pub digest: VersionDigest,
+}
+
 /// One lifecycle change.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct CalibrationEvent {
@@ -209,7 +250,9 @@ impl TryFrom<EventRow> for CalibrationEvent {
     }
 }
 
-const COLUMNS: &str = "sensor_key, version, status, job_id, start_ns, end_ns, body, created_ns";
+const COLUMNS: &str = "sensor_key, version, status, job_id, start_ns, end_ns, body, created_ns, \
+    EXISTS (SELECT 1 FROM calibration_residuals r WHERE r.sensor_key = calibrations.sensor_key \
+    AND r.version = calibrations.version) AS has_residuals";
 
 /// A `calibrations` row as stored.
 #[derive(sqlx::FromRow)]
@@ -222,6 +265,7 @@ struct CalibrationRow {
     end_ns: i64,
     body: String,
     created_ns: i64,
+    has_residuals: bool,
 }
 
 impl TryFrom<CalibrationRow> for CalibrationRecord {
@@ -242,6 +286,7 @@ impl TryFrom<CalibrationRow> for CalibrationRecord {
             end: Epoch::from_unix_ns(row.end_ns),
             body,
             created: Epoch::from_unix_ns(row.created_ns),
+            has_residuals: row.has_residuals,
         })
     }
 }
@@ -324,18 +369,58 @@ async fn record_event(
 }
 
 impl Store {
-    /// The versions of a sensor, newest first.
+    /// The rows of a sensor's versions in `page`, newest first.
+    async fn page_rows(
+        &self,
+        sensor_key: i64,
+        page: Page,
+    ) -> Result<Vec<CalibrationRow>, StoreError> {
+        Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+            "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? AND version < ? ORDER BY version DESC LIMIT ?"
+        )))
+        .bind(sensor_key)
+        .bind(page.before_or_all())
+        .bind(page.limit_or_all())
+        .fetch_all(self.pool())
+        .await?)
+    }
+
+    /// The versions of a sensor in `page`, newest first.
     pub async fn calibrations(
         &self,
         sensor_key: i64,
+        page: Page,
     ) -> Result<Vec<CalibrationRecord>, StoreError> {
-        let rows: Vec<CalibrationRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? ORDER BY version DESC"
-        )))
-        .bind(sensor_key)
-        .fetch_all(self.pool())
-        .await?;
+        let rows = self.page_rows(sensor_key, page).await?;
         rows.into_iter().map(CalibrationRecord::try_from).collect()
+    }
+
+    /// The digests of the versions of a sensor in `page`, newest first: the record columns and
+    /// [`VersionDigest`] of each document, without its history.
+    pub async fn calibration_digests(
+        &self,
+        sensor_key: i64,
+        page: Page,
+    ) -> Result<Vec<DigestRecord>, StoreError> {
+        let rows = self.page_rows(sensor_key, page).await?;
+        rows.into_iter()
+            .map(|row| {
+                let digest = VersionDigest::from_json(&row.body).map_err(|e| {
+                    StoreError::Corrupt(format!(
+                        "calibration version {} of sensor {}: {e}",
+                        row.version, row.sensor_key
+                    ))
+                })?;
+                Ok(DigestRecord {
+                    version: row.version,
+                    status: row.status,
+                    job_id: row.job_id,
+                    created: Epoch::from_unix_ns(row.created_ns),
+                    has_residuals: row.has_residuals,
+                    digest,
+                })
+            })
+            .collect()
     }
 
     /// One version.
@@ -367,6 +452,17 @@ impl Store {
         .fetch_optional(self.pool())
         .await?;
         row.map(CalibrationRecord::try_from).transpose()
+    }
+
+    /// The number of the version in force (the newest approved or uplinked one), without
+    /// reading its document.
+    pub async fn in_force_version(&self, sensor_key: i64) -> Result<Option<i64>, StoreError> {
+        Ok(sqlx::query_scalar(
+            "SELECT MAX(version) FROM calibrations WHERE sensor_key = ? AND status IN ('approved', 'uplinked')",
+        )
+        .bind(sensor_key)
+        .fetch_one(self.pool())
+        .await?)
     }
 
     /// Moves a version to `to`, recording who and when. Approving supersedes the sensor's other

@@ -39,7 +39,9 @@ use sqlx::migrate::{Migration, MigrationType, Migrator};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{SqlSafeStr, SqlitePool};
 
-pub use calibrations::{CalibrationEvent, CalibrationRecord, CalibrationStatus, NewCalibration};
+pub use calibrations::{
+    CalibrationEvent, CalibrationRecord, CalibrationStatus, DigestRecord, NewCalibration, Page,
+};
 pub use earth_orientation::{EarthOrientationRecord, StoredEarthOrientation};
 pub use ephemerides::{EphemerisRecord, NewEphemeris, sha256_hex};
 pub use fleet::{FleetSatellite, FleetSensor, VersionSummary};
@@ -53,7 +55,8 @@ pub use telemetry::IngestCounts;
 pub use tokens::{Role, Token};
 pub use version_document::{
     Difference, EarthOrientationSource, EarthOrientationUsed, EphemerisSpanUsed, EphemerisUsed,
-    IndexUsed, NamedParameter, ParameterDifference, StoredVersion, VersionModel, VersionWindow,
+    IndexUsed, NamedParameter, ParameterDifference, StoredVersion, VersionDigest, VersionModel,
+    VersionWindow, largest_sigma_units,
 };
 
 use crate::time::Epoch;

@@ -267,21 +267,76 @@ pub struct ParameterDifference {
     pub sigma_units: f64,
 }
 
+/// The nine parameters of (b, D) in order: b1, b2, b3, D11, D22, D33, D12, D13, D23.
+fn nine(bias: &[f64; 3], d: &[[f64; 3]; 3]) -> [f64; 9] {
+    [
+        bias[0], bias[1], bias[2], d[0][0], d[1][1], d[2][2], d[0][1], d[0][2], d[1][2],
+    ]
+}
+
+/// The largest |Δ/σ| between two parameter sets (nine values and their 3σ each, in the
+/// parameter order), σ = sqrt(σ_a² + σ_b²), over the parameters where σ > 0; `None` when there
+/// is none. The same measure as [`Difference::max_abs_sigma_units`].
+pub fn largest_sigma_units(
+    a: &[f64; 9],
+    a_sigma3: &[f64; 9],
+    b: &[f64; 9],
+    b_sigma3: &[f64; 9],
+) -> Option<f64> {
+    let mut largest: Option<f64> = None;
+    for i in 0..9 {
+        let (sa, sb) = (a_sigma3[i] / 3.0, b_sigma3[i] / 3.0);
+        let sigma = (sa * sa + sb * sb).sqrt();
+        if sigma > 0.0 {
+            let units = ((a[i] - b[i]) / sigma).abs();
+            largest = Some(largest.map_or(units, |m| m.max(units)));
+        }
+    }
+    largest
+}
+
+/// What the summary form of the version list reads of a stored document: the members the
+/// console's sensor page shows (the rest of the document is skipped unparsed).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct VersionDigest {
+    /// The estimator used.
+    pub method: Method,
+    /// The fit kind.
+    pub fit: Fit,
+    /// Bias b, nT, sensor frame.
+    pub bias: [f64; 3],
+    /// Symmetric D, dimensionless.
+    pub d: [[f64; 3]; 3],
+    /// 3σ bounds of the nine parameters (zeros where not estimated).
+    pub sigma3: [f64; 9],
+    /// Samples given, used and rejected.
+    pub samples: SampleCounts,
+    /// The warnings.
+    pub warnings: Vec<Warning>,
+    /// The job's window.
+    pub window: VersionWindow,
+    /// Present for a flight-model version (its content is not read).
+    #[serde(default)]
+    pub model: Option<serde::de::IgnoredAny>,
+}
+
+impl VersionDigest {
+    /// The nine parameters in order: b1, b2, b3, D11, D22, D33, D12, D13, D23.
+    pub fn parameters(&self) -> [f64; 9] {
+        nine(&self.bias, &self.d)
+    }
+
+    /// Reads the digest of a stored document; a missing or mistyped member is an error
+    /// naming it.
+    pub fn from_json(text: &str) -> Result<Self, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+}
+
 impl StoredVersion {
     /// The nine parameters in order: b1, b2, b3, D11, D22, D33, D12, D13, D23.
     pub fn parameters(&self) -> [f64; 9] {
-        let d = &self.d;
-        [
-            self.bias[0],
-            self.bias[1],
-            self.bias[2],
-            d[0][0],
-            d[1][1],
-            d[2][2],
-            d[0][1],
-            d[0][2],
-            d[1][2],
-        ]
+        nine(&self.bias, &self.d)
     }
 
     /// Reads a stored document; a missing or mistyped member is an error naming it.

@@ -61,6 +61,7 @@ async function render() {
   const gen = generation;
   const path = decodeURI(location.pathname);
   loginSection.hidden = true;
+  delete page.dataset.rendered;
   page.hidden = false;
   nav.hidden = false;
   logoutButton.hidden = false;

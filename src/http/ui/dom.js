@@ -73,3 +73,10 @@ export function loading(what = "Loading…") {
 export function errorBox(message) {
   return h("p", { class: "error", role: "alert" }, message);
 }
+
+/** Marks the page `name` as rendered: `data-rendered` on `root` and the Performance API mark
+ * `magcal-rendered-{name}` (its `startTime` is the time since the navigation began, ms). */
+export function rendered(root, name) {
+  root.dataset.rendered = name;
+  performance.mark(`magcal-rendered-${name}`);
+}

@@ -10,11 +10,6 @@ export function values(v) {
   return [v.bias[0], v.bias[1], v.bias[2], d[0][0], d[1][1], d[2][2], d[0][1], d[0][2], d[1][2]];
 }
 
-/** The version in force among `versions` (uplinked, else approved), or null. */
-export function inForce(versions) {
-  return versions.find((x) => x.status === "uplinked") || versions.find((x) => x.status === "approved") || null;
-}
-
 /** Per parameter Δ = v − ref and Δ/σ with σ = √(σ_v² + σ_ref²) (σ = 3σ/3); null without ref. */
 export function compare(v, ref) {
   if (!ref || ref.version === v.version) return null;

@@ -168,15 +168,3 @@ export function histogram(opts, series) {
   g.push(legend(series));
   return svg(opts.title || opts.xLabel, g);
 }
-
-/** Bins `values` into `n` equal bins over [lo, hi] (counts weighted by `weights`). */
-export function binValues(values, weights, lo, hi, n) {
-  const w = (hi - lo) / n || 1;
-  const bins = Array.from({ length: n }, (_, k) => ({ x0: lo + k * w, x1: lo + (k + 1) * w, count: 0 }));
-  values.forEach((v, i) => {
-    if (!Number.isFinite(v)) return;
-    const k = Math.min(n - 1, Math.max(0, Math.floor((v - lo) / w)));
-    bins[k].count += weights ? weights[i] : 1;
-  });
-  return bins;
-}

@@ -1,44 +1,58 @@
 // The residual plots of a version: the scalar residual |B| − |R| before and after calibration
-// against time and against magnetic latitude (bin means with min–max bands), and a histogram.
+// against time and against magnetic latitude (bin means with min–max bands), and the
+// distribution of each as a histogram panel of its own.
 
-import * as api from "./api.js";
 import { h, num, errorBox } from "./dom.js";
-import { linePlot, histogram, binValues } from "./plot.js";
+import { linePlot, histogram } from "./plot.js";
 
 const SERIES = [["before", "before calibration", 0], ["after", "after calibration", 1]];
 
-function histogramSeries(data) {
-  // The service's histograms ({before, after}: {bins: [{lower_nt, upper_nt, samples}]}) when
-  // it sends them, else one from the time bins' means weighted by their sample counts.
+/**
+ * One histogram panel per residual, each over its own range: the service bins each residual
+ * over ±4 times its own RMS (before: hundreds of nT, after: a few), so on a shared axis the
+ * after-calibration distribution is one narrow bar. Each panel is trimmed to its non-empty
+ * bins (one empty bin of margin each side), and says how many samples fell outside.
+ */
+function histogramPanels(data) {
   const hs = data.histogram;
-  if (hs && hs.before && hs.after) {
-    return SERIES.map(([key, name, index]) => ({
-      name, index, bins: hs[key].bins.map((b) => ({ x0: b.lower_nt, x1: b.upper_nt, count: b.samples })),
-    }));
-  }
-  const all = data.bins.flatMap((b) => [b.before.mean, b.after.mean]).filter(Number.isFinite);
-  const weights = data.bins.map((b) => b.samples ?? 1);
-  return SERIES.map(([key, name, index]) => ({
-    name, index, bins: binValues(data.bins.map((b) => b[key].mean), weights, Math.min(...all), Math.max(...all), 40),
-  }));
+  return SERIES.map(([key, name, index]) => {
+    const hist = hs[key];
+    let first = hist.bins.findIndex((b) => b.samples > 0);
+    let last = hist.bins.length - 1 - [...hist.bins].reverse().findIndex((b) => b.samples > 0);
+    if (first < 0) [first, last] = [0, hist.bins.length - 1];
+    const shown = hist.bins.slice(Math.max(0, first - 1), Math.min(hist.bins.length, last + 2));
+    const outside = hist.below + hist.above;
+    return h("figure", { class: "histogram", "data-series": key },
+      histogram({ title: `Distribution ${name}`, xLabel: "|B| − |R| (nT)", yLabel: "samples" },
+        [{ name, index, bins: shown.map((b) => ({ x0: b.lower_nt, x1: b.upper_nt, count: b.samples })) }]),
+      h("figcaption", { class: "hint" }, outside
+        ? `${outside} samples outside the binned range (${hist.below} below, ${hist.above} above).`
+        : "Every sample is inside the binned range."));
+  });
 }
 
-/** Fetches the residual series from `path` and draws the three plots into `section`. */
-export async function residualPlots(section, path, ctx) {
+/**
+ * Draws the residual series into `section` once `series` (the pending `GET …/residuals`, or
+ * null when the version has none stored) resolves.
+ */
+export async function residualPlots(section, series, ctx) {
+  if (series === null) {
+    section.lastChild.remove();
+    section.append(h("p", { class: "empty", id: "no-residuals" }, "No residual series for this version (it was stored before the service kept them, or they could not be computed)."));
+    return;
+  }
   let data;
   try {
-    data = await api.get(path);
+    data = await series;
   } catch (e) {
     if (!ctx.alive()) return;
     section.lastChild.remove();
-    section.append(e.status === 404
-      ? h("p", { class: "empty" }, "No residual series is stored for this version (computed before the service kept them).")
-      : errorBox(e.message));
+    section.append(errorBox(e.message));
     return;
   }
   if (!ctx.alive()) return;
   section.lastChild.remove();
-  const bins = data.bins || [];
+  const bins = data.bins;
   if (bins.length === 0) {
     section.append(h("p", { class: "empty" }, "The residual series is empty."));
     return;
@@ -47,21 +61,15 @@ export async function residualPlots(section, path, ctx) {
   const byTime = SERIES.map(([key, name, index]) => ({
     name, index, points: bins.map((b) => ({ x: t(b), y: b[key].mean, lo: b[key].min, hi: b[key].max })),
   }));
-  // Against latitude: the service's latitude bins when it sends them (mean with min–max),
-  // else the time bins' means as points.
-  const lat = data.latitude_bins && data.latitude_bins.length ? data.latitude_bins : null;
   const byLat = SERIES.map(([key, name, index]) => ({
-    name, index, points: lat
-      ? lat.map((b) => ({ x: b.magnetic_latitude_deg, y: b[key].mean, lo: b[key].min, hi: b[key].max }))
-      : bins.map((b) => ({ x: b.magnetic_latitude_deg, y: b[key].mean })),
+    name, index, points: data.latitude_bins.map((b) => ({ x: b.magnetic_latitude_deg, y: b[key].mean, lo: b[key].min, hi: b[key].max })),
   }));
-  const samples = data.samples ?? bins.reduce((n, b) => n + (b.samples || 0), 0);
   section.append(
-    h("p", { class: "hint" }, `${bins.length} bins${samples ? ` of ${samples} samples` : ""}; lines are bin means, bands the bin minimum to maximum.`),
+    h("p", { class: "hint" }, `${bins.length} bins of ${data.samples} samples; lines are bin means, bands the bin minimum to maximum.`),
     h("div", { class: "plots" },
       linePlot({ title: "Residual against time", xLabel: "time (UTC)", yLabel: "|B| − |R| (nT)", time: true }, byTime),
-      linePlot({ title: "Residual against magnetic latitude", xLabel: "magnetic (dipole) latitude (°)", yLabel: "|B| − |R| (nT)", scatter: !lat }, byLat),
-      histogram({ title: "Distribution of the residual", xLabel: "|B| − |R| (nT)", yLabel: "samples" }, histogramSeries(data))),
+      linePlot({ title: "Residual against magnetic latitude", xLabel: "magnetic (dipole) latitude (°)", yLabel: "|B| − |R| (nT)" }, byLat),
+      ...histogramPanels(data)),
     h("p", { class: "hint" }, `RMS of the bin means: before ${num(rms(bins, "before"), 4)} nT, after ${num(rms(bins, "after"), 4)} nT.`));
 }
 

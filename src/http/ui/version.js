@@ -2,8 +2,8 @@
 // warnings, the residual plots, the lifecycle actions, the history and the uplink exports.
 
 import * as api from "./api.js";
-import { h, badge, num, when, loading, table, errorBox } from "./dom.js";
-import { NAMES, UNITS, values, inForce, compare } from "./params.js";
+import { h, badge, num, when, loading, table, errorBox, rendered } from "./dom.js";
+import { NAMES, UNITS, values, compare } from "./params.js";
 import { residualPlots } from "./residuals.js";
 
 export const NAV = "fleet";
@@ -117,13 +117,16 @@ export async function render(root, { sat, sensor, version }, ctx) {
     h("a", { href: `/ui${base}` }, sensor), " / ", `v${version}`));
   const status = loading();
   root.append(status);
-  const [v, versions] = await Promise.all([
-    api.get(`${base}/calibrations/${version}`),
-    api.get(`${base}/calibrations`),
-  ]);
+  const v = await api.get(`${base}/calibrations/${version}`);
+  if (!ctx.alive()) return;
+  // The residual series (only when one is stored: no request that must fail) and the version
+  // in force (to compare with) are fetched together.
+  const series = v.residuals ? api.get(`${base}/calibrations/${v.version}/residuals?points=300`) : null;
+  if (series) series.catch(() => {});
+  const force = v.in_force === null ? null
+    : v.in_force === v.version ? v : await api.get(`${base}/calibrations/${v.in_force}`);
   if (!ctx.alive()) return;
   status.remove();
-  const force = inForce(versions);
   root.append(h("h1", {}, `Version ${v.version}`, " ", h("span", { id: "status", "data-status": v.status }, badge(v.status)),
     h("small", {}, ` ${sensor} on ${sat}, computed ${when(v.created)}`)));
   const msg = h("p", { id: "action-message", role: "alert" });
@@ -161,5 +164,6 @@ export async function render(root, { sat, sensor, version }, ctx) {
   root.append(diagnostics(v));
   root.append(history(v));
   root.append(exportsSection(v, base));
-  residualPlots(residuals, `${base}/calibrations/${v.version}/residuals?points=300`, ctx);
+  await residualPlots(residuals, series, ctx);
+  if (ctx.alive()) rendered(root, "version");
 }

@@ -102,7 +102,8 @@ async fn the_quick_start_through_the_console() {
     assert_eq!(jobs[0]["calibration_version"], 1);
     browser.screenshot("jobs").await;
 
-    // The version: three residual plots, nine parameters, the candidate's actions.
+    // The version: four residual plots (against time and latitude, both residuals each; one
+    // histogram panel per residual), nine parameters, the candidate's actions.
     browser
         .wait("#recent a.version-link")
         .await
@@ -112,18 +113,31 @@ async fn the_quick_start_through_the_console() {
     browser.wait("#status[data-status=\"candidate\"]").await;
     browser
         .until(
-            "return document.querySelectorAll('#residuals svg.plot').length === 3",
+            "return document.querySelectorAll('#residuals svg.plot').length === 4",
             Duration::from_secs(10),
-            "three residual plots",
+            "four residual plots",
         )
         .await;
     let plots = browser
-        .js("return [...document.querySelectorAll('#residuals svg.plot')].map(s => [s.getAttribute('aria-label'), s.querySelectorAll('.legend').length, s.querySelectorAll('text.tick').length, s.querySelectorAll('polyline, circle, rect.bar').length])", vec![])
+        .js("return [...document.querySelectorAll('#residuals svg.plot')].map(s => [s.getAttribute('aria-label'), s.querySelectorAll('.legend').length, s.querySelectorAll('text.tick').length, s.querySelectorAll('polyline, circle, rect.bar').length, Math.max(0, ...[...s.querySelectorAll('rect.bar')].map(r => Number(r.getAttribute('width'))))])", vec![])
         .await;
-    for p in plots.as_array().unwrap() {
-        assert_eq!(p[1], 2, "{p}: a legend of before and after");
+    let plots = plots.as_array().unwrap();
+    for (k, p) in plots.iter().enumerate() {
+        let legend = if k < 2 { 2 } else { 1 };
+        assert_eq!(p[1], legend, "{p}: a legend of the residuals drawn");
         assert!(p[2].as_u64().unwrap() >= 6, "{p}: axis ticks");
         assert!(p[3].as_u64().unwrap() >= 2, "{p}: data drawn");
+    }
+    // Each distribution fills its own panel: several bars, none a hairline (of 640 units).
+    for p in &plots[2..] {
+        assert!(
+            p[3].as_u64().unwrap() >= 5,
+            "{p}: a distribution, not a spike"
+        );
+        assert!(
+            p[4].as_f64().unwrap() >= 6.0,
+            "{p}: bars wide enough to read"
+        );
     }
     let rows = browser
         .js("return [...document.querySelectorAll('#parameters tbody tr')].map(r => r.dataset.parameter)", vec![])

@@ -66,14 +66,30 @@ async fn the_console_is_public_and_every_deep_link_serves_the_shell() {
         .await
         .unwrap();
     assert_eq!(r.status(), 401);
-    // Another method on a console path is 405 (after the token check, as on every path).
-    let r = server
-        .client
-        .post(format!("{}/ui/", server.root))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 405);
+    // Another method on a console path is 405 with the JSON error body, without a token (the
+    // console is public, GET and HEAD only) and with one.
+    for (method, path) in [
+        (reqwest::Method::POST, "/ui/"),
+        (reqwest::Method::POST, "/"),
+        (reqwest::Method::PUT, "/ui/jobs"),
+        (reqwest::Method::DELETE, "/ui/assets/app.js"),
+        (reqwest::Method::PATCH, "/ui/satellites/sim-1/sensors/mag-1"),
+    ] {
+        for client in [&http, &server.client] {
+            let r = client
+                .request(method.clone(), format!("{}{path}", server.root))
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 405, "{method} {path}");
+            assert_eq!(header(&r, "allow"), "GET,HEAD", "{method} {path}");
+            let body: serde_json::Value = r.json().await.unwrap();
+            assert_eq!(
+                body["error"]["code"], "method_not_allowed",
+                "{method} {path}: {body}"
+            );
+        }
+    }
     server.stop().await;
 }
 

@@ -101,6 +101,7 @@ pub fn from_version(
         end: Epoch::parse_rfc3339(WINDOW_END).unwrap(),
         body: serde_json::from_value::<StoredVersion>(body.clone()).unwrap(),
         created: Epoch::parse_rfc3339(WINDOW_END).unwrap(),
+        has_residuals: false,
     };
     record.uplink_table(satellite, sensor)
 }
