@@ -24,8 +24,9 @@ use super::{ApiError, AppState, Gate};
 use crate::calibration::{Fit, Method, SampleCounts, WarningCode};
 use crate::store::{
     CalibrationEvent, CalibrationRecord, CalibrationStatus, DigestRecord, Page, Role, Sensor,
-    StoredVersion, VersionWindow, largest_sigma_units,
+    StoredVersion, largest_sigma_units,
 };
+use crate::time::Epoch;
 use crate::uplink::{UplinkError, UplinkFormat};
 
 /// The routes of this resource.
@@ -94,15 +95,14 @@ fn view(
 }
 
 /// A version in the summary form of the list (`view=summary`): what the console's sensor page
-/// shows, about 0.4 kB instead of the full document's 7 kB.
+/// shows, about 0.5 kB instead of the full document's 7 kB. Its numbers are single precision
+/// (about 7 significant digits, for tables and plots; the full document has them in double).
 #[derive(Debug, Serialize, ToSchema)]
 pub struct CalibrationSummaryView {
     /// Version number.
     pub version: i64,
     /// Lifecycle state.
     pub status: CalibrationStatus,
-    /// The job that produced it.
-    pub job_id: Option<String>,
     /// Computation instant, RFC 3339.
     #[schema(format = DateTime)]
     pub created: String,
@@ -112,26 +112,35 @@ pub struct CalibrationSummaryView {
     pub fit: Fit,
     /// Whether it was computed with a flight model (extra parameters in the full document).
     pub flight_model: bool,
-    /// The job's window and the samples in it.
-    pub window: VersionWindow,
+    /// The job's window.
+    pub window: SummaryWindow,
     /// Samples given, used and rejected.
     pub samples: SampleCounts,
     /// Bias b (b1, b2, b3), nT, sensor frame.
-    pub bias: [f64; 3],
+    pub bias: [f32; 3],
     /// 3σ of b, nT (0 where not estimated).
-    pub bias_sigma3: [f64; 3],
+    pub bias_sigma3: [f32; 3],
     /// The diagonal of D (D11, D22, D33), dimensionless.
-    pub d_diagonal: [f64; 3],
+    pub d_diagonal: [f32; 3],
     /// 3σ of diag(D) (0 where not estimated).
-    pub d_diagonal_sigma3: [f64; 3],
+    pub d_diagonal_sigma3: [f32; 3],
     /// The codes of its warnings (the messages are in the full document).
     pub warnings: Vec<WarningCode>,
     /// The largest |Δ/σ| over the nine parameters to the version in force now (σ =
     /// sqrt(σ² + σ_in force²)); `null` for the version in force itself, when there is none, or
     /// when neither estimated any parameter.
-    pub max_abs_sigma_units_to_in_force: Option<f64>,
-    /// Whether a residual series is stored with it.
-    pub residuals: bool,
+    pub max_abs_sigma_units_to_in_force: Option<f32>,
+}
+
+/// The window of a version's job, in the summary form.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct SummaryWindow {
+    /// Window start (inclusive), RFC 3339.
+    #[schema(value_type = String, format = DateTime)]
+    pub start: Epoch,
+    /// Window end (exclusive), RFC 3339.
+    #[schema(value_type = String, format = DateTime)]
+    pub end: Epoch,
 }
 
 /// The version list: full documents (`view=full`, the default) or digests (`view=summary`).
@@ -203,6 +212,11 @@ fn list_query(q: &HashMap<String, String>) -> Result<(ListForm, Page), ApiError>
     Ok((form, Page { before, limit }))
 }
 
+/// Three values in single precision (the summary's).
+fn single(v: [f64; 3]) -> [f32; 3] {
+    v.map(|x| x as f32)
+}
+
 fn summary(d: DigestRecord, in_force: Option<&CalibrationRecord>) -> CalibrationSummaryView {
     let g = &d.digest;
     let p = g.parameters();
@@ -217,16 +231,17 @@ fn summary(d: DigestRecord, in_force: Option<&CalibrationRecord>) -> Calibration
         method: g.method,
         fit: g.fit,
         flight_model: g.model.is_some(),
-        window: g.window,
+        window: SummaryWindow {
+            start: g.window.start,
+            end: g.window.end,
+        },
         samples: g.samples,
-        bias: [p[0], p[1], p[2]],
-        bias_sigma3: [s[0], s[1], s[2]],
-        d_diagonal: [p[3], p[4], p[5]],
-        d_diagonal_sigma3: [s[3], s[4], s[5]],
+        bias: single([p[0], p[1], p[2]]),
+        bias_sigma3: single([s[0], s[1], s[2]]),
+        d_diagonal: single([p[3], p[4], p[5]]),
+        d_diagonal_sigma3: single([s[3], s[4], s[5]]),
         warnings: g.warnings.iter().map(|w| w.code).collect(),
-        max_abs_sigma_units_to_in_force,
-        residuals: d.has_residuals,
-        job_id: d.job_id,
+        max_abs_sigma_units_to_in_force: max_abs_sigma_units_to_in_force.map(|m| m as f32),
     }
 }
 
@@ -547,7 +562,6 @@ async fn export_uplink(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::time::Epoch;
 
     #[test]
     fn a_view_repeats_no_member_of_the_stored_body() {

@@ -22,6 +22,7 @@ const ACTIONS = {
   approved: [["uplinked", "Mark uplinked"], ["reject", "Reject"]],
   uplinked: [],
   rejected: [],
+  superseded: [],
 };
 
 function parametersTable(v, force) {

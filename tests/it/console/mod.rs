@@ -1,12 +1,15 @@
 //! The operator console (issue 16): its routes over plain HTTP (`routes`), and the console in
 //! headless Chromium (`browser`: chromedriver + fantoccini): the README's quick start through
 //! the console (`quick_start`), what a role is offered and what a revoked token gets (`roles`).
-//! The browser tests write the screenshots of `docs/screenshots/`.
+//! The browser tests write the screenshots of `docs/screenshots/`. On a loaded database (1000
+//! versions, [`seed`]): the list's summary form and paging, and every page rendered (`loaded`).
 
 mod browser;
+mod loaded;
 mod quick_start;
 mod roles;
 mod routes;
+pub mod seed;
 
 use crate::support::TestServer;
 
