@@ -11,7 +11,6 @@
 //! first. Run: `cargo bench --bench console` (under a minute).
 
 #[path = "../tests/it/support/mod.rs"]
-#[allow(dead_code)]
 mod support;
 
 #[path = "../tests/it/console/seed.rs"]
