@@ -245,11 +245,11 @@ fn summary(d: DigestRecord, in_force: Option<&CalibrationRecord>) -> Calibration
     }
 }
 
-/// Lists the calibration versions of a sensor, newest first (without their history): in full,
-/// or as digests with `view=summary`; paged with `limit` and `before`.
+/// Lists the calibration versions of a sensor, newest first, in full or as summaries.
 ///
-/// The next page of an answer that holds `limit` versions is `before=` the smallest version
-/// number in it; an answer with fewer is the last page.
+/// Without their history; `view=summary` gives the digests of `CalibrationSummaryView`;
+/// `limit` and `before` page the list. The next page of an answer that holds `limit` versions
+/// is `before=` the smallest version number in it; an answer with fewer is the last page.
 #[utoipa::path(
     get,
     path = "/satellites/{sat}/sensors/{sensor}/calibrations",
@@ -257,7 +257,7 @@ fn summary(d: DigestRecord, in_force: Option<&CalibrationRecord>) -> Calibration
     params(
         ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
         ("sensor" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Sensor id."),
-        ("view" = Option<ListForm>, Query, description = "`full` (default): the documents; `summary`: the digests of `CalibrationSummaryView`."),
+        ("view" = Option<String>, Query, pattern = "^(full|summary)$", description = "`full` (default): the documents; `summary`: the digests of `CalibrationSummaryView`."),
         ("limit" = Option<u32>, Query, minimum = 1, maximum = 10000, description = "At most this many versions (default: all)."),
         ("before" = Option<i64>, Query, minimum = 1, description = "Only versions numbered below this one (the next page)."),
     ),

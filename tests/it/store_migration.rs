@@ -39,7 +39,10 @@ async fn versions_written_before_the_typed_schema_read_back_unchanged() {
         let (old, new) = (old.as_object().unwrap(), new.as_object().unwrap());
         let mut old_keys: Vec<_> = old.keys().map(String::as_str).collect();
         let mut new_keys: Vec<_> = new.keys().map(String::as_str).collect();
-        old_keys.push("diagnostics");
+        // And what the API says beside the document: no residual series (stored before
+        // they existed) and the version in force.
+        old_keys.extend(["diagnostics", "residuals", "in_force"]);
+        assert_eq!(new["residuals"], false, "version {version}");
         old_keys.sort();
         new_keys.sort();
         assert_eq!(
