@@ -474,6 +474,7 @@ mod tests {
             )
             .await
             .unwrap();
-        assert_eq!(response.status(), StatusCode::UNAUTHORIZED);
+        // Every method of the path is public: another one is 405 whatever the token.
+        assert_eq!(response.status(), StatusCode::METHOD_NOT_ALLOWED);
     }
 }
