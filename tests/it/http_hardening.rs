@@ -26,15 +26,15 @@ fn assert_json_4xx(what: &str, status: u16, body: &Value) {
 
 /// `n` CSV samples one second apart from `t0_s` seconds after 2026-06-01T00:00:00Z.
 fn csv(n: usize, t0_s: u64, value: f64) -> String {
+    use std::fmt::Write as _;
     let mut s = String::with_capacity(n * 48 + 32);
     s.push_str("time,bx_nt,by_nt,bz_nt\n");
+    let base = magcal::time::Epoch::parse_rfc3339("2026-06-01T00:00:00Z").unwrap();
     for k in 0..n as u64 {
-        s.push_str(&format!(
-            "{},{value},{},{}\n",
-            epoch(t0_s + k),
-            value + 1.0,
-            value + 2.0
-        ));
+        let t = base
+            .checked_add_ns(i64::try_from(t0_s + k).unwrap() * 1_000_000_000)
+            .unwrap();
+        let _ = writeln!(s, "{t},{value},{},{}", value + 1.0, value + 2.0);
     }
     s
 }
@@ -156,7 +156,8 @@ async fn under_a_one_second_timeout_a_408_never_leaves_data_and_a_200_stores_eve
     // Batches that grow until several straddle the deadline, two at a time so that they
     // compete for the database, each in its own time range.
     let mut n = 20_000usize;
-    while timed_out < 3 && n <= 1_280_000 {
+    // (Ingest runs at about 2 M samples/s, so the deadline is reached by a few million.)
+    while timed_out < 3 && n <= 5_120_000 {
         let batches: Vec<(u64, usize)> = vec![(t0, n), (t0 + n as u64, n + n / 3)];
         t0 += (n + n / 3 + n) as u64 + 10;
         let sends = batches.iter().map(|&(start, count)| {
@@ -189,7 +190,7 @@ async fn under_a_one_second_timeout_a_408_never_leaves_data_and_a_200_stores_eve
     assert!(ok > 0, "no batch completed within 1 s");
     assert!(
         timed_out > 0,
-        "no batch of up to 1.7 million samples timed out"
+        "no batch of up to 6.8 million samples timed out"
     );
 }
 
