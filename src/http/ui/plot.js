@@ -139,11 +139,15 @@ export function errorBarPlot(opts, series) {
     const cls = `series-${se.index ?? i}`;
     const pts = se.points.filter((p) => Number.isFinite(p.y));
     if (pts.length > 1) g.push(s("polyline", { class: `line thin ${cls}`, points: pts.map((p) => `${X(p.x).toFixed(1)},${Y(p.y).toFixed(1)}`).join(" ") }));
-    const dots = pts.length <= 200;
-    for (const p of pts) {
-      const x = X(p.x).toFixed(1);
-      if (p.err > 0) g.push(s("line", { class: `errbar ${cls}`, x1: x, x2: x, y1: Y(p.y - p.err).toFixed(1), y2: Y(p.y + p.err).toFixed(1) }));
-      if (dots) g.push(s("circle", { class: `dot ${cls}`, cx: x, cy: Y(p.y).toFixed(1), r: 2.5 }));
+    // All bars of a series are one path (a vertical segment each): a thousand versions are
+    // one element per series, not a thousand.
+    const bars = pts.filter((p) => p.err > 0);
+    if (bars.length) {
+      const d = bars.map((p) => `M${X(p.x).toFixed(1)} ${Y(p.y - p.err).toFixed(1)}V${Y(p.y + p.err).toFixed(1)}`).join("");
+      g.push(s("path", { class: `errbar ${cls}`, d, "data-bars": bars.length }));
+    }
+    if (pts.length <= 200) {
+      for (const p of pts) g.push(s("circle", { class: `dot ${cls}`, cx: X(p.x).toFixed(1), cy: Y(p.y).toFixed(1), r: 2.5 }));
     }
   });
   g.push(legend(series));

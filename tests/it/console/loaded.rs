@@ -264,7 +264,7 @@ async fn the_console_renders_a_loaded_sensor_completely() {
 
     let sensor_ms = rendered(&browser, root, &format!("/ui{SENSOR}"), "sensor").await;
     let counts = browser
-        .js("return [document.querySelectorAll('#trend svg.plot').length, document.querySelectorAll('#versions tbody tr').length, document.querySelectorAll('#trend .errbar').length]", vec![])
+        .js("return [document.querySelectorAll('#trend svg.plot').length, document.querySelectorAll('#versions tbody tr').length, [...document.querySelectorAll('#trend .errbar')].reduce((n, e) => n + Number(e.dataset.bars), 0)]", vec![])
         .await;
     assert_eq!(counts[0], 2, "two trend plots");
     assert_eq!(counts[1], 50, "the newest 50 rows");
