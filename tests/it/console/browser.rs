@@ -189,6 +189,13 @@ impl Browser {
     /// Logs in through the form with `token`.
     pub async fn login(&self, root: &str, token: &str) {
         self.goto(&format!("{root}/ui/")).await;
+        self.submit_token(token).await;
+        self.wait("#logout:not([hidden])").await;
+    }
+
+    /// Types `token` into the login form of the page shown and submits it (whatever the
+    /// answer).
+    pub async fn submit_token(&self, token: &str) {
         let input = self.wait("#login input[name=\"token\"]").await;
         input.send_keys(token).await.unwrap();
         self.wait("#login-form button[type=\"submit\"]")
@@ -196,7 +203,6 @@ impl Browser {
             .click()
             .await
             .unwrap();
-        self.wait("#logout:not([hidden])").await;
     }
 
     /// Writes a PNG screenshot of the window to `docs/screenshots/{name}.png`.

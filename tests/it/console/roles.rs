@@ -117,18 +117,7 @@ async fn a_token_that_expires_while_a_page_is_open_returns_to_the_login() {
         Value::Null
     );
     // Logging in again with it is refused with the same reason.
-    browser
-        .wait("#token-input")
-        .await
-        .send_keys(&day_pass)
-        .await
-        .unwrap();
-    browser
-        .wait("#login-form button[type=\"submit\"]")
-        .await
-        .click()
-        .await
-        .unwrap();
+    browser.submit_token(&day_pass).await;
     browser
         .until(
             "return document.querySelector('#login-error').textContent.includes('Refused: this token expired at')",
@@ -192,18 +181,7 @@ async fn a_revoked_token_returns_to_the_login() {
         )
         .await;
     // And the form refuses it with a message.
-    browser
-        .wait("#token-input")
-        .await
-        .send_keys(&operator)
-        .await
-        .unwrap();
-    browser
-        .wait("#login-form button[type=\"submit\"]")
-        .await
-        .click()
-        .await
-        .unwrap();
+    browser.submit_token(&operator).await;
     browser
         .until(
             "return document.querySelector('#login-error').textContent.includes('revoked at')",
