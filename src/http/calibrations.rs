@@ -274,27 +274,32 @@ async fn list_calibrations(
 ) -> Result<Json<CalibrationList>, ApiError> {
     let (form, page) = list_query(&q)?;
     let sensor = state.store.sensor(&sat, &sensor).await?;
-    let in_force = state.store.current_calibration(sensor.key).await?;
-    let in_force_version = in_force.as_ref().map(|f| f.version);
     Ok(Json(match form {
-        ListForm::Full => CalibrationList::Full(
-            state
-                .store
-                .calibrations(sensor.key, page)
-                .await?
-                .into_iter()
-                .map(|r| view(&sensor, r, in_force_version, None))
-                .collect(),
-        ),
-        ListForm::Summary => CalibrationList::Summary(
-            state
-                .store
-                .calibration_digests(sensor.key, page)
-                .await?
-                .into_iter()
-                .map(|d| summary(d, in_force.as_ref()))
-                .collect(),
-        ),
+        // The full form names the version in force; only the summary compares with it.
+        ListForm::Full => {
+            let in_force_version = state.store.in_force_version(sensor.key).await?;
+            CalibrationList::Full(
+                state
+                    .store
+                    .calibrations(sensor.key, page)
+                    .await?
+                    .into_iter()
+                    .map(|r| view(&sensor, r, in_force_version, None))
+                    .collect(),
+            )
+        }
+        ListForm::Summary => {
+            let in_force = state.store.current_calibration(sensor.key).await?;
+            CalibrationList::Summary(
+                state
+                    .store
+                    .calibration_digests(sensor.key, page)
+                    .await?
+                    .into_iter()
+                    .map(|d| summary(d, in_force.as_ref()))
+                    .collect(),
+            )
+        }
     }))
 }
 

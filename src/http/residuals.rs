@@ -194,12 +194,14 @@ async fn get_residuals(
         }
     };
     let sensor = state.store.sensor(&sat, &sensor).await?;
-    state.store.calibration(sensor.key, version).await?;
+    // A stored series implies its version (foreign key): the version document is read only
+    // to tell "no such version" from "no series".
     let Some(bytes) = state
         .store
         .calibration_residuals(sensor.key, version)
         .await?
     else {
+        state.store.calibration(sensor.key, version).await?;
         return Err(ApiError::NotFound(format!(
             "calibration version {version} of {}/{} has no residual series (it was stored before \
              the jobs computed them, or they could not be computed); run a new job over its window",
@@ -208,16 +210,17 @@ async fn get_residuals(
     };
     let series = ResidualSeries::from_bytes(&bytes)
         .map_err(|e| StoreError::Corrupt(format!("version {version}: {e}")))?;
-    let mut view = build(&series, points).map_err(|e| ApiError::Unprocessable(e.to_string()))?;
-    view.satellite = sensor.satellite_id;
-    view.sensor = sensor.id;
-    view.version = version;
+    let view = build(&series, points, (sensor.satellite_id, sensor.id, version))
+        .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
     Ok(Json(view))
 }
 
-/// The answer's arrays from the series (the satellite, sensor and version are left empty for
-/// the caller).
-fn build(series: &ResidualSeries, points: usize) -> Result<ResidualSeriesView, ResidualError> {
+/// The answer for version `version` of `satellite`/`sensor` from its stored series.
+fn build(
+    series: &ResidualSeries,
+    points: usize,
+    (satellite, sensor, version): (String, String, i64),
+) -> Result<ResidualSeriesView, ResidualError> {
     let rfc3339 = |ns: i64| Epoch::from_unix_ns(ns).to_rfc3339();
     let bins = series
         .time_bins(points)?
@@ -266,9 +269,9 @@ fn build(series: &ResidualSeries, points: usize) -> Result<ResidualSeriesView, R
         above: h.above,
     };
     Ok(ResidualSeriesView {
-        satellite: String::new(),
-        sensor: String::new(),
-        version: 0,
+        satellite,
+        sensor,
+        version,
         points,
         samples: series.samples(),
         skipped: series.skipped,

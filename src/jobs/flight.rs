@@ -4,7 +4,7 @@
 //! [`FlightData`].
 
 use crate::calibration::Sample;
-use crate::calibration::flight::{self, Channel, FlightData, IndexSeries};
+use crate::calibration::flight::{Channel, FlightData, IndexSeries};
 use crate::reference::track::TrackPoint;
 use crate::store::{IndexRecord, Job, JobModel, Store, StoreError};
 use crate::time::Epoch;
@@ -23,26 +23,25 @@ pub(super) struct Geometry {
 }
 
 impl Geometry {
-    /// Room for `samples` samples, with the dipole axis at the first sample `first`.
-    pub(super) fn new(first: Epoch, samples: usize) -> Result<Self, String> {
-        let axis =
-            flight::dipole_axis_ecef(first).map_err(|e| format!("dipole axis at {first}: {e}"))?;
-        Ok(Self {
+    /// Room for `samples` samples, with the unit dipole axis `axis` (ECEF, IGRF-14 at the
+    /// first sample: [`super::residuals::Latitudes::axis`]).
+    pub(super) fn new(axis: [f64; 3], samples: usize) -> Self {
+        Self {
             directions: vec![[0.0; 3]; samples],
             latitudes: vec![0.0; samples],
             axis,
-        })
+        }
     }
 
-    /// Sets sample `k`'s R̂ and dipole latitude from its reference point (positions are ITRF,
-    /// i.e. ECEF).
-    pub(super) fn set(&mut self, k: usize, point: &TrackPoint) {
+    /// Sets sample `k`'s R̂ from its reference point and its dipole latitude `latitude_deg`
+    /// (computed once, by [`super::residuals::Latitudes::set`]).
+    pub(super) fn set(&mut self, k: usize, point: &TrackPoint, latitude_deg: f64) {
         let m = point.magnitude_nt().max(f64::MIN_POSITIVE);
         if let Some(d) = self.directions.get_mut(k) {
             *d = point.field_ecef_nt.map(|v| v / m);
         }
         if let Some(l) = self.latitudes.get_mut(k) {
-            *l = flight::magnetic_latitude_deg(&point.position_itrf_km, &self.axis);
+            *l = latitude_deg;
         }
     }
 }

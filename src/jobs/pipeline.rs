@@ -176,7 +176,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                 .collect();
             let mut latitudes = residuals::Latitudes::new(first, times.len())?;
             let mut geometry = if wants_geometry {
-                Some(flight::Geometry::new(first, times.len())?)
+                Some(flight::Geometry::new(latitudes.axis(), times.len()))
             } else {
                 None
             };
@@ -190,9 +190,9 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                     if let Some(s) = samples.get_mut(k) {
                         s.reference_magnitude = point.magnitude_nt();
                     }
-                    latitudes.set(k, point);
+                    let latitude_deg = latitudes.set(k, point);
                     if let Some(g) = geometry.as_mut() {
-                        g.set(k, point);
+                        g.set(k, point, latitude_deg);
                     }
                 },
             )?;

@@ -31,11 +31,19 @@ impl Latitudes {
         })
     }
 
-    /// Sets sample `k`'s latitude from its reference point (position ITRF, i.e. ECEF).
-    pub(super) fn set(&mut self, k: usize, point: &TrackPoint) {
+    /// Sets sample `k`'s latitude from its reference point (position ITRF, i.e. ECEF), and
+    /// returns it (deg, full precision, for the flight model's geometry).
+    pub(super) fn set(&mut self, k: usize, point: &TrackPoint) -> f64 {
+        let latitude = magnetic_latitude_deg(&point.position_itrf_km, &self.axis);
         if let Some(v) = self.values.get_mut(k) {
-            *v = magnetic_latitude_deg(&point.position_itrf_km, &self.axis) as f32;
+            *v = latitude as f32;
         }
+        latitude
+    }
+
+    /// The unit dipole axis of IGRF-14 at the first sample, ECEF.
+    pub(super) fn axis(&self) -> [f64; 3] {
+        self.axis
     }
 
     /// The latitudes, deg, in sample order.

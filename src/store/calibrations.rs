@@ -198,12 +198,8 @@ pub struct DigestRecord {
     pub version: i64,
     /// Lifecycle state.
     pub status: CalibrationStatus,
-    /// The job that produced it.
-    pub job_id: Option<String>,
     /// When it was computed.
     pub created: Epoch,
-    /// Whether a residual series is stored with it.
-    pub has_residuals: bool,
     /// What the summary shows of the document.
     pub digest: VersionDigest,
 }
@@ -414,9 +410,7 @@ impl Store {
                 Ok(DigestRecord {
                     version: row.version,
                     status: row.status,
-                    job_id: row.job_id,
                     created: Epoch::from_unix_ns(row.created_ns),
-                    has_residuals: row.has_residuals,
                     digest,
                 })
             })

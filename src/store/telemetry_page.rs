@@ -10,12 +10,11 @@
 
 use std::ops::Range;
 
-use super::telemetry_aux::{Dictionary, name_columns};
+use super::telemetry_aux::Dictionary;
 use super::telemetry_blocks::decode_row;
-use super::telemetry_read::for_each_block;
+use super::telemetry_read::{BatchBuilder, for_each_block};
 use super::{Store, StoreError};
-use crate::telemetry::block::Block;
-use crate::telemetry::{TelemetryBatch, TelemetrySample};
+use crate::telemetry::TelemetryBatch;
 use crate::time::Epoch;
 
 /// A stored block of the page and the range of its samples inside the page.
@@ -38,11 +37,6 @@ pub struct TelemetryPage {
 }
 
 impl TelemetryPage {
-    /// Number of samples in the page (at most the limit it was read with).
-    pub fn samples(&self) -> usize {
-        self.samples
-    }
-
     /// The channels with at least one value in the page, in the order they first arrived at
     /// the sensor (the columns of a CSV page).
     pub fn channels(&self) -> &[String] {
@@ -68,34 +62,11 @@ impl TelemetryPage {
         } = self;
         blocks.into_iter().map(move |b| {
             let block = decode_row(sensor_key, b.first_ns, &b.data)?;
-            batch_of(&block, b.range, &dictionary)
+            let mut batch = BatchBuilder::default();
+            batch.extend(&block, b.range);
+            batch.finish(&dictionary)
         })
     }
-}
-
-/// The samples `range` of a decoded block with their channels, named.
-fn batch_of(
-    block: &Block,
-    range: Range<usize>,
-    dictionary: &Dictionary,
-) -> Result<TelemetryBatch, StoreError> {
-    let samples: Vec<TelemetrySample> = block
-        .samples
-        .get(range.clone())
-        .unwrap_or_default()
-        .to_vec();
-    let columns = block
-        .channels
-        .iter()
-        .map(|c| {
-            (
-                c.id,
-                c.values.get(range.clone()).unwrap_or_default().to_vec(),
-            )
-        })
-        .collect();
-    let aux = name_columns(samples.len(), columns, dictionary)?;
-    Ok(TelemetryBatch { samples, aux })
 }
 
 impl Store {

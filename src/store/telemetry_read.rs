@@ -21,14 +21,14 @@ const WINDOW_SQL: &str = "SELECT first_ns, last_ns, samples, data FROM telemetry
 
 /// Samples and channel columns (by stored id) gathered from blocks.
 #[derive(Debug, Default)]
-struct BatchBuilder {
+pub(super) struct BatchBuilder {
     samples: Vec<TelemetrySample>,
     columns: Vec<(u16, Vec<f64>)>,
 }
 
 impl BatchBuilder {
     /// Appends samples `range` of a decoded block.
-    fn extend(&mut self, block: &Block, range: std::ops::Range<usize>) {
+    pub(super) fn extend(&mut self, block: &Block, range: std::ops::Range<usize>) {
         let offset = self.samples.len();
         self.samples
             .extend_from_slice(block.samples.get(range.clone()).unwrap_or_default());
@@ -51,7 +51,8 @@ impl BatchBuilder {
         }
     }
 
-    fn finish(self, dictionary: &Dictionary) -> Result<TelemetryBatch, StoreError> {
+    /// The batch, its channels named from `dictionary`.
+    pub(super) fn finish(self, dictionary: &Dictionary) -> Result<TelemetryBatch, StoreError> {
         let rows = self.samples.len();
         let aux = name_columns(rows, self.columns, dictionary)?;
         Ok(TelemetryBatch {

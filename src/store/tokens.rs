@@ -202,7 +202,7 @@ impl Store {
         };
         Ok(match (token.revoked, token.expires) {
             (Some(at), _) => Presented::Revoked(at),
-            (None, Some(at)) if now() >= at => Presented::Expired(at),
+            (None, Some(at)) if !token.is_live(now()) => Presented::Expired(at),
             _ => Presented::Live(token),
         })
     }

@@ -37,8 +37,7 @@ async fn store_with_sensor() -> (tempfile::TempDir, Store, i64) {
     (dir, store, key)
 }
 
-async fn block_sizes(store: &Store, dir: &tempfile::TempDir) -> Vec<i64> {
-    let _ = store;
+async fn block_sizes(dir: &tempfile::TempDir) -> Vec<i64> {
     use sqlx::Connection as _;
     let url = format!(
         "sqlite://{}?mode=ro",
@@ -68,7 +67,7 @@ async fn duplicates_and_conflicts_are_found_across_blocks_and_gaps_fill_in_order
     let even: Vec<TelemetrySample> = (0..10_000).map(|k| sample(2 * k)).collect();
     let c = store.insert_telemetry(key, &even).await.unwrap();
     assert_eq!((c.stored, c.duplicates, c.conflicts), (10_000, 0, 0));
-    let sizes = block_sizes(&store, &dir).await;
+    let sizes = block_sizes(&dir).await;
     assert!(sizes.len() >= 3, "{sizes:?}");
     assert!(sizes.iter().all(|&n| n <= 4096), "{sizes:?}");
     // A request around the first block boundary (sample index 4096 = instant 8192): odd
@@ -101,7 +100,7 @@ async fn duplicates_and_conflicts_are_found_across_blocks_and_gaps_fill_in_order
         (again.stored, again.duplicates, again.conflicts),
         (0, 400, 2)
     );
-    let sizes = block_sizes(&store, &dir).await;
+    let sizes = block_sizes(&dir).await;
     assert_eq!(sizes.iter().sum::<i64>(), 10_200);
     assert!(sizes.iter().all(|&n| n <= 4096), "{sizes:?}");
     store.close().await;
@@ -120,14 +119,6 @@ async fn windows_inside_blocks_count_page_and_chunk_exactly() {
             }
         })
         .collect();
-    let aux = AuxColumns::from_channels(
-        12_000,
-        vec![Channel {
-            name: "temp_c".into(),
-            values: temps.clone(),
-        }],
-    )
-    .unwrap();
     // In small appends: each fills the last block before a new one starts.
     for chunk in 0..12 {
         let range = chunk * 1000..(chunk + 1) * 1000;
@@ -145,10 +136,9 @@ async fn windows_inside_blocks_count_page_and_chunk_exactly() {
             .unwrap();
         assert_eq!(c.stored, 1000);
     }
-    let sizes = block_sizes(&store, &dir).await;
+    let sizes = block_sizes(&dir).await;
     assert_eq!(sizes.iter().sum::<i64>(), 12_000);
     assert!(sizes.len() <= 4, "appends fill blocks: {sizes:?}");
-    let _ = aux;
     for (from, to) in [
         (1234, 9876),
         (4095, 4097),

@@ -152,20 +152,10 @@ impl Epoch {
         else {
             return None;
         };
+        let digits = |a, b| two_digits(a, b).and_then(|v| u32::try_from(v).ok());
         let year = two_digits(y0, y1)? * 100 + two_digits(y2, y3)?;
-        let month = u32::try_from(two_digits(m0, m1)?).ok()?;
-        let day = u32::try_from(two_digits(d0, d1)?).ok()?;
-        let (hour, minute, second) = (
-            two_digits(h0, h1)?,
-            two_digits(i0, i1)?,
-            two_digits(s0, s1)?,
-        );
-        if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
-            return None;
-        }
-        if hour > 23 || minute > 59 || second > 59 {
-            return None;
-        }
+        let (month, day) = (digits(m0, m1)?, digits(d0, d1)?);
+        let (hour, minute, second) = (digits(h0, h1)?, digits(i0, i1)?, digits(s0, s1)?);
         let nanos = match rest {
             [b'Z'] => 0,
             [b'.', frac @ .., b'Z'] if (1..=9).contains(&frac.len()) => {
@@ -177,17 +167,21 @@ impl Epoch {
                     }
                     value = value * 10 + i64::from(d);
                 }
-                value * POW10_I64.get(9 - frac.len()).copied()?
+                value * 10_i64.pow(9 - frac.len() as u32)
             }
             _ => return None,
         };
-        let secs = days_from_civil(year, month, day) * SECONDS_PER_DAY
-            + hour * 3600
-            + minute * 60
-            + second;
-        secs.checked_mul(NANOS_PER_SECOND)
-            .and_then(|ns| ns.checked_add(nanos))
-            .map(Self::from_unix_ns)
+        let civil = Civil {
+            year,
+            month,
+            day,
+            hour,
+            minute,
+            second,
+            nanos,
+        };
+        civil.check().ok()?;
+        civil.to_epoch().ok()
     }
 
     /// Parses a calendar date-time without a zone designator, `YYYY-MM-DDTHH:MM:SS[.f...]`, or
@@ -293,6 +287,23 @@ struct Civil {
 }
 
 impl Civil {
+    /// Whether the fields name a real calendar date and a UTC time of day.
+    fn check(&self) -> Result<(), &'static str> {
+        let (year, month, day) = (self.year, self.month, self.day);
+        if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
+            return Err("no such calendar date");
+        }
+        if self.hour > 23 || self.minute > 59 {
+            return Err("no such time of day");
+        }
+        if self.second > 59 {
+            return Err(
+                "seconds must be below 60 (leap seconds cannot be represented in UTC instants)",
+            );
+        }
+        Ok(())
+    }
+
     fn to_epoch(&self) -> Result<Epoch, ()> {
         let secs = days_from_civil(self.year, self.month, self.day) * SECONDS_PER_DAY
             + i64::from(self.hour) * 3600
@@ -331,20 +342,6 @@ fn split_offset(s: &str) -> Option<(&str, i64)> {
     Some((body, sign * (hh * 3600 + mm * 60)))
 }
 
-/// `10^k` for `k` in 0..=9.
-const POW10_I64: [i64; 10] = [
-    1,
-    10,
-    100,
-    1_000,
-    10_000,
-    100_000,
-    1_000_000,
-    10_000_000,
-    100_000_000,
-    1_000_000_000,
-];
-
 /// The value of two ASCII decimal digits, or `None` when either is not a digit.
 fn two_digits(tens: u8, ones: u8) -> Option<i64> {
     (tens.is_ascii_digit() && ones.is_ascii_digit())
@@ -358,18 +355,7 @@ fn parse_civil(s: &str) -> Result<Civil, &'static str> {
         .ok_or("expected a date and a time separated by T")?;
     let (year, month, day) = parse_date(date)?;
     let (hour, minute, second, nanos) = parse_time_of_day(time)?;
-    if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
-        return Err("no such calendar date");
-    }
-    if hour > 23 || minute > 59 {
-        return Err("no such time of day");
-    }
-    if second > 59 {
-        return Err(
-            "seconds must be below 60 (leap seconds cannot be represented in UTC instants)",
-        );
-    }
-    Ok(Civil {
+    let civil = Civil {
         year,
         month,
         day,
@@ -377,7 +363,9 @@ fn parse_civil(s: &str) -> Result<Civil, &'static str> {
         minute,
         second,
         nanos,
-    })
+    };
+    civil.check()?;
+    Ok(civil)
 }
 
 fn parse_date(date: &str) -> Result<(i64, u32, u32), &'static str> {

@@ -23,11 +23,3 @@ export function compare(v, ref) {
     return { delta, units: sigma > 0 ? delta / sigma : null };
   });
 }
-
-/** The largest |Δ/σ| of a comparison (null without one). */
-export function largest(cmp) {
-  if (!cmp) return null;
-  let m = null;
-  for (const c of cmp) if (c.units !== null && (m === null || Math.abs(c.units) > m)) m = Math.abs(c.units);
-  return m;
-}

@@ -1,7 +1,7 @@
 // One sensor: the trend of b and of D's diagonal over all its versions (3σ bars) and the
 // table of versions (the newest first, TABLE_PAGE at a time) with the largest |Δ/σ| to the
 // version in force, computed by the service. One request for all versions, in the list's
-// summary form (`?view=summary`: about 0.4 kB a version instead of 7 kB).
+// summary form (`?view=summary`: about 0.5 kB a version instead of 8 kB, as `cargo bench --bench console` prints).
 
 import * as api from "./api.js";
 import { h, badge, num, when, duration, loading, table, rendered } from "./dom.js";

@@ -16,6 +16,7 @@
 //! fine bin count), the mean weighted by the counts, min of the mins, max of the maxes, counts
 //! summed. Empty bins are not kept (time and latitude) so a window with gaps has fewer bins.
 
+use super::linalg::norm3;
 use super::model::Params;
 
 /// Fine time bins over the samples' span (the most points a time series can be re-binned to).
@@ -36,9 +37,8 @@ pub fn residual_pair(
     reference_magnitude_nt: f64,
     p: &Params,
 ) -> (f64, f64) {
-    let norm = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    let before = norm(measured_nt) - reference_magnitude_nt;
-    let after = norm(&p.apply(measured_nt)) - reference_magnitude_nt;
+    let before = norm3(measured_nt) - reference_magnitude_nt;
+    let after = norm3(&p.apply(measured_nt)) - reference_magnitude_nt;
     (before, after)
 }
 

@@ -311,9 +311,7 @@ pub fn decode(bytes: &[u8]) -> Result<Block, BlockError> {
                 format!("body of {} bytes, header says {body_len}", rest.len()),
             ));
         }
-        let mut body = Reader::new(bytes, "");
-        body.pos = r.pos;
-        decode_body(&mut body, n)
+        decode_body(&mut r, n)
     }
 }
 

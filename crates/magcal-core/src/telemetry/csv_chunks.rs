@@ -33,18 +33,6 @@ pub struct CsvChunk {
     buffer: Vec<u8>,
 }
 
-impl CsvChunk {
-    /// The samples, in input order.
-    pub fn samples(&self) -> &[TelemetrySample] {
-        &self.samples
-    }
-
-    /// Lines of the piece: data, blank and comment lines.
-    pub fn lines(&self) -> usize {
-        self.lines
-    }
-}
-
 /// A run of whole data lines (after the header) with the layout to read them; owned, so it
 /// parses on any thread.
 #[derive(Debug)]
@@ -61,16 +49,6 @@ impl CsvPiece {
     /// so [`Self::parse`] ends in an error (when no line of the piece has one first).
     pub fn ends_input(&self) -> bool {
         self.then_too_long
-    }
-
-    /// Bytes of the piece.
-    pub fn len(&self) -> usize {
-        self.bytes.len()
-    }
-
-    /// Whether the piece holds no bytes.
-    pub fn is_empty(&self) -> bool {
-        self.bytes.is_empty()
     }
 
     /// Parses the piece; lines are numbered from 1 within it ([`CsvIngest::accept`] renumbers
