@@ -27,6 +27,8 @@ pub(crate) struct CenteredSums<const N: usize> {
     pub f_tilde: Mat<N>,
     /// g̃ = Σ w_k L̃_kᵀ ỹ_k.
     pub g_tilde: [f64; N],
+    /// Σ w_k ỹ_k²: the constant of the centered cost.
+    pub y_tilde_sq: f64,
     /// Weighted mean of |B_k|².
     pub b2_bar: f64,
     /// Weighted mean of |R_k|² + μ_k.
@@ -138,6 +140,7 @@ fn accumulate_with<const N: usize>(
         y_bar: shift_y + mean_y,
         f_tilde,
         g_tilde: std::array::from_fn(|i| m[i][SCALAR_A] - sw * mean_l[i] * mean_y),
+        y_tilde_sq: (m[SCALAR_A][SCALAR_A] - sw * mean_y * mean_y).max(0.0),
         b2_bar: sb2 / sw,
         target_bar: st / sw,
         r2_variance: (sr2r2 / sw - (sr2 / sw).powi(2)).max(0.0),

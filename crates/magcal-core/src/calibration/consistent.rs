@@ -9,152 +9,170 @@
 //! ```
 //!
 //! with `a_k = (I+D)B_k − b`, `u_k = a_k/|a_k|`, `J_k = ∂|a_k|/∂p` and the correction
-//! `c = Σ u_k ((I+D)⁻¹Σ_k u_k)ᵀ / v_k` folded into the D rows. Newton steps with the Fisher
-//! information `H = Σ J_kᵀJ_k / v_k` start from TWOSTEP; P = H⁻¹ is already in p space.
-//! With isotropic noise of unknown level, s² = Σ r_k²/(N − n_p) is re-estimated in every
-//! pass, together with the fit.
+//! `c = Σ u_k ((I+D)⁻¹Σ_k u_k)ᵀ / v_k` folded into the D rows. Fisher-scoring steps
+//! with the information `H = Σ J_kᵀJ_k / v_k`, damped when needed ([`solver`]), start from
+//! TWOSTEP or from the next smaller fit; P = H⁻¹ is already in p space. With isotropic noise
+//! of unknown level, the white and total levels ([`noise`]) are re-estimated in every pass,
+//! together with the fit.
 
 use super::CalibrationError;
+use super::flight::dense::Matrix;
 use super::gram::{COLS, Gram, SCALAR_A, SCALAR_B};
 use super::linalg::{self, EquilibratedCholesky, Mat, Mat3, Vec3};
 use super::model::Params;
+use super::noise::{self, Levels, ResidualSums};
 use super::problem::Problem;
-use super::twostep;
+use super::solver::{self, Evaluation, Settings};
 
-/// The converged consistent estimate.
+/// The consistent estimate at the end of the iteration.
 #[derive(Debug, Clone)]
 pub(crate) struct ConsistentSolution<const N: usize> {
     /// (b, D) in scaled units.
     pub params: Params,
-    /// Fisher information H at the solution (scaled units).
+    /// Fisher information H at the solution (scaled units, weights at the total level).
     pub information: Mat<N>,
-    /// Newton steps taken, including the last one.
+    /// Steps taken, including the last one.
     pub iterations: usize,
     /// η = Δᵀ H Δ of every step.
     pub eta_history: Vec<f64>,
-    /// The noise variance s² (scaled) used at the solution.
-    pub s2: Option<f64>,
+    /// Whether the iteration met its stopping rule within the cap.
+    pub converged: bool,
+    /// The noise levels (scaled) at the solution; `None` for per-sample covariances.
+    pub levels: Option<Levels>,
 }
 
 /// Sums of one pass over the samples at fixed p.
-struct Pass<const N: usize> {
+pub(crate) struct Pass<const N: usize> {
     /// Σ J_kᵀ J_k / v_k (isotropic: without the 1/s² factor).
     h: Mat<N>,
     /// Σ J_k d_k / v_k, d_k = |a_k| − R_k (isotropic: without 1/s²).
     jd: [f64; N],
     /// Σ J_k shift_k / v_k; isotropic: Σ J_k / R_k, so the shift is s² times it.
     jq: [f64; N],
-    /// Correction c (only the D rows are non-zero).
+    /// Correction c (only the D rows are non-zero); isotropic: without the s² factor.
     correction: [f64; N],
-    /// Σ d², Σ d/R, Σ 1/R² (for s² estimation; isotropic noise only).
+    /// Σ d_k²/v_k, Σ d_k shift_k/v_k, Σ shift_k²/v_k (isotropic: Σ d², Σ d/R, Σ 1/R²).
     d2: f64,
     dq: f64,
     q2: f64,
-    count: usize,
+    /// The residual sums for the noise estimates (isotropic noise only).
+    residuals: ResidualSums,
     /// Whether some calibrated sample was zero (no direction u_k).
     degenerate: bool,
 }
 
-/// Runs the corrected-score Newton iteration from `start` until η < `tolerance`.
-/// `estimate_noise` re-estimates an isotropic s² in every pass.
+/// The corrected score as the iteration sees it.
+struct Objective<'a, 'p> {
+    problem: &'a Problem<'p>,
+    included: &'a [bool],
+    /// Isotropic levels (`None`: per-sample covariances).
+    levels: Option<Levels>,
+    estimate_noise: bool,
+}
+
+impl<const N: usize> solver::Objective for (Objective<'_, '_>, [(); N]) {
+    type Sums = Pass<N>;
+
+    fn dim(&self) -> usize {
+        N
+    }
+
+    fn pass(&mut self, theta: &[f64]) -> Result<Option<Pass<N>>, CalibrationError> {
+        let p = Params::from_p::<N>(&std::array::from_fn(|i| theta[i]));
+        let o = &self.0;
+        Ok(run_pass::<N>(o.problem, o.included, &p, o.levels.is_some()))
+    }
+
+    fn reweight(&mut self, pass: &Pass<N>) {
+        if self.0.estimate_noise {
+            self.0.levels = Some(noise::estimate(&pass.residuals, N));
+        }
+    }
+
+    fn evaluate(&self, pass: &Pass<N>) -> Evaluation {
+        let (h, g, cost, correction) = score(pass, self.0.levels);
+        let dof = pass.residuals.count.saturating_sub(N).max(1) as f64;
+        let mut information = Matrix::zeros(N);
+        for i in 0..N {
+            for j in 0..N {
+                *information.at_mut(i, j) = h[i][j];
+            }
+        }
+        Evaluation {
+            information,
+            score: g.to_vec(),
+            cost,
+            correction: correction.to_vec(),
+            misfit: 2.0 * cost / dof,
+        }
+    }
+}
+
+/// Runs the corrected-score iteration ([`solver::run`]) from `start`, keeping I + D positive
+/// definite. `estimate_noise` re-estimates the isotropic levels in every pass. Errors only when
+/// the start is not admissible or H is singular there; a cap reached is `converged: false`.
 pub(crate) fn iterate<const N: usize>(
     problem: &Problem<'_>,
     included: &[bool],
     start: Params,
-    tolerance: f64,
-    max_iterations: usize,
+    settings: Settings,
+    levels: Option<Levels>,
     estimate_noise: bool,
 ) -> Result<ConsistentSolution<N>, CalibrationError> {
-    let mut p = start;
-    let mut s2 = problem.isotropic_s2();
-    let mut eta_history = Vec::new();
-    for iteration in 1..=max_iterations {
-        let pass = run_pass::<N>(problem, included, &p, s2.is_some())?;
-        if estimate_noise {
-            s2 = Some(estimate_s2(&pass, s2.unwrap_or(0.0)));
-        }
-        let (h, g) = score(&pass, s2);
-        let chol = EquilibratedCholesky::factor(&h).ok_or_else(|| {
-            CalibrationError::SingularInformation {
-                what: "Fisher information of the consistent estimator".into(),
-            }
-        })?;
-        let step = chol.solve(&g).map(|v| -v);
-        let eta = linalg::quad_form(&h, &step);
-        if !eta.is_finite() {
-            return Err(CalibrationError::NotConverged {
-                iterations: iteration,
-                eta,
-                max_iterations,
-            });
-        }
-        p = admissible_step(&p, &step)?;
-        eta_history.push(eta);
-        if eta < tolerance || twostep::at_working_precision(&step, &p.to_p::<N>()) {
-            // H (and s²) of this pass were evaluated at the iterate before a step with
-            // η < tolerance, i.e. at the solution to within 10⁻⁵σ: no further pass is needed.
-            return Ok(ConsistentSolution {
-                params: p,
-                information: h,
-                iterations: iteration,
-                eta_history,
-                s2,
-            });
-        }
+    let mut objective = (
+        Objective {
+            problem,
+            included,
+            levels,
+            estimate_noise,
+        },
+        [(); N],
+    );
+    let start = start.to_p::<N>();
+    let out = solver::run(&mut objective, &start, settings, |t| {
+        Params::from_p::<N>(&std::array::from_fn(|i| t[i])).is_admissible()
+    })?;
+    let information = std::array::from_fn(|i| std::array::from_fn(|j| out.last.information.at(i, j)));
+    if EquilibratedCholesky::factor(&information).is_none() {
+        return Err(CalibrationError::SingularInformation {
+            what: "Fisher information of the consistent estimator".into(),
+        });
     }
-    Err(CalibrationError::NotConverged {
-        iterations: max_iterations,
-        eta: eta_history.last().copied().unwrap_or(f64::NAN),
-        max_iterations,
+    Ok(ConsistentSolution {
+        params: Params::from_p::<N>(&std::array::from_fn(|i| out.theta[i])),
+        information,
+        iterations: out.iterations,
+        eta_history: out.eta_history,
+        converged: out.converged,
+        levels: objective.0.levels,
     })
 }
 
-/// p + λΔ with λ halved until I + D stays positive definite.
-fn admissible_step<const N: usize>(
-    p: &Params,
-    step: &[f64; N],
-) -> Result<Params, CalibrationError> {
-    let base = p.to_p::<N>();
-    let mut lambda = 1.0;
-    for _ in 0..40 {
-        let candidate = Params::from_p::<N>(&std::array::from_fn(|i| base[i] + lambda * step[i]));
-        if candidate.is_admissible() {
-            return Ok(candidate);
-        }
-        lambda *= 0.5;
-    }
-    Err(CalibrationError::NotPositiveDefinite {
-        stage: "consistent step (no admissible step length)",
-    })
-}
-
-/// H and g from the pass sums, for isotropic s² (`Some`) or per-sample covariances (`None`).
-fn score<const N: usize>(pass: &Pass<N>, s2: Option<f64>) -> (Mat<N>, [f64; N]) {
-    match s2 {
-        Some(s2) => {
-            let h = pass.h.map(|row| row.map(|v| v / s2));
-            let g =
-                std::array::from_fn(|i| (pass.jd[i] - s2 * pass.jq[i]) / s2 - pass.correction[i]);
-            (h, g)
+/// H, g, the cost ½ Σ r²/v and the correction term, for isotropic levels (`Some`) or
+/// per-sample covariances (`None`). With isotropic noise the shift and the correction use
+/// the white level, the weights the total level.
+fn score<const N: usize>(
+    pass: &Pass<N>,
+    levels: Option<Levels>,
+) -> (Mat<N>, [f64; N], f64, [f64; N]) {
+    match levels {
+        Some(Levels { white, total }) => {
+            let h = pass.h.map(|row| row.map(|v| v / total));
+            let correction = pass.correction.map(|c| c * white / total);
+            let g = std::array::from_fn(|i| {
+                (pass.jd[i] - white * pass.jq[i]) / total - correction[i]
+            });
+            let cost =
+                0.5 * (pass.d2 - 2.0 * white * pass.dq + white * white * pass.q2) / total;
+            (h, g, cost, correction)
         }
         None => (
             pass.h,
             std::array::from_fn(|i| pass.jd[i] - pass.jq[i] - pass.correction[i]),
+            0.5 * (pass.d2 - 2.0 * pass.dq + pass.q2),
+            pass.correction,
         ),
     }
-}
-
-/// Smallest s² (scaled) an estimate may take: 1e-9 of the field, quieter than any magnetometer.
-pub(crate) const MIN_S2: f64 = 1e-18;
-
-/// Solves s² = Σ (d_k − s²/R_k)² / (N − n_p) by fixed-point iteration from `previous`.
-fn estimate_s2<const N: usize>(pass: &Pass<N>, previous: f64) -> f64 {
-    let dof = (pass.count.saturating_sub(N)).max(1) as f64;
-    let mut s2 = previous.max(0.0);
-    for _ in 0..5 {
-        s2 = ((pass.d2 - 2.0 * s2 * pass.dq + s2 * s2 * pass.q2) / dof).max(MIN_S2);
-    }
-    s2
 }
 
 /// The row J_k = ∂|a_k|/∂p (first N entries).
@@ -192,16 +210,15 @@ fn fold_correction<const N: usize>(m: &Mat3, c: &mut [f64; N]) {
     }
 }
 
+/// One pass at p; `None` when I + D is singular or a calibrated sample is zero.
 fn run_pass<const N: usize>(
     problem: &Problem<'_>,
     included: &[bool],
     p: &Params,
     isotropic: bool,
-) -> Result<Pass<N>, CalibrationError> {
+) -> Option<Pass<N>> {
     let corr = p.correction();
-    let g = linalg::invert(&corr).ok_or(CalibrationError::NotPositiveDefinite {
-        stage: "consistent estimator",
-    })?;
+    let g = linalg::invert(&corr)?;
     let mut m_general = [[0.0; 3]; 3];
     let mut pass = if isotropic {
         accumulate::<N>(problem, included, p, |_, _, r| (1.0, 1.0 / r))
@@ -219,9 +236,7 @@ fn run_pass<const N: usize>(
         })
     };
     if pass.degenerate {
-        return Err(CalibrationError::NotPositiveDefinite {
-            stage: "consistent estimator (a calibrated sample is zero)",
-        });
+        return None;
     }
     let m = if isotropic {
         // Σ u_k (G u_k)ᵀ = (Σ u_k u_kᵀ) G, and Σ u_k u_kᵀ is the bias block of H.
@@ -231,7 +246,7 @@ fn run_pass<const N: usize>(
         m_general
     };
     fold_correction(&m, &mut pass.correction);
-    Ok(pass)
+    Some(pass)
 }
 
 /// One pass at p with `noise(k, u_k, R_k) = (1/v_k, shift_k)`.
@@ -245,7 +260,8 @@ fn accumulate<const N: usize>(
     let corr = p.correction();
     let mut gram = Gram::new();
     let mut degenerate = false;
-    let mut count = 0usize;
+    let mut residuals = ResidualSums::default();
+    let mut previous = None;
     problem.for_each_included(included, |k, b, r| {
         let a: Vec3 = std::array::from_fn(|i| linalg::dot(&corr[i], &b) - p.b[i]);
         let rho = linalg::norm3(&a);
@@ -259,7 +275,8 @@ fn accumulate<const N: usize>(
         row[SCALAR_A] = rho - r;
         row[SCALAR_B] = shift;
         gram.push(inv_v, &row);
-        count += 1;
+        residuals.push(rho - r, r, previous);
+        previous = Some(rho - r);
     });
     let m = gram.finish();
     Pass {
@@ -270,7 +287,7 @@ fn accumulate<const N: usize>(
         d2: m[SCALAR_A][SCALAR_A],
         dq: m[SCALAR_A][SCALAR_B],
         q2: m[SCALAR_B][SCALAR_B],
-        count,
+        residuals,
         degenerate,
     }
 }

@@ -46,6 +46,46 @@ pub struct Diagnostics {
     /// (flight calibrations only).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub correlations: Vec<ResidualCorrelation>,
+    /// How `newey_west_lags` was chosen.
+    #[serde(default)]
+    pub newey_west_rule: BandwidthRule,
+    /// Samples left out because they repeat the vector of the sample before them.
+    #[serde(default)]
+    pub repeated_samples: usize,
+    /// The split-window check: the same model fitted on each half of the window; `None` when
+    /// the halves could not both be fitted (or the check was not asked for).
+    #[serde(default)]
+    pub halves: Option<Halves>,
+}
+
+/// The rule that chose the Newey–West bandwidth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum BandwidthRule {
+    /// Andrews (1991), Bartlett kernel, AR(1) plug-in: `L = ⌈1.1447 (α N)^{1/3}⌉`,
+    /// `α = 4ρ₁²/((1 − ρ₁)²(1 + ρ₁)²)`, ρ₁ the lag-1 autocorrelation of the normalised
+    /// residuals (taken at most 0.999), L between 1 and N − 1.
+    #[default]
+    AndrewsAr1Bartlett,
+}
+
+/// Split-window consistency: the largest difference between the parameters fitted on the
+/// first and on the second half of the window, in units of the halves' own reported σ.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct Halves {
+    /// max_i |p1_i − p2_i| / sqrt(P1_ii + P2_ii) over the estimated parameters.
+    pub max_abs_z: f64,
+    /// The parameter where it is reached.
+    pub parameter: String,
+    /// The difference in σ of every estimated parameter, in the parameter order.
+    pub z: Vec<f64>,
+    /// Samples in the first and in the second half (before any subsampling).
+    pub samples: [usize; 2],
+    /// Every k-th sample of each half entered its fit (1: all; large windows are thinned to at
+    /// most 65,536 samples per half).
+    pub stride: usize,
 }
 
 /// Which covariance a calibration reports.
@@ -119,12 +159,13 @@ pub fn effective_samples(samples: usize, lag1: f64) -> f64 {
 }
 
 /// The Bartlett bandwidth (lags) of the Newey–West estimator for N samples with lag-1
-/// autocorrelation ρ₁ (Andrews' AR(1) rule), between 1 and N/4.
+/// autocorrelation ρ₁ (Andrews' AR(1) rule, [`BandwidthRule::AndrewsAr1Bartlett`]), between 1
+/// and N − 1; |ρ₁| is taken at most 0.999.
 pub fn newey_west_lags(samples: usize, lag1: f64) -> usize {
-    let rho = lag1.clamp(-0.97, 0.97);
+    let rho = lag1.clamp(-0.999, 0.999);
     let alpha = 4.0 * rho * rho / ((1.0 - rho).powi(2) * (1.0 + rho).powi(2));
     let lags = (1.1447 * (alpha * samples as f64).cbrt()).ceil() as usize;
-    lags.clamp(1, (samples / 4).max(1))
+    lags.clamp(1, samples.saturating_sub(1).max(1))
 }
 
 /// Streaming accumulator of the Bartlett-weighted long-run covariance S of score vectors.

@@ -25,28 +25,40 @@
 use std::fmt;
 use std::str::FromStr;
 
+pub mod auto;
 pub mod diagnostics;
 pub mod flight;
+pub mod halves;
 pub mod linalg;
 pub mod model;
+pub mod observability;
 pub mod quality;
 pub mod residuals;
+pub mod significance;
 
+mod assemble;
 mod centered;
 mod consistent;
 mod gram;
+mod noise;
 mod pipeline;
 mod problem;
+mod repeated;
 mod result;
 mod robust;
+mod solver;
 mod twostep;
 
+pub use auto::{FitSelection, FitTrial};
 pub use centered::CenteredStatus;
-pub use diagnostics::{CorrelationTarget, CovarianceSource, Diagnostics, ResidualCorrelation};
+pub use diagnostics::{
+    BandwidthRule, CorrelationTarget, CovarianceSource, Diagnostics, Halves, ResidualCorrelation,
+};
+pub use observability::Observability;
 pub use flight::{FlightCalibration, FlightData, FlightError, ModelOptions, calibrate_flight};
 pub use model::{PARAMETER_NAMES, Params};
 pub use quality::{ChiSquare, Warning, WarningCode};
-pub use result::{Calibration, NoiseReport, ResidualRms, SampleCounts};
+pub use result::{Calibration, NoiseMethod, NoiseReport, ResidualRms, SampleCounts};
 
 /// One calibration sample: the raw sensor vector B_k and the reference magnitude |R_k|, in the
 /// same units (nT in the service).
@@ -86,13 +98,16 @@ pub enum Fit {
     Diagonal,
     /// Bias and the full symmetric D (9 parameters).
     Symmetric,
+    /// The largest of bias ⊂ diagonal ⊂ symmetric that converges, is physical and whose
+    /// added parameters are significant ([`auto`]); a result names the fit it chose.
+    Auto,
 }
 
 impl Fit {
-    /// Number of estimated parameters.
+    /// Number of estimated parameters; for `auto`, that of the smallest fit it may choose (3).
     pub fn parameter_count(self) -> usize {
         match self {
-            Fit::Bias => 3,
+            Fit::Bias | Fit::Auto => 3,
             Fit::Diagonal => 6,
             Fit::Symmetric => 9,
         }
@@ -104,6 +119,7 @@ impl Fit {
             Fit::Bias => "bias",
             Fit::Diagonal => "diagonal",
             Fit::Symmetric => "symmetric",
+            Fit::Auto => "auto",
         }
     }
 }
@@ -152,8 +168,9 @@ impl FromStr for Fit {
             "bias" => Ok(Fit::Bias),
             "diagonal" => Ok(Fit::Diagonal),
             "symmetric" => Ok(Fit::Symmetric),
+            "auto" => Ok(Fit::Auto),
             other => Err(format!(
-                "unknown fit {other:?} (expected bias, diagonal or symmetric)"
+                "unknown fit {other:?} (expected bias, diagonal, symmetric or auto)"
             )),
         }
     }
@@ -215,6 +232,9 @@ pub struct Options {
     pub robust: Option<Robust>,
     /// Weights of the centered and TWOSTEP steps (default: reference magnitude).
     pub weighting: Weighting,
+    /// Fit the same model on each half of the window and report the largest difference in σ
+    /// (`diagnostics.halves`, warning `unstable_across_window` above 4σ; default on).
+    pub split_window: bool,
 }
 
 impl Default for Options {
@@ -226,6 +246,7 @@ impl Default for Options {
             max_iterations: 50,
             robust: Some(Robust::default()),
             weighting: Weighting::ReferenceMagnitude,
+            split_window: true,
         }
     }
 }
@@ -273,6 +294,22 @@ pub enum CalibrationError {
         /// Where it happened.
         stage: &'static str,
     },
+    /// The best fit of the model is not physical: the iteration ends on the boundary of
+    /// positive definiteness of I + D, so the data do not determine D along one axis.
+    #[error(
+        "no physical calibration: the {fit} fit runs into the boundary of positive definiteness (smallest eigenvalue of I+D {min_eigenvalue:.2e} along the sensor direction ({:.3}, {:.3}, {:.3})): the data do not determine the scale along that direction (the field barely varies along it); the {supported} fit is supported",
+        axis[0], axis[1], axis[2]
+    )]
+    NotPhysical {
+        /// The fit refused.
+        fit: Fit,
+        /// Smallest eigenvalue of I + D at the end of the iteration.
+        min_eigenvalue: f64,
+        /// Its eigenvector (sensor axes).
+        axis: [f64; 3],
+        /// The largest smaller fit to try.
+        supported: Fit,
+    },
     /// The iteration did not converge.
     #[error(
         "fit did not converge after {iterations} iterations (last eta {eta:.3e}, limit {max_iterations})"
@@ -287,20 +324,44 @@ pub enum CalibrationError {
     },
 }
 
-/// Calibrates a magnetometer from samples of (B_k, |R_k|).
+/// Calibrates a magnetometer from samples of (B_k, |R_k|), in time order.
 ///
 /// Runs the method and fit of `options` with the given noise model; returns the estimate,
-/// its covariance in the parameter order, and diagnostics. Errors when the data cannot support a
-/// fit at all (too few samples, singular information, no admissible solution, no convergence);
-/// weaker problems are reported as [`Warning`]s in the result.
+/// its covariance in the parameter order, and diagnostics (with `split_window`, the check of
+/// the two halves of the window). Errors only when the data cannot support the fit (too few
+/// samples, singular information, a best fit that is not physical, the centered method on
+/// degenerate data); an iteration that reaches its cap is a result with `converged: false`.
+/// Weaker problems are reported as [`Warning`]s in the result.
 pub fn calibrate(
     samples: &[Sample],
     noise: Noise<'_>,
     options: &Options,
 ) -> Result<Calibration, CalibrationError> {
-    match options.fit {
-        Fit::Bias => pipeline::run::<3>(samples, noise, options),
-        Fit::Diagonal => pipeline::run::<6>(samples, noise, options),
-        Fit::Symmetric => pipeline::run::<9>(samples, noise, options),
+    let mut calibration = match options.fit {
+        Fit::Auto => auto::select(samples, noise, options)?,
+        fit => calibrate_fit(samples, noise, options, fit)?,
+    };
+    if options.split_window {
+        halves::attach(&mut calibration, samples, noise, options);
+    }
+    Ok(calibration)
+}
+
+/// One fixed fit, without the split-window check.
+pub(crate) fn calibrate_fit(
+    samples: &[Sample],
+    noise: Noise<'_>,
+    options: &Options,
+    fit: Fit,
+) -> Result<Calibration, CalibrationError> {
+    let options = Options {
+        fit,
+        split_window: false,
+        ..*options
+    };
+    match fit {
+        Fit::Bias | Fit::Auto => pipeline::run::<3>(samples, noise, &options),
+        Fit::Diagonal => pipeline::run::<6>(samples, noise, &options),
+        Fit::Symmetric => pipeline::run::<9>(samples, noise, &options),
     }
 }

@@ -152,6 +152,19 @@ pub enum WarningCode {
     ResidualsCorrelateWith,
     /// A model term is barely identifiable from the data (e.g. a nearly constant channel).
     WeaklyIdentified,
+    /// The iteration cap was reached: the last iterate is reported.
+    NotConverged,
+    /// The residuals are far larger than the sensor's white noise: the model misses a slow
+    /// field (platform, external, reference error).
+    MisfitDominates,
+    /// The parameters fitted on the two halves of the window differ by more than 4σ.
+    UnstableAcrossWindow,
+    /// The field turns mostly in one plane of the sensor frame.
+    PlanarField,
+    /// Identical consecutive vectors make up more than 10 % of the samples.
+    RepeatedSamples,
+    /// The symmetric fit's off-diagonal terms are not significant.
+    Overparameterized,
 }
 
 impl WarningCode {
@@ -170,6 +183,12 @@ impl WarningCode {
             WarningCode::CorrelatedResiduals => "correlated_residuals",
             WarningCode::ResidualsCorrelateWith => "residuals_correlate_with",
             WarningCode::WeaklyIdentified => "weakly_identified",
+            WarningCode::NotConverged => "not_converged",
+            WarningCode::MisfitDominates => "misfit_dominates",
+            WarningCode::UnstableAcrossWindow => "unstable_across_window",
+            WarningCode::PlanarField => "planar_field",
+            WarningCode::RepeatedSamples => "repeated_samples",
+            WarningCode::Overparameterized => "overparameterized",
         }
     }
 }
@@ -295,6 +314,61 @@ impl Warning {
         Self::new(
             WarningCode::RejectionUnsettled,
             format!("outlier rejection did not settle after {rounds} rounds"),
+        )
+    }
+
+    /// The iteration cap was reached.
+    pub fn not_converged(max_iterations: usize, last_eta: f64) -> Self {
+        Self::new(
+            WarningCode::NotConverged,
+            format!(
+                "the fit did not converge within {max_iterations} iterations (last step {:.2e} sigma): the last iterate is reported; raise --max-iterations or use a smaller fit",
+                last_eta.max(0.0).sqrt()
+            ),
+        )
+    }
+
+    /// The residual rms is more than 3 times the white noise.
+    pub fn misfit_dominates(sigma: f64, total_rms: f64) -> Self {
+        Self::new(
+            WarningCode::MisfitDominates,
+            format!(
+                "the residual rms {total_rms:.4} is {:.1} times the white noise sigma {sigma:.4} estimated from first differences: a slow field the model does not hold (the platform, external currents, the reference model) dominates the residuals; the noise terms use the white part and the covariance the residuals' own correlation (Newey-West)",
+                total_rms / sigma
+            ),
+        )
+    }
+
+    /// The two halves of the window disagree.
+    pub fn unstable_across_window(parameter: &str, z: f64) -> Self {
+        Self::new(
+            WarningCode::UnstableAcrossWindow,
+            format!(
+                "{parameter} fitted on the first and on the second half of the window differs by {z:.1} sigma (above 4): the parameters change within the window, so no covariance of one fit is honest about it; use a shorter window or model the drift (an aux channel such as temperature, or the external-field options)"
+            ),
+        )
+    }
+
+    /// Many repeated samples.
+    pub fn repeated_samples(repeated: usize, total: usize) -> Self {
+        Self::new(
+            WarningCode::RepeatedSamples,
+            format!(
+                "{repeated} of {total} samples repeat the vector of the sample before them (read faster than the sensor updates, or a stuck sensor): they are left out as no new information; check the sampling rate and the sensor"
+            ),
+        )
+    }
+
+    /// The symmetric fit's off-diagonal terms are not significant.
+    pub fn overparameterized(wald: &crate::calibration::significance::Wald) -> Self {
+        Self::new(
+            WarningCode::Overparameterized,
+            format!(
+                "the off-diagonal terms {} are not significant (Wald statistic {:.1} below {:.1}, the 99.9 % point of chi-square with 3 degrees of freedom): the diagonal fit describes these data as well; use --fit diagonal or --fit auto",
+                wald.parameters.join(", "),
+                wald.statistic,
+                wald.threshold
+            ),
         )
     }
 }

@@ -1,8 +1,10 @@
 //! The result of a calibration, in the caller's units, and its JSON form.
 
+use super::auto::FitSelection;
 use super::centered::CenteredStatus;
 use super::diagnostics::Diagnostics;
 use super::model::PARAMETER_NAMES;
+use super::observability::Observability;
 use super::quality::{ChiSquare, Warning};
 use super::{Fit, Method};
 
@@ -31,7 +33,8 @@ pub struct Calibration {
     pub iterations: usize,
     /// η = ΔᵀFΔ of each step of the final iteration.
     pub eta_history: Vec<f64>,
-    /// Always true in a returned result: non-convergence is an error.
+    /// Whether the final iteration met its stopping rule within the iteration cap; when
+    /// false the last iterate is reported with the warning `not_converged`.
     pub converged: bool,
     /// Equilibrated condition number of the Fisher information of p at the estimate.
     pub condition_number: f64,
@@ -51,6 +54,11 @@ pub struct Calibration {
     /// 95th-percentile angle of the calibrated field directions from their mean, deg (180:
     /// no dominant direction).
     pub direction_spread_deg: f64,
+    /// The weakest-determined bias direction and the spread of the field direction.
+    pub observability: Observability,
+    /// With `fit: auto`: which fits were tried and why this one was chosen.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fit_selection: Option<FitSelection>,
     /// Serial correlation of the time-ordered residuals and the Newey–West covariance.
     pub diagnostics: Diagnostics,
     /// What an operator must know before trusting the numbers.
@@ -61,10 +69,32 @@ pub struct Calibration {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct NoiseReport {
-    /// Isotropic σ in the units of the samples; `None` for per-sample covariances.
+    /// Isotropic σ of the sensor noise in the units of the samples (the white part of the
+    /// residuals when estimated); `None` for per-sample covariances.
     pub sigma: Option<f64>,
     /// Whether σ was estimated from the residuals.
     pub estimated: bool,
+    /// How σ was obtained.
+    #[serde(default)]
+    pub method: NoiseMethod,
+    /// RMS of the residuals |a_k| − |R_k| after calibration, units of the samples: the sensor
+    /// noise plus every misfit the model does not hold.
+    #[serde(default)]
+    pub total_rms: f64,
+}
+
+/// How the noise σ of a calibration was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseMethod {
+    /// Given by the caller (the sensor's `noise_sigma_nt`, `--sigma-nt`).
+    #[default]
+    Given,
+    /// Per-sample covariances given by the caller.
+    PerSample,
+    /// Estimated from the first differences of the time-ordered residuals (their white part).
+    FirstDifferences,
 }
 
 /// Residual RMS of |(I+D)B_k − b| − |R_k| over the samples used, in the units of the samples.

@@ -7,8 +7,10 @@
 
 use super::CalibrationError;
 use super::centered::CenteredSums;
-use super::linalg::{self, EquilibratedCholesky, IDENTITY3, Mat, Mat3};
+use super::flight::dense::Matrix;
+use super::linalg::{self, IDENTITY3, Mat, Mat3};
 use super::model::{self, center_term};
+use super::solver::{self, Evaluation, Settings};
 
 /// The converged TWOSTEP estimate in θ' space.
 #[derive(Debug, Clone)]
@@ -21,6 +23,10 @@ pub(crate) struct TwoStepSolution<const N: usize> {
     pub iterations: usize,
     /// η = Δᵀ F Δ of every step.
     pub eta_history: Vec<f64>,
+    /// Whether the iteration met its stopping rule within the cap.
+    pub converged: bool,
+    /// The complete cost J at θ'*.
+    pub cost: f64,
 }
 
 /// The centre quantities at θ': residual r̄, the 9-vector h̄ and the cost (up to a constant).
@@ -144,90 +150,77 @@ fn scale_family_start<const N: usize>(
     Some(model::theta_from(&c.map(|v| alpha * v), &new_e))
 }
 
-/// Runs Fisher scoring from `start` until η < `tolerance` (the step is applied, and counted),
-/// with step halving when a step leaves the admissible region or, far from the optimum,
-/// increases the cost. Non-convergence within `max_iterations` is an error.
+/// The complete cost J over the centered sums, as the iteration sees it: every evaluation is
+/// a small solve, whatever the number of samples.
+struct Objective<'a, const N: usize> {
+    sums: &'a CenteredSums<N>,
+}
+
+impl<const N: usize> solver::Objective for Objective<'_, N> {
+    type Sums = ([f64; N], Centre<N>);
+
+    fn dim(&self) -> usize {
+        N
+    }
+
+    fn pass(&mut self, theta: &[f64]) -> Result<Option<Self::Sums>, CalibrationError> {
+        let t: [f64; N] = std::array::from_fn(|i| theta[i]);
+        Ok(centre(self.sums, &t).map(|c| (t, c)))
+    }
+
+    fn reweight(&mut self, _: &Self::Sums) {}
+
+    fn evaluate(&self, (theta, c): &Self::Sums) -> Evaluation {
+        let sums = self.sums;
+        let f = fisher(sums, &c.h_bar);
+        let ft = linalg::mat_vec(&sums.f_tilde, theta);
+        let grad = (0..N)
+            .map(|i| ft[i] - sums.g_tilde[i] - sums.w_sum * c.r_bar * c.h_bar[i])
+            .collect();
+        let mut information = Matrix::zeros(N);
+        for i in 0..N {
+            for j in 0..N {
+                *information.at_mut(i, j) = f[i][j];
+            }
+        }
+        // The complete cost: the centered quadratic, its constant ½Σw ỹ², and the centre term.
+        let cost = c.cost + 0.5 * sums.y_tilde_sq;
+        let dof = sums.count.saturating_sub(N).max(1) as f64;
+        Evaluation {
+            information,
+            score: grad,
+            cost,
+            correction: vec![0.0; N],
+            misfit: 2.0 * cost / dof,
+        }
+    }
+}
+
+/// Runs Fisher scoring from `start` ([`solver::run`]: full steps while they lower J, damped
+/// otherwise; I + E stays positive definite). F is re-evaluated at the last iterate. Errors only
+/// when the start is not admissible; a cap reached is `converged: false`.
 pub(crate) fn iterate<const N: usize>(
     sums: &CenteredSums<N>,
     start: [f64; N],
-    tolerance: f64,
-    max_iterations: usize,
+    settings: Settings,
 ) -> Result<TwoStepSolution<N>, CalibrationError> {
-    let mut theta = start;
-    let mut current = centre(sums, &theta).ok_or(CalibrationError::NotPositiveDefinite {
-        stage: "TWOSTEP start",
+    let mut objective = Objective { sums };
+    let out = solver::run(&mut objective, &start, settings, |_| true).map_err(|_| {
+        CalibrationError::NotPositiveDefinite {
+            stage: "TWOSTEP start",
+        }
     })?;
-    let mut eta_history = Vec::new();
-    for iteration in 1..=max_iterations {
-        let f = fisher(sums, &current.h_bar);
-        let grad: [f64; N] = {
-            let ft = linalg::mat_vec(&sums.f_tilde, &theta);
-            std::array::from_fn(|i| {
-                ft[i] - sums.g_tilde[i] - sums.w_sum * current.r_bar * current.h_bar[i]
-            })
-        };
-        let chol = EquilibratedCholesky::factor(&f).ok_or_else(|| {
-            CalibrationError::SingularInformation {
-                what: "Fisher information of the TWOSTEP iteration".into(),
-            }
-        })?;
-        let step = chol.solve(&grad).map(|g| -g);
-        let eta = linalg::quad_form(&f, &step);
-        if !eta.is_finite() {
-            return Err(CalibrationError::NotConverged {
-                iterations: iteration,
-                eta,
-                max_iterations,
-            });
-        }
-        let (next_theta, next) = line_search(sums, &theta, &step, eta, current.cost)?;
-        theta = next_theta;
-        current = next;
-        eta_history.push(eta);
-        if eta < tolerance || at_working_precision(&step, &theta) {
-            let information = fisher(sums, &current.h_bar);
-            return Ok(TwoStepSolution {
-                theta,
-                information,
-                iterations: iteration,
-                eta_history,
-            });
-        }
-    }
-    Err(CalibrationError::NotConverged {
-        iterations: max_iterations,
-        eta: eta_history.last().copied().unwrap_or(f64::NAN),
-        max_iterations,
+    let theta: [f64; N] = std::array::from_fn(|i| out.theta[i]);
+    let current = centre(sums, &theta).ok_or(CalibrationError::NotPositiveDefinite {
+        stage: "TWOSTEP solution",
+    })?;
+    Ok(TwoStepSolution {
+        theta,
+        information: fisher(sums, &current.h_bar),
+        iterations: out.iterations,
+        eta_history: out.eta_history,
+        converged: out.converged,
+        cost: current.cost + 0.5 * sums.y_tilde_sq,
     })
 }
 
-/// Whether a step no longer changes any parameter beyond rounding (η can stall above a tight
-/// tolerance when the noise is tiny and F huge).
-pub(crate) fn at_working_precision<const N: usize>(step: &[f64; N], x: &[f64; N]) -> bool {
-    step.iter()
-        .zip(x)
-        .all(|(d, v)| d.abs() <= 1e-13 * v.abs().max(1e-3))
-}
-
-fn line_search<const N: usize>(
-    sums: &CenteredSums<N>,
-    theta: &[f64; N],
-    step: &[f64; N],
-    eta: f64,
-    cost: f64,
-) -> Result<([f64; N], Centre<N>), CalibrationError> {
-    let mut lambda = 1.0;
-    for _ in 0..40 {
-        let candidate: [f64; N] = std::array::from_fn(|i| theta[i] + lambda * step[i]);
-        if let Some(c) = centre(sums, &candidate) {
-            // Near the optimum the cost change is below rounding; only test it far away.
-            if eta < 1.0 || c.cost <= cost {
-                return Ok((candidate, c));
-            }
-        }
-        lambda *= 0.5;
-    }
-    Err(CalibrationError::NotPositiveDefinite {
-        stage: "TWOSTEP step (no admissible step length)",
-    })
-}

@@ -69,7 +69,8 @@ fn method_code(m: Method) -> u8 {
 
 fn fit_code(f: Fit) -> u8 {
     match f {
-        Fit::Bias => 1,
+        // A result names the fit `auto` chose; `auto` itself never reaches a table.
+        Fit::Bias | Fit::Auto => 1,
         Fit::Diagonal => 2,
         Fit::Symmetric => 3,
     }

@@ -261,6 +261,7 @@ pub fn error_code(e: &CalibrationError) -> &'static str {
         CalibrationError::Degenerate { .. } => "degenerate",
         CalibrationError::NotPositiveDefinite { .. } => "not_positive_definite",
         CalibrationError::NotConverged { .. } => "not_converged",
+        CalibrationError::NotPhysical { .. } => "not_physical",
     }
 }
 

@@ -6,8 +6,9 @@ use crate::calibration::diagnostics::{
 };
 use crate::calibration::linalg::Vec3;
 use crate::calibration::model::PARAMETER_NAMES;
+use crate::calibration::noise::Levels;
 use crate::calibration::quality::{self, ChiSquare, Warning, WarningCode};
-use crate::calibration::result::{NoiseReport, ResidualRms, SampleCounts};
+use crate::calibration::result::{NoiseMethod, NoiseReport, ResidualRms, SampleCounts};
 use crate::calibration::{Calibration, Method, Options, linalg};
 
 use super::dense::{self, Matrix};
@@ -74,7 +75,7 @@ fn residual_series(
     let parts: Vec<Part> = chunks(prep.len())
         .map(|range| {
             let mut part: Part = Default::default();
-            for_each_residual(prep, included, &fit.theta, fit.s2, range, |k, ek, u| {
+            for_each_residual(prep, included, &fit.theta, fit.levels, range, |k, ek, u| {
                 part.0.push(ek);
                 part.1.push(u);
                 part.2.push(prep.original[k]);
@@ -101,14 +102,14 @@ pub(crate) fn newey_west(
     prep: &Prepared,
     included: &[bool],
     theta: &[f64],
-    s2: f64,
+    levels: Levels,
     lags: usize,
 ) -> Matrix {
     serial::chunked_newey_west(
         included,
         prep.dim(),
         lags,
-        || Terms::new(prep, theta, s2),
+        || Terms::new(prep, theta, levels),
         |terms, k, f| {
             if let Some((_, psi, _)) = terms.at(k) {
                 f(psi);
@@ -137,7 +138,7 @@ pub(crate) fn assemble(
     let (e, dirs, index) = residual_series(prep, included, &fit, used);
     let lag1 = serial::lag1_autocorrelation(&e);
     let lags = serial::newey_west_lags(e.len(), lag1);
-    let long_run = newey_west(prep, included, &fit.theta, fit.s2, lags);
+    let long_run = newey_west(prep, included, &fit.theta, fit.levels, lags);
     let sandwich = serial::sandwich(&fit.covariance, &long_run);
     let threshold = serial::correlated_threshold(e.len());
     let correlated = lag1 > threshold;
@@ -229,12 +230,12 @@ pub(crate) fn assemble(
     // Residual sums in caller units.
     let h0 = prep.h0;
     let (mut before, mut after) = (0.0, 0.0);
-    let s = fit.s2.sqrt();
+    let s = fit.levels.total.sqrt();
     for (&ek, &k) in e.iter().zip(&index) {
         let smp = &data.samples[k];
         before += (linalg::norm3(&smp.measured) - smp.reference_magnitude).powi(2);
-        // e_k = (d − s²/R')/s; d ≈ e s + s²/R' with R' ≈ R.
-        let d = ek * s + fit.s2 * h0 / smp.reference_magnitude;
+        // e_k = (d − s_w²/R')/s_t; d ≈ e s_t + s_w²/R' with R' ≈ R.
+        let d = ek * s + fit.levels.white * h0 / smp.reference_magnitude;
         after += (d * h0).powi(2);
     }
     let count = used.max(1) as f64;
@@ -278,6 +279,17 @@ pub(crate) fn assemble(
     if correlated {
         warnings.push(serial::correlated_warning(lag1, used, threshold));
     }
+    if !fit.converged {
+        warnings.push(Warning::not_converged(
+            options.max_iterations,
+            fit.eta_history.last().copied().unwrap_or(f64::NAN),
+        ));
+    }
+    let white_nt = fit.levels.white.sqrt() * h0;
+    let total_rms_nt = (after / used.max(1) as f64).sqrt();
+    if noise_unknown && total_rms_nt > 3.0 * white_nt {
+        warnings.push(Warning::misfit_dominates(white_nt, total_rms_nt));
+    }
     for c in &correlations {
         let strongest = c.coefficient.abs().max(c.bias_signature.unwrap_or(0.0));
         if strongest > c.threshold {
@@ -297,6 +309,9 @@ pub(crate) fn assemble(
         covariance_fisher: block9(&fisher, prep.base),
         covariance_newey_west: block9(&newey_west, prep.base),
         correlations,
+        newey_west_rule: serial::BandwidthRule::AndrewsAr1Bartlett,
+        repeated_samples: base.diagnostics.repeated_samples,
+        halves: None,
     };
     let mut rejected_indices: Vec<usize> = prep
         .original
@@ -317,11 +332,17 @@ pub(crate) fn assemble(
         sigma3,
         iterations: fit.iterations,
         eta_history: fit.eta_history.clone(),
-        converged: true,
+        converged: fit.converged,
         condition_number,
         noise: NoiseReport {
-            sigma: Some(s * h0),
+            sigma: Some(fit.levels.white.sqrt() * h0),
             estimated: noise_unknown,
+            method: if noise_unknown {
+                NoiseMethod::FirstDifferences
+            } else {
+                NoiseMethod::Given
+            },
+            total_rms: (after / count).sqrt(),
         },
         residual_rms: ResidualRms {
             before: (before / count).sqrt(),
@@ -336,6 +357,8 @@ pub(crate) fn assemble(
         rejected_indices,
         centered_step: base.centered_step,
         direction_spread_deg: base.direction_spread_deg,
+        observability: base.observability.clone(),
+        fit_selection: None,
         diagnostics,
         warnings,
     };

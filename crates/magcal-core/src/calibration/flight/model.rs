@@ -27,6 +27,8 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use crate::calibration::gram::RowGram;
+use crate::calibration::noise::{self, Levels, ResidualSums};
+use crate::calibration::solver::{self, Evaluation, Settings};
 use crate::calibration::linalg::{self, Mat3, Vec3};
 use crate::calibration::quality::Warning;
 use crate::calibration::{self as cal, CalibrationError, Method, Noise, Options};
@@ -290,6 +292,9 @@ struct Pass {
     dq: f64,
     q2: f64,
     count: usize,
+    /// Σ (d_k − d_{k−1})² over consecutive included samples of a chunk, and their number.
+    dd2: f64,
+    pairs: usize,
 }
 
 impl Pass {
@@ -303,6 +308,8 @@ impl Pass {
             dq: 0.0,
             q2: 0.0,
             count: 0,
+            dd2: 0.0,
+            pairs: 0,
         }
     }
 
@@ -316,6 +323,8 @@ impl Pass {
         self.dq += other.dq;
         self.q2 += other.q2;
         self.count += other.count;
+        self.dd2 += other.dd2;
+        self.pairs += other.pairs;
     }
 }
 
@@ -336,6 +345,7 @@ fn pass_over(
     let mut ck = vec![0.0; n];
     let mut c = vec![0.0; n];
     let mut count = 0;
+    let (mut dd2, mut pairs, mut previous) = (0.0, 0, None);
     for k in range {
         if !included[k] {
             continue;
@@ -350,6 +360,11 @@ fn pass_over(
         gram.push(&row);
         c.iter_mut().zip(&ck).for_each(|(s, v)| *s += v);
         count += 1;
+        if let Some(p) = previous {
+            dd2 += (d - p) * (d - p);
+            pairs += 1;
+        }
+        previous = Some(d);
     }
     let sum = gram.finish();
     let at = |i: usize, j: usize| sum[i * cols + j];
@@ -366,6 +381,8 @@ fn pass_over(
         dq: at(n, n + 1),
         q2: at(n + 1, n + 1),
         count,
+        dd2,
+        pairs,
     })
 }
 
@@ -383,106 +400,127 @@ fn run_pass(prep: &Prepared, included: &[bool], theta: &[f64]) -> Result<Pass, C
     Ok(pass)
 }
 
-fn estimate_s2(pass: &Pass, n: usize, previous: f64) -> f64 {
-    let dof = pass.count.saturating_sub(n).max(1) as f64;
-    let mut s2 = previous.max(0.0);
-    for _ in 0..5 {
-        s2 = ((pass.d2 - 2.0 * s2 * pass.dq + s2 * s2 * pass.q2) / dof).max(1e-18);
-    }
-    s2
+/// The white and total noise levels of a pass ([`noise::estimate`]; pairs across chunk
+/// boundaries are not counted, a few in 10⁵).
+fn estimate_levels(pass: &Pass, n: usize) -> Levels {
+    noise::estimate(
+        &ResidualSums {
+            d2: pass.d2,
+            dq: pass.dq,
+            q2: pass.q2,
+            count: pass.count,
+            dd2: pass.dd2,
+            pairs: pass.pairs,
+        },
+        n,
+    )
 }
 
-/// The converged fit on one sample set.
+/// The fit on one sample set at the end of the iteration.
 pub(crate) struct Fit {
     pub theta: Vec<f64>,
-    /// Fisher information (scaled units).
+    /// Fisher information (scaled units, weights at the total level).
     pub information: Matrix,
     pub covariance: Matrix,
-    pub s2: f64,
+    /// The noise levels (scaled) at the estimate.
+    pub levels: Levels,
     pub iterations: usize,
     pub eta_history: Vec<f64>,
+    /// Whether the iteration met its stopping rule within the cap.
+    pub converged: bool,
 }
 
-/// Fisher scoring on the corrected score from `start`.
+/// The corrected score of the extended model as the iteration sees it.
+struct Objective<'a> {
+    prep: &'a Prepared,
+    included: &'a [bool],
+    levels: Levels,
+    estimate_noise: bool,
+}
+
+impl solver::Objective for Objective<'_> {
+    type Sums = Pass;
+
+    fn dim(&self) -> usize {
+        self.prep.dim()
+    }
+
+    fn pass(&mut self, theta: &[f64]) -> Result<Option<Pass>, CalibrationError> {
+        let n = self.prep.dim();
+        match run_pass(self.prep, self.included, theta) {
+            Ok(pass) if pass.count < n + usize::from(self.estimate_noise) => {
+                Err(CalibrationError::TooFewSamples {
+                    samples: pass.count,
+                    parameters: n,
+                })
+            }
+            Ok(pass) => Ok(Some(pass)),
+            Err(_) => Ok(None),
+        }
+    }
+
+    fn reweight(&mut self, pass: &Pass) {
+        if self.estimate_noise {
+            self.levels = estimate_levels(pass, self.prep.dim());
+        }
+    }
+
+    fn evaluate(&self, pass: &Pass) -> Evaluation {
+        let n = self.prep.dim();
+        let Levels { white, total } = self.levels;
+        let mut information = pass.h.clone();
+        information.data.iter_mut().for_each(|v| *v /= total);
+        let correction: Vec<f64> = pass.c.iter().map(|c| c * white / total).collect();
+        let score = (0..n)
+            .map(|i| (pass.jd[i] - white * pass.jq[i]) / total - correction[i])
+            .collect();
+        let cost = 0.5 * (pass.d2 - 2.0 * white * pass.dq + white * white * pass.q2) / total;
+        let dof = pass.count.saturating_sub(n).max(1) as f64;
+        Evaluation {
+            information,
+            score,
+            cost,
+            correction,
+            misfit: 2.0 * cost / dof,
+        }
+    }
+}
+
+/// The corrected-score iteration of the extended model from `start` ([`solver::run`]).
 pub(crate) fn iterate(
     prep: &Prepared,
     included: &[bool],
     start: &[f64],
-    s2_start: f64,
+    levels: Levels,
     estimate_noise: bool,
     options: &Options,
 ) -> Result<Fit, CalibrationError> {
-    let n = prep.dim();
-    let mut theta = start.to_vec();
-    let mut s2 = s2_start;
-    let mut eta_history = Vec::new();
-    for iteration in 1..=options.max_iterations {
-        let pass = run_pass(prep, included, &theta)?;
-        if pass.count < n + usize::from(estimate_noise) {
-            return Err(CalibrationError::TooFewSamples {
-                samples: pass.count,
-                parameters: n,
-            });
-        }
-        if estimate_noise {
-            s2 = estimate_s2(&pass, n, s2);
-        }
-        let mut h = pass.h.clone();
-        h.data.iter_mut().for_each(|v| *v /= s2);
-        let g: Vec<f64> = (0..n)
-            .map(|i| (pass.jd[i] - s2 * pass.jq[i]) / s2 - pass.c[i])
-            .collect();
-        let chol = Cholesky::factor(&h).ok_or_else(|| CalibrationError::SingularInformation {
-            what: "Fisher information of the flight model".into(),
-        })?;
-        let step: Vec<f64> = chol.solve(&g).iter().map(|v| -v).collect();
-        let eta = h.quad_form(&step);
-        if !eta.is_finite() {
-            return Err(CalibrationError::NotConverged {
-                iterations: iteration,
-                eta,
-                max_iterations: options.max_iterations,
-            });
-        }
-        let mut lambda = 1.0;
-        let mut next = theta.clone();
-        let mut admissible = false;
-        for _ in 0..40 {
-            next.iter_mut()
-                .zip(theta.iter().zip(&step))
-                .for_each(|(x, (t, s))| *x = t + lambda * s);
-            if unpack_params(prep, &next).is_admissible() {
-                admissible = true;
-                break;
-            }
-            lambda *= 0.5;
-        }
-        if !admissible {
-            return Err(CalibrationError::NotPositiveDefinite {
-                stage: "flight model step (no admissible step length)",
-            });
-        }
-        theta = next;
-        eta_history.push(eta);
-        let tiny = step
-            .iter()
-            .zip(&theta)
-            .all(|(s, t)| s.abs() <= 1e-13 * t.abs().max(1e-300));
-        if eta < options.tolerance || tiny {
-            return Ok(Fit {
-                theta,
-                covariance: chol.inverse(),
-                information: h,
-                s2,
-                iterations: iteration,
-                eta_history,
-            });
-        }
-    }
-    Err(CalibrationError::NotConverged {
-        iterations: options.max_iterations,
-        eta: eta_history.last().copied().unwrap_or(f64::NAN),
+    let mut objective = Objective {
+        prep,
+        included,
+        levels,
+        estimate_noise,
+    };
+    let settings = Settings {
+        tolerance: options.tolerance,
         max_iterations: options.max_iterations,
+    };
+    let out = solver::run(&mut objective, start, settings, |t| {
+        unpack_params(prep, t).is_admissible()
+    })?;
+    let chol = Cholesky::factor(&out.last.information).ok_or_else(|| {
+        CalibrationError::SingularInformation {
+            what: "Fisher information of the flight model".into(),
+        }
+    })?;
+    Ok(Fit {
+        theta: out.theta,
+        covariance: chol.inverse(),
+        information: out.last.information,
+        levels: objective.levels,
+        iterations: out.iterations,
+        eta_history: out.eta_history,
+        converged: out.converged,
     })
 }
 
@@ -496,38 +534,40 @@ fn unpack_params(prep: &Prepared, theta: &[f64]) -> cal::Params {
 pub(crate) struct Terms<'a> {
     prep: &'a Prepared,
     t: Theta,
-    s2: f64,
+    levels: Levels,
     j: Vec<f64>,
     c: Vec<f64>,
     psi: Vec<f64>,
 }
 
 impl<'a> Terms<'a> {
-    /// The terms of `prep` at θ = `theta` with noise variance `s2` (scaled units).
-    pub fn new(prep: &'a Prepared, theta: &[f64], s2: f64) -> Self {
+    /// The terms of `prep` at θ = `theta` with the noise levels `levels` (scaled units): the
+    /// white level in the shift, the total level as the weight.
+    pub fn new(prep: &'a Prepared, theta: &[f64], levels: Levels) -> Self {
         let n = prep.dim();
         Self {
             prep,
             t: unpack(prep, theta),
-            s2,
+            levels,
             j: vec![0.0; n],
             c: vec![0.0; n],
             psi: vec![0.0; n],
         }
     }
 
-    /// Sample k: the normalised residual e_k = r_k/s, the score term ψ_k = J_k r_k/s² − c_k
-    /// and u_k; `None` when the calibrated sample is zero.
+    /// Sample k: the normalised residual e_k = r_k/s_t, the score term
+    /// ψ_k = J_k r_k/s_t² − (s_w²/s_t²) c_k and u_k; `None` when the calibrated sample is zero.
     pub fn at(&mut self, k: usize) -> Option<(f64, &[f64], Vec3)> {
         let (d, rp) = eval_sample(self.prep, &self.t, k, &mut self.j, Some(&mut self.c))?;
-        let s2 = self.s2;
-        let r = d - s2 / rp;
+        let Levels { white, total } = self.levels;
+        let r = d - white / rp;
+        let ratio = white / total;
         for ((p, j), c) in self.psi.iter_mut().zip(&self.j).zip(&self.c) {
-            *p = j * r / s2 - c;
+            *p = j * r / total - ratio * c;
         }
         // u_k is −J's bias part when the bias is estimated (always: base ≥ 3).
         let u = [-self.j[0], -self.j[1], -self.j[2]];
-        Some((r / s2.sqrt(), &self.psi, u))
+        Some((r / total.sqrt(), &self.psi, u))
     }
 
     /// Sample k: the normalised residual e_k = r_k/s and u_k, without the score term (a
@@ -535,8 +575,8 @@ impl<'a> Terms<'a> {
     /// is zero.
     pub fn residual(&mut self, k: usize) -> Option<(f64, Vec3)> {
         let (d, rp) = eval_sample(self.prep, &self.t, k, &mut self.j, None)?;
-        let r = d - self.s2 / rp;
-        Some((r / self.s2.sqrt(), [-self.j[0], -self.j[1], -self.j[2]]))
+        let r = d - self.levels.white / rp;
+        Some((r / self.levels.total.sqrt(), [-self.j[0], -self.j[1], -self.j[2]]))
     }
 }
 
@@ -546,11 +586,11 @@ pub(crate) fn for_each_residual(
     prep: &Prepared,
     included: &[bool],
     theta: &[f64],
-    s2: f64,
+    levels: Levels,
     range: Range<usize>,
     mut f: impl FnMut(usize, f64, Vec3),
 ) {
-    let mut terms = Terms::new(prep, theta, s2);
+    let mut terms = Terms::new(prep, theta, levels);
     for k in range {
         if !included[k] {
             continue;
@@ -563,13 +603,13 @@ pub(crate) fn for_each_residual(
 
 /// Whether each sample's normalised residual at θ is within `threshold` (robust rounds); in
 /// parallel chunks.
-fn within(prep: &Prepared, theta: &[f64], s2: f64, threshold: f64) -> Vec<bool> {
+fn within(prep: &Prepared, theta: &[f64], levels: Levels, threshold: f64) -> Vec<bool> {
     let all = vec![true; prep.len()];
     let parts: Vec<Vec<bool>> = chunks(prep.len())
         .map(|range| {
             let mut kept = vec![false; range.len()];
             let start = range.start;
-            for_each_residual(prep, &all, theta, s2, range, |k, e, _| {
+            for_each_residual(prep, &all, theta, levels, range, |k, e, _| {
                 kept[k - start] = e.abs() <= threshold;
             });
             kept
@@ -637,34 +677,40 @@ pub fn calibrate_flight(
     for i in 0..prep.base {
         start[i] = if i < 3 { p9[i] / h0 } else { p9[i] };
     }
-    let s2_start = match noise {
-        Noise::Isotropic { sigma } => (sigma / h0).powi(2),
-        _ => base.noise.sigma.map_or(1e-6, |s| (s / h0).powi(2)),
+    let levels_start = match noise {
+        Noise::Isotropic { sigma } => Levels::known((sigma / h0).powi(2)),
+        _ => {
+            let white = base.noise.sigma.map_or(1e-6, |s| (s / h0).powi(2));
+            Levels {
+                white,
+                total: (base.noise.total_rms / h0).powi(2).max(white),
+            }
+        }
     };
     if stride > 1 {
         let coarse = iterate(
             &prep,
             &start_subset,
             &start,
-            s2_start,
+            levels_start,
             noise_unknown,
             options,
         )?;
         start = coarse.theta;
     }
     let mut included = vec![true; prep.len()];
-    let mut fit = iterate(&prep, &included, &start, s2_start, noise_unknown, options)?;
+    let mut fit = iterate(&prep, &included, &start, levels_start, noise_unknown, options)?;
     let mut unsettled = None;
     if let Some(robust) = options.robust {
         unsettled = Some(robust.max_rounds);
         for _ in 0..robust.max_rounds {
-            let kept = within(&prep, &fit.theta, fit.s2, robust.threshold_sigma);
+            let kept = within(&prep, &fit.theta, fit.levels, robust.threshold_sigma);
             if kept == included {
                 unsettled = None;
                 break;
             }
             included = kept;
-            fit = iterate(&prep, &included, &fit.theta, fit.s2, noise_unknown, options)?;
+            fit = iterate(&prep, &included, &fit.theta, fit.levels, noise_unknown, options)?;
         }
     }
     if let Some(rounds) = unsettled {

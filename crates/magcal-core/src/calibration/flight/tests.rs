@@ -230,14 +230,15 @@ fn chunked_newey_west_equals_one_serial_pass() {
         .collect();
     let (s2, lags) = (1e-6, 9);
     let mut serial = NeweyWest::new(prep.dim(), lags);
-    let mut terms = super::model::Terms::new(&prep, &theta, s2);
+    let levels = crate::calibration::noise::Levels::known(s2);
+    let mut terms = super::model::Terms::new(&prep, &theta, levels);
     for k in (0..prep.len()).filter(|&k| included[k]) {
         if let Some((_, psi, _)) = terms.at(k) {
             serial.push(psi);
         }
     }
     let serial = serial.finish();
-    let chunked = super::diagnostics::newey_west(&prep, &included, &theta, s2, lags);
+    let chunked = super::diagnostics::newey_west(&prep, &included, &theta, levels, lags);
     for (a, b) in serial.data.iter().zip(&chunked.data) {
         assert!(
             (a - b).abs() <= 1e-9 * a.abs().max(1e-300),

@@ -1,0 +1,93 @@
+//! Split-window consistency (`docs/estimators.md#split-window-check`).
+//!
+//! No covariance can be honest about parameters that move within the window (a station's
+//! field, a temperature step). The check fits the same model (method, fit, noise) on the first
+//! and on the second half of the time-ordered samples and compares the two estimates in the
+//! halves' own reported σ: `z_i = (p1_i − p2_i) / sqrt(P1_ii + P2_ii)`. On data that satisfy the
+//! model |z_i| > 4 has probability 6·10⁻⁵ per parameter; above 4 the result warns
+//! `unstable_across_window`, naming the parameter. Halves of more than 65,536 samples are
+//! thinned to every k-th sample, which keeps the check's cost near a tenth of the fit on large
+//! windows (the z values stay valid; only the halves' σ grow).
+
+use super::diagnostics::Halves;
+use super::quality::Warning;
+use super::{Calibration, Fit, Noise, Options, PARAMETER_NAMES, Sample, calibrate_fit};
+
+/// At most this many samples enter each half's fit.
+pub const HALF_SAMPLES: usize = 65_536;
+
+/// |z| above which the window counts as unstable.
+pub const UNSTABLE_Z: f64 = 4.0;
+
+/// Fits the halves with the calibration's own fit and records the check (and the warning)
+/// in `calibration`; leaves `diagnostics.halves` empty when a half cannot be fitted.
+pub fn attach(calibration: &mut Calibration, samples: &[Sample], noise: Noise<'_>, options: &Options) {
+    let Some(halves) = check(samples, noise, options, calibration.fit) else {
+        return;
+    };
+    if halves.max_abs_z > UNSTABLE_Z {
+        calibration
+            .warnings
+            .push(Warning::unstable_across_window(&halves.parameter, halves.max_abs_z));
+    }
+    calibration.diagnostics.halves = Some(halves);
+}
+
+/// The split-window check of `fit` on `samples`; `None` when a half has fewer than ten samples
+/// per parameter or cannot be fitted.
+pub fn check(samples: &[Sample], noise: Noise<'_>, options: &Options, fit: Fit) -> Option<Halves> {
+    let n_p = fit.parameter_count();
+    let mid = samples.len() / 2;
+    if mid < 10 * n_p {
+        return None;
+    }
+    let stride = mid.div_ceil(HALF_SAMPLES).max(1);
+    let first = fit_half(samples, noise, options, fit, 0..mid, stride)?;
+    let second = fit_half(samples, noise, options, fit, mid..samples.len(), stride)?;
+    let (p1, p2) = (first.parameters(), second.parameters());
+    let (s1, s2) = (first.sigma(), second.sigma());
+    let z: Vec<f64> = (0..n_p)
+        .map(|i| {
+            let s = (s1[i] * s1[i] + s2[i] * s2[i]).sqrt();
+            if s > 0.0 { (p1[i] - p2[i]) / s } else { 0.0 }
+        })
+        .collect();
+    let (at, max_abs_z) = z
+        .iter()
+        .map(|v| v.abs())
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    Some(Halves {
+        max_abs_z,
+        parameter: PARAMETER_NAMES[at].to_string(),
+        z,
+        samples: [mid, samples.len() - mid],
+        stride,
+    })
+}
+
+fn fit_half(
+    samples: &[Sample],
+    noise: Noise<'_>,
+    options: &Options,
+    fit: Fit,
+    range: std::ops::Range<usize>,
+    stride: usize,
+) -> Option<Calibration> {
+    if stride == 1 {
+        let noise = match noise {
+            Noise::PerSample(c) => Noise::PerSample(&c[range.clone()]),
+            other => other,
+        };
+        return calibrate_fit(&samples[range], noise, options, fit).ok();
+    }
+    let picked: Vec<Sample> = samples[range.clone()].iter().step_by(stride).copied().collect();
+    match noise {
+        Noise::PerSample(c) => {
+            let covariances: Vec<[[f64; 3]; 3]> =
+                c[range].iter().step_by(stride).copied().collect();
+            calibrate_fit(&picked, Noise::PerSample(&covariances), options, fit).ok()
+        }
+        other => calibrate_fit(&picked, other, options, fit).ok(),
+    }
+}
