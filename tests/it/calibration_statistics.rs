@@ -388,9 +388,11 @@ fn spikes_are_rejected_and_fail_the_fit_without_robust_mode() {
                     e,
                     CalibrationError::NotConverged { .. }
                         | CalibrationError::NotPositiveDefinite { .. }
+                        | CalibrationError::NotPhysical { .. }
                 ),
                 "{e}"
             ),
+            // The damped iteration reaches the best fit of the spiked data: a bad one.
             Ok(c) => assert!(!c.chi_square.unwrap().consistent),
         }
     }

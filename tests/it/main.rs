@@ -10,6 +10,7 @@ mod support;
 
 mod calibration_golden;
 mod calibration_statistics;
+mod calibration_window;
 mod cli_bad_input;
 mod cli_calibrate;
 mod cli_field;

@@ -291,3 +291,86 @@ fn accumulate<const N: usize>(
         degenerate,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibration::{Noise, Sample};
+
+    /// Plain Fisher scoring, the iteration before the damped one: full steps (halved only to
+    /// stay admissible), stop at η < tol.
+    fn plain<const N: usize>(problem: &Problem<'_>, included: &[bool], start: Params, s2: f64) -> Params {
+        let mut p = start;
+        for _ in 0..50 {
+            let pass = run_pass::<N>(problem, included, &p, true).unwrap();
+            let (h, g, _, _) = score(&pass, Some(Levels::known(s2)));
+            let step = EquilibratedCholesky::factor(&h).unwrap().solve(&g).map(|v| -v);
+            let eta = linalg::quad_form(&h, &step);
+            let base = p.to_p::<N>();
+            let mut lambda = 1.0;
+            loop {
+                let c = Params::from_p::<N>(&std::array::from_fn(|i| base[i] + lambda * step[i]));
+                if c.is_admissible() {
+                    p = c;
+                    break;
+                }
+                lambda *= 0.5;
+            }
+            if eta < 1e-10 {
+                return p;
+            }
+        }
+        panic!("plain Fisher scoring did not converge");
+    }
+
+    /// With σ given, the damped iteration takes the full steps of plain Fisher scoring on
+    /// well-posed data: the converged result is the same to 1e-12 relative.
+    #[test]
+    fn damped_iteration_keeps_plain_fisher_scoring_results() {
+        let truth = Params::from_p::<9>(&[8.0, -12.0, 5.0, 0.05, -0.03, 0.04, 0.01, -0.02, 0.015]);
+        let inv = linalg::invert(&truth.correction()).unwrap();
+        let mut state = 99u64;
+        let mut uniform = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let samples: Vec<Sample> = (0..2000)
+            .map(|_| {
+                let z = 2.0 * uniform() - 1.0;
+                let phi = std::f64::consts::TAU * uniform();
+                let m = 200.0 + 300.0 * uniform();
+                let h = [
+                    m * (1.0 - z * z).sqrt() * phi.cos(),
+                    m * (1.0 - z * z).sqrt() * phi.sin(),
+                    m * z,
+                ];
+                let noise = [uniform() - 0.5, uniform() - 0.5, uniform() - 0.5];
+                let v: [f64; 3] = std::array::from_fn(|i| h[i] + truth.b[i] + noise[i]);
+                Sample {
+                    measured: linalg::mat_vec(&inv, &v),
+                    reference_magnitude: m,
+                }
+            })
+            .collect();
+        let sigma = (1.0f64 / 12.0).sqrt();
+        let problem = Problem::new(&samples, &Noise::Isotropic { sigma }).unwrap();
+        let s2 = problem.isotropic_s2().unwrap();
+        let included = vec![true; samples.len()];
+        // A start near the solution, as TWOSTEP gives one (scaled units).
+        let start = Params {
+            b: truth.b.map(|v| (v + 0.5) * problem.inv_h0),
+            d: truth.d.map(|row| row.map(|v| 0.9 * v)),
+        };
+        let settings = Settings {
+            tolerance: 1e-10,
+            max_iterations: 50,
+        };
+        let damped = iterate::<9>(&problem, &included, start, settings, Some(Levels::known(s2)), false)
+            .unwrap();
+        assert!(damped.converged);
+        let reference = plain::<9>(&problem, &included, start, s2);
+        for (a, b) in damped.params.to_p9().iter().zip(reference.to_p9()) {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-6), "{a} vs {b}");
+        }
+    }
+}

@@ -218,7 +218,8 @@ const STATISTICAL_ETA: f64 = 1e-6;
 /// Whether an iteration that converges linearly (Gauss–Newton on a cost whose misfit is large:
 /// each step a fixed fraction r of the one before) is within 10⁻³ σ of its limit: the
 /// remaining distance is about step · r / (1 − r), so the rule is
-/// `η (r / (1 − r))² < 10⁻⁶` with `r = √(η_i / η_{i−1}) < 1`, for steps already below 10⁻³ σ.
+/// `η (r / (1 − r))² < 10⁻⁶` with `r = √(η_i / η_{i−1})` in [0.1, 1), for steps already below
+/// 10⁻³ σ.
 fn statistically_converged(eta_history: &[f64], misfit: f64) -> bool {
     let [.., before, last] = eta_history else {
         return false;
@@ -229,7 +230,9 @@ fn statistically_converged(eta_history: &[f64], misfit: f64) -> bool {
         return false;
     }
     let r = (last / before).sqrt();
-    r < 1.0 && last * (r / (1.0 - r)).powi(2) < STATISTICAL_ETA
+    // r ≥ 0.1 keeps the rule to linear convergence: a quadratically converging iteration
+    // runs to the tolerance as plain Fisher scoring does.
+    (0.1..1.0).contains(&r) && last * (r / (1.0 - r)).powi(2) < STATISTICAL_ETA
 }
 
 /// Solves (H + μ diag H) Δ = −g; `None` when the damped matrix is not positive definite.

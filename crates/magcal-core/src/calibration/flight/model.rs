@@ -639,6 +639,114 @@ pub fn calibrate_flight(
     options: &Options,
     model: &ModelOptions,
 ) -> Result<FlightCalibration, FlightError> {
+    let (options, selection) = resolve_auto(data, noise, options)?;
+    let options = &options;
+    let mut result = calibrate_flight_fit(data, noise, options, model)?;
+    result.calibration.fit_selection = selection;
+    if options.split_window {
+        attach_halves(&mut result, data, noise, options, model);
+    }
+    Ok(result)
+}
+
+/// With `fit: auto`, the fit that the plain 9-parameter selection chooses on (a subsample of)
+/// the samples, with its `fit_selection` carried into the result later.
+fn resolve_auto(
+    data: &FlightData,
+    noise: Noise<'_>,
+    options: &Options,
+) -> Result<(Options, Option<cal::FitSelection>), FlightError> {
+    if options.fit != cal::Fit::Auto {
+        return Ok((*options, None));
+    }
+    let stride = data.samples.len().div_ceil(START_SAMPLES).max(1);
+    let selected: Vec<cal::Sample> = data.samples.iter().step_by(stride).copied().collect();
+    let base = cal::calibrate(
+        &selected,
+        noise,
+        &Options {
+            split_window: false,
+            ..*options
+        },
+    )?;
+    Ok((
+        Options {
+            fit: base.fit,
+            ..*options
+        },
+        base.fit_selection,
+    ))
+}
+
+/// The split-window check of the flight model: the same model on each half of the samples
+/// (thinned like [`cal::halves`]), compared in the halves' σ of (b, D).
+fn attach_halves(
+    result: &mut FlightCalibration,
+    data: &FlightData,
+    noise: Noise<'_>,
+    options: &Options,
+    model: &ModelOptions,
+) {
+    let n_p = options.fit.parameter_count();
+    let mid = data.samples.len() / 2;
+    if mid < 10 * n_p.max(prepare_dim_hint(model)) {
+        return;
+    }
+    let stride = mid.div_ceil(cal::halves::HALF_SAMPLES).max(1);
+    let half_options = Options {
+        split_window: false,
+        ..*options
+    };
+    let fit = |range: Range<usize>| {
+        calibrate_flight_fit(&data.slice(range, stride), noise, &half_options, model).ok()
+    };
+    let (Some(first), Some(second)) = (fit(0..mid), fit(mid..data.samples.len())) else {
+        return;
+    };
+    let (p1, p2) = (first.calibration.parameters(), second.calibration.parameters());
+    let (s1, s2) = (first.calibration.sigma(), second.calibration.sigma());
+    let z: Vec<f64> = (0..n_p)
+        .map(|i| {
+            let s = (s1[i] * s1[i] + s2[i] * s2[i]).sqrt();
+            if s > 0.0 { (p1[i] - p2[i]) / s } else { 0.0 }
+        })
+        .collect();
+    let Some((at, max_abs_z)) = z
+        .iter()
+        .map(|v| v.abs())
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+    else {
+        return;
+    };
+    let parameter = cal::PARAMETER_NAMES[at].to_string();
+    if max_abs_z > cal::halves::UNSTABLE_Z {
+        result
+            .calibration
+            .warnings
+            .push(Warning::unstable_across_window(&parameter, max_abs_z));
+    }
+    result.calibration.diagnostics.halves = Some(cal::Halves {
+        max_abs_z,
+        parameter,
+        z,
+        samples: [mid, data.samples.len() - mid],
+        stride,
+    });
+}
+
+/// Extra parameters of the model beyond (b, D), a lower bound for the halves' sizes.
+fn prepare_dim_hint(model: &ModelOptions) -> usize {
+    3 * (model.aux.len() + model.aux_scale.len()) + 3
+}
+
+/// One flight fit with the fit of `options` (never `auto`), without the split-window check.
+fn calibrate_flight_fit(
+    data: &FlightData,
+    noise: Noise<'_>,
+    options: &Options,
+    model: &ModelOptions,
+) -> Result<FlightCalibration, FlightError> {
     let (prep, selection, mut warnings) = super::prepare::prepare(data, model, options.fit)?;
     let noise_unknown = match noise {
         Noise::Isotropic { sigma } if sigma > 0.0 && sigma.is_finite() => false,
@@ -668,6 +776,7 @@ pub fn calibrate_flight(
         .collect();
     let base_options = Options {
         method: Method::Consistent,
+        split_window: false,
         ..*options
     };
     let base = cal::calibrate(&selected, noise, &base_options)?;

@@ -34,6 +34,42 @@ pub struct FlightData {
     pub dipole_axis: Option<[f64; 3]>,
 }
 
+impl FlightData {
+    /// Every `stride`-th sample of `range` (all per-sample series sliced alike).
+    pub fn slice(&self, range: std::ops::Range<usize>, stride: usize) -> FlightData {
+        fn pick<T: Copy>(v: &[T], range: &std::ops::Range<usize>, stride: usize) -> Vec<T> {
+            v.get(range.clone())
+                .unwrap_or(&[])
+                .iter()
+                .step_by(stride.max(1))
+                .copied()
+                .collect()
+        }
+        FlightData {
+            samples: pick(&self.samples, &range, stride),
+            time_s: pick(&self.time_s, &range, stride),
+            reference_direction: self
+                .reference_direction
+                .as_ref()
+                .map(|v| pick(v, &range, stride)),
+            magnetic_latitude_deg: self
+                .magnetic_latitude_deg
+                .as_ref()
+                .map(|v| pick(v, &range, stride)),
+            channels: self
+                .channels
+                .iter()
+                .map(|c| Channel {
+                    name: c.name.clone(),
+                    values: pick(&c.values, &range, stride),
+                })
+                .collect(),
+            index_nt: self.index_nt.as_ref().map(|v| pick(v, &range, stride)),
+            dipole_axis: self.dipole_axis,
+        }
+    }
+}
+
 /// One channel of the bias model: b(x) gains c_j (x_j − reference).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AuxTerm {
