@@ -350,6 +350,10 @@ pub enum FitName {
     Diagonal,
     /// Bias only, 3 parameters.
     Bias,
+    /// The largest of bias, diagonal, symmetric that converges, is physical and whose added
+    /// parameters are significant; the version's `fit` names the one chosen and
+    /// `fit_selection` says why.
+    Auto,
 }
 
 /// The estimator and fit kind of a request: the service defaults (`consistent`, `symmetric`)

@@ -221,6 +221,8 @@ pub fn document(c: &Calibration, ctx: &VersionContext<'_>) -> Result<StoredVersi
         rejected_indices: c.rejected_indices.clone(),
         centered_step: c.centered_step,
         direction_spread_deg: c.direction_spread_deg,
+        observability: Some(c.observability.clone()),
+        fit_selection: c.fit_selection.clone(),
         diagnostics: Some(c.diagnostics.clone()),
         warnings: c.warnings.clone(),
         window: VersionWindow {

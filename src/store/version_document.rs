@@ -18,7 +18,8 @@ use std::collections::BTreeMap;
 use crate::calibration::diagnostics::Diagnostics;
 use crate::calibration::flight::{AuxEstimate, AuxScaleEstimate, ExternalEstimate, Selection};
 use crate::calibration::{
-    CenteredStatus, ChiSquare, Fit, Method, NoiseReport, ResidualRms, SampleCounts, Warning,
+    CenteredStatus, ChiSquare, Fit, FitSelection, Method, NoiseReport, Observability, ResidualRms,
+    SampleCounts, Warning,
 };
 use crate::orbit::{EphemerisKind, Frame};
 use crate::store::JobModel;
@@ -48,7 +49,9 @@ pub struct StoredVersion {
     pub iterations: usize,
     /// η = ΔᵀFΔ of each step of the final iteration.
     pub eta_history: Vec<f64>,
-    /// Whether the fit converged (always true in a stored version).
+    /// Whether the final iteration converged within its cap; when false the version carries
+    /// the warning `not_converged` (versions computed before the damped iteration are always
+    /// true).
     pub converged: bool,
     /// Equilibrated condition number of the Fisher information of the parameters.
     pub condition_number: f64,
@@ -67,6 +70,13 @@ pub struct StoredVersion {
     pub centered_step: CenteredStatus,
     /// 95th-percentile angle of the calibrated field directions from their mean, degrees.
     pub direction_spread_deg: f64,
+    /// The weakest-determined bias direction (sensor axes) with its 3σ, and the spread of the
+    /// field direction along its principal axes; absent in versions computed before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observability: Option<Observability>,
+    /// With `fit: auto`, every fit tried and why the version's `fit` was chosen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit_selection: Option<FitSelection>,
     /// Serial correlation of the time-ordered residuals, the Newey–West covariance beside the
     /// Fisher one, and which of them `covariance` reports; `null` for versions computed before
     /// these diagnostics existed.

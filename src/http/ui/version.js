@@ -55,19 +55,52 @@ function extraParameters(v) {
       { id: "extra-parameters", class: "parameters" }));
 }
 
+/** The split-window check as one line: the largest difference of the two halves in σ. */
+function windowCheck(v, id) {
+  const halves = v.diagnostics && v.diagnostics.halves;
+  if (!halves) return "– (not computed: too few samples, or a half could not be fitted)";
+  const unstable = halves.max_abs_z > 4;
+  return h("span", { id, class: unstable ? "warn" : "ok", "data-max-abs-z": String(halves.max_abs_z) },
+    `halves differ by at most ${num(halves.max_abs_z, 3)} σ (${halves.parameter})${unstable ? ": unstable across the window" : ""}`);
+}
+
+/** `fit: auto`: the fits tried and why. */
+function fitSelection(v) {
+  const sel = v.fit_selection;
+  if (!sel) return null;
+  return h("div", { id: "fit-selection" },
+    h("h3", {}, `Fit selection: ${sel.chosen}`),
+    table(["fit", "converged", "physical", "reason"],
+      sel.tried.map((t) => [t.fit, t.converged ? "yes" : "no", t.physical ? "yes" : "no", t.reason]),
+      { class: "parameters" }));
+}
+
+/** The weakest bias direction and the spread of the field direction. */
+function observability(v) {
+  const o = v.observability;
+  if (!o) return "–";
+  const vec = (x) => `(${x.map((c) => num(c, 3)).join(", ")})`;
+  return `weakest bias direction ${vec(o.weakest_bias_direction)} ± ${num(o.weakest_bias_sigma3, 3)} nT (3σ); field direction spread ${o.field_direction_rms.map((r) => num(r, 3)).join(" / ")} along ${o.field_direction_axes.map(vec).join(", ")}`;
+}
+
 function diagnostics(v) {
   const d = v.diagnostics || {};
+  const noise = v.noise || {};
   const rows = [
     ["samples used / total (rejected)", v.samples ? `${v.samples.used} / ${v.samples.total} (${v.samples.rejected})` : "–"],
     ["residual RMS before → after", v.residual_rms ? `${num(v.residual_rms.before, 4)} nT → ${num(v.residual_rms.after, 4)} nT` : "–"],
-    ["noise σ", v.noise && v.noise.sigma !== null ? `${num(v.noise.sigma, 4)} nT (${v.noise.estimated ? "estimated" : "given"})` : "–"],
+    ["noise σ", noise.sigma !== null && noise.sigma !== undefined ? `${num(noise.sigma, 4)} nT (${noise.estimated ? "estimated from the residuals' first differences" : "given"})${noise.total_rms ? `; residual RMS ${num(noise.total_rms, 4)} nT` : ""}` : "–"],
+    ["split-window check", windowCheck(v, "window-check")],
+    ["observability", observability(v)],
+    ["repeated samples left out", String(d.repeated_samples || 0)],
+    ["converged", v.converged === false ? h("span", { class: "warn" }, "no: the iteration cap was reached") : "yes"],
     ["χ²", v.chi_square ? `${num(v.chi_square.value, 5)} for ${v.chi_square.dof} degrees of freedom, expected ${num(v.chi_square.expected_low, 5)} to ${num(v.chi_square.expected_high, 5)} (${v.chi_square.consistent ? "consistent" : "inconsistent"})` : "– (σ estimated from the residuals)"],
     ["condition number", num(v.condition_number, 4)],
     ["direction spread (95 %)", `${num(v.direction_spread_deg, 3)}°`],
     ["iterations", String(v.iterations)],
     ["residual lag-1 autocorrelation", num(d.residual_lag1, 3)],
     ["effective samples", num(d.effective_samples, 5)],
-    ["covariance reported", d.covariance_reported || "fisher"],
+    ["covariance reported", d.covariance_reported === "newey_west" ? `newey_west (${d.newey_west_lags} lags, Andrews' AR(1) rule)` : (d.covariance_reported || "fisher")],
     ["field model", v.field_model],
     ["ephemeris", v.ephemeris ? `${v.ephemeris.kind} ${v.ephemeris.id}` : "–"],
     ["software", v.software_version],
@@ -79,7 +112,8 @@ function diagnostics(v) {
   return h("section", { class: "card", id: "diagnostics" },
     h("h2", {}, "Diagnostics and warnings"),
     warnings,
-    h("dl", { class: "facts" }, rows.flatMap(([k, val]) => [h("dt", {}, k), h("dd", {}, val)])));
+    h("dl", { class: "facts" }, rows.flatMap(([k, val]) => [h("dt", {}, k), h("dd", {}, val)])),
+    fitSelection(v));
 }
 
 function history(v) {
@@ -153,6 +187,8 @@ export async function render(root, { sat, sensor, version }, ctx) {
   } else {
     actions.append(h("p", {}, "Approving, rejecting and marking uplinked need the approver role."));
   }
+  // What an approver must see before approving: the split-window check.
+  actions.prepend(h("p", { class: "hint" }, "Split-window check: ", windowCheck(v, "approve-window-check")));
   root.append(actions);
   const cmpNote = force && force.version !== v.version
     ? `Δ and Δ/σ (σ = √(σ² + σ_in force²)) against v${force.version}, the version in force.`
