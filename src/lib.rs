@@ -29,6 +29,7 @@ pub mod store;
 pub mod task;
 
 pub use magcal_core::{
-    calibration, geodesy, geomag, orbit, reference, tabular, telemetry, time, timescale, uplink,
+    attitude, calibration, geodesy, geomag, orbit, reference, tabular, telemetry, time, timescale,
+    uplink,
 };
 pub use magcal_sim::simulation;

@@ -8,6 +8,7 @@
 //!
 //! | module | what it is for |
 //! |---|---|
+//! | [`attitude`] | attitude input (CCSDS AEM, CSV; MCAP in [`telemetry`]), SLERP, the reference field in the body frame |
 //! | [`calibration`] | the centered, TWOSTEP and consistent estimators, covariance, diagnostics |
 //! | [`geodesy`] | WGS84: geodetic <-> ECEF <-> geocentric spherical, the NED basis |
 //! | [`geomag`] | geomagnetic reference field models behind the [`geomag::FieldModel`] trait |
@@ -19,6 +20,7 @@
 //! | [`timescale`] | TAI, TT and GPS time and the leap-second table ([`timescale::TaiInstant`]) |
 //! | [`uplink`] | export of an approved calibration version: canonical JSON, CSV, binary table with CRC-32, C header |
 
+pub mod attitude;
 pub mod calibration;
 pub mod geodesy;
 pub mod geomag;

@@ -144,12 +144,13 @@ const DATA_COLUMNS: [&str; 9] = [
 ];
 
 /// A `KEY = value` line.
-fn key_value(line: &str) -> Option<(&str, &str)> {
+pub(crate) fn key_value(line: &str) -> Option<(&str, &str)> {
     let (k, v) = line.split_once('=')?;
     Some((k.trim(), v.trim()))
 }
 
-fn is_comment(line: &str) -> bool {
+/// Whether a KVN line is a `COMMENT` line.
+pub(crate) fn is_comment(line: &str) -> bool {
     line == "COMMENT" || line.starts_with("COMMENT ") || line.starts_with("COMMENT\t")
 }
 
@@ -531,7 +532,12 @@ fn method(raw: &RawMeta) -> Result<Method, OrbitError> {
 }
 
 /// An epoch in the segment's time system, placed on the TAI scale.
-fn epoch(text: &str, line: usize, key: &str, scale: TimeScale) -> Result<TaiInstant, OrbitError> {
+pub(crate) fn epoch(
+    text: &str,
+    line: usize,
+    key: &str,
+    scale: TimeScale,
+) -> Result<TaiInstant, OrbitError> {
     let reading =
         Epoch::parse_ccsds(text).map_err(|e| OrbitError::parse(line, Some(key), e.to_string()))?;
     TaiInstant::from_reading(scale, reading)

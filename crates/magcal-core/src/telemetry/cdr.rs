@@ -96,21 +96,21 @@ pub enum CdrError {
 
 /// Byte order and alignment of one message, from its encapsulation header.
 #[derive(Debug, Clone, Copy)]
-struct Cursor<'a> {
+pub(super) struct Cursor<'a> {
     /// The whole message.
     data: &'a [u8],
     /// Next byte to read (absolute, in `data`).
     at: usize,
     big_endian: bool,
     /// Alignment of 8-byte primitives (8 for XCDR1, 4 for XCDR2).
-    align8: usize,
+    pub(super) align8: usize,
 }
 
 /// Where serialised data starts: alignment is relative to this offset.
-const ORIGIN: usize = 4;
+pub(super) const ORIGIN: usize = 4;
 
 impl<'a> Cursor<'a> {
-    fn new(data: &'a [u8]) -> Result<Self, CdrError> {
+    pub(super) fn new(data: &'a [u8]) -> Result<Self, CdrError> {
         let (big_endian, align8) = match data {
             [0x00, 0x00, _, _, ..] => (true, 8),
             [0x00, 0x01, _, _, ..] => (false, 8),
@@ -132,7 +132,7 @@ impl<'a> Cursor<'a> {
     }
 
     /// Takes `N` bytes aligned to `align` (relative to [`ORIGIN`]).
-    fn take<const N: usize>(
+    pub(super) fn take<const N: usize>(
         &mut self,
         align: usize,
         field: &'static str,
@@ -154,7 +154,7 @@ impl<'a> Cursor<'a> {
         Ok(out)
     }
 
-    fn u32(&mut self, field: &'static str) -> Result<u32, CdrError> {
+    pub(super) fn u32(&mut self, field: &'static str) -> Result<u32, CdrError> {
         let b = self.take::<4>(4, field)?;
         Ok(if self.big_endian {
             u32::from_be_bytes(b)
@@ -163,7 +163,7 @@ impl<'a> Cursor<'a> {
         })
     }
 
-    fn f64(&mut self, field: &'static str) -> Result<f64, CdrError> {
+    pub(super) fn f64(&mut self, field: &'static str) -> Result<f64, CdrError> {
         let b = self.take::<8>(self.align8, field)?;
         Ok(if self.big_endian {
             f64::from_be_bytes(b)
@@ -174,6 +174,12 @@ impl<'a> Cursor<'a> {
 
     /// Skips a string (uint32 length including the NUL, then the bytes).
     fn skip_string(&mut self) -> Result<(), CdrError> {
+        self.string().map(|_| ())
+    }
+
+    /// Reads the string `header.frame_id` (uint32 length including the NUL, the bytes, the
+    /// NUL), without the NUL; invalid UTF-8 is replaced.
+    pub(super) fn string(&mut self) -> Result<String, CdrError> {
         let length = self.u32("header.frame_id length")?;
         let offset = self.at;
         let end = usize::try_from(length)
@@ -190,7 +196,25 @@ impl<'a> Cursor<'a> {
             return Err(CdrError::StringNotTerminated { offset });
         }
         self.at = end;
-        Ok(())
+        let text = self
+            .data
+            .get(offset..end.saturating_sub(1).max(offset))
+            .unwrap_or_default();
+        Ok(String::from_utf8_lossy(text).into_owned())
+    }
+
+    /// Reads a ROS `std_msgs/Header`: stamp seconds, nanoseconds (checked below 10⁹) and
+    /// `frame_id`.
+    pub(super) fn header(&mut self) -> Result<(i32, u32, String), CdrError> {
+        let stamp_sec = self.u32("header.stamp.sec")? as i32;
+        let stamp_nanosec = self.u32("header.stamp.nanosec")?;
+        if stamp_nanosec >= 1_000_000_000 {
+            return Err(CdrError::Nanosec {
+                nanosec: stamp_nanosec,
+            });
+        }
+        let frame_id = self.string()?;
+        Ok((stamp_sec, stamp_nanosec, frame_id))
     }
 }
 

@@ -30,6 +30,7 @@
 //!
 //! Pure: no database, no async; the store side is `Store::import_mcap`.
 
+pub mod attitude;
 pub mod aux;
 mod guard;
 mod json;

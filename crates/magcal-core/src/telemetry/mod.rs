@@ -12,6 +12,7 @@
 pub mod aux;
 pub mod block;
 pub mod cdr;
+pub mod cdr_attitude;
 pub mod csv;
 pub mod csv_chunks;
 pub mod json;

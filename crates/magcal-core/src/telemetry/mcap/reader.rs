@@ -27,12 +27,38 @@ const NT_PER_T: f64 = 1e9;
 /// The ROS 2 magnetometer message type.
 const MAGNETIC_FIELD: &str = "sensor_msgs/msg/MagneticField";
 
-pub(super) fn read<R: Read>(
-    mut source: R,
-    options: &McapOptions,
-) -> Result<McapContents, McapError> {
+pub(super) fn read<R: Read>(source: R, options: &McapOptions) -> Result<McapContents, McapError> {
     check_mapping(&options.topics)?;
     super::aux::check_mappings(&options.aux)?;
+    let mut state = State::new(options);
+    drive(
+        source,
+        options.max_record_bytes,
+        options.max_decompressed_bytes,
+        &mut state,
+    )?;
+    state.finish()
+}
+
+/// What the record loop ([`drive`]) hands the records of a file to.
+pub(super) trait RecordSink {
+    /// Bytes of the input read so far (for the sink's own errors).
+    fn set_offset(&mut self, offset: u64);
+    /// The last message read without error, for error messages.
+    fn last_message(&self) -> Option<MessageRef>;
+    /// One record (chunks are opened by the reader: their records come one by one).
+    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<(), McapError>;
+}
+
+/// Drives the `mcap` crate's sans-IO linear reader over `source` with every CRC checked,
+/// records at most `max_record_bytes` long and `max_decompressed_bytes` in all, and hands
+/// each record to `sink`.
+pub(super) fn drive<R: Read, S: RecordSink>(
+    mut source: R,
+    max_record_bytes: usize,
+    max_decompressed_bytes: u64,
+    sink: &mut S,
+) -> Result<(), McapError> {
     let mut linear = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_prevalidate_chunk_crcs(true)
@@ -40,15 +66,16 @@ pub(super) fn read<R: Read>(
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true)
             .with_check_finishes_after_end_magic(true)
-            .with_record_length_limit(options.max_record_bytes),
+            .with_record_length_limit(max_record_bytes),
     );
-    let mut state = State::new(options);
     let mut guard = Guard::new();
+    let mut offset: u64 = 0;
+    let mut record_bytes: u64 = 0;
     while let Some(event) = linear.next_event() {
         let event = event.map_err(|source| McapError::Format {
             source,
-            offset: state.offset,
-            last: state.last_message(),
+            offset,
+            last: sink.last_message(),
         })?;
         match event {
             LinearReadEvent::ReadRequest(need) => {
@@ -57,38 +84,34 @@ pub(super) fn read<R: Read>(
                     match source.read(buf) {
                         Ok(n) => break n,
                         Err(e) if e.kind() == ErrorKind::Interrupted => continue,
-                        Err(source) => {
-                            return Err(McapError::Io {
-                                source,
-                                offset: state.offset,
-                            });
-                        }
+                        Err(source) => return Err(McapError::Io { source, offset }),
                     }
                 };
                 if let Err(detail) = guard.feed(buf.get(..n).unwrap_or_default()) {
                     return Err(McapError::Record {
                         record: "chunk",
-                        offset: state.offset + n as u64,
+                        offset: offset + n as u64,
                         detail,
                     });
                 }
                 linear.notify_read(n);
-                state.offset += n as u64;
+                offset += n as u64;
+                sink.set_offset(offset);
             }
             LinearReadEvent::Record { opcode, data } => {
                 // 1 opcode byte and 8 length bytes, then the body.
-                state.record_bytes = state.record_bytes.saturating_add(9 + data.len() as u64);
-                if state.record_bytes > options.max_decompressed_bytes {
+                record_bytes = record_bytes.saturating_add(9 + data.len() as u64);
+                if record_bytes > max_decompressed_bytes {
                     return Err(McapError::TooLarge {
-                        limit: options.max_decompressed_bytes,
-                        offset: state.offset,
+                        limit: max_decompressed_bytes,
+                        offset,
                     });
                 }
-                state.record(opcode, data)?
+                sink.record(opcode, data)?
             }
         }
     }
-    state.finish()
+    Ok(())
 }
 
 fn check_mapping(topics: &TopicSelection) -> Result<(), McapError> {
@@ -202,8 +225,6 @@ struct State<'o> {
     options: &'o McapOptions,
     /// Bytes read from the source so far.
     offset: u64,
-    /// Bytes of the records read so far, chunk contents counted decompressed.
-    record_bytes: u64,
     profile: String,
     library: String,
     schemas: HashMap<u16, Schema>,
@@ -223,7 +244,6 @@ impl<'o> State<'o> {
         Self {
             options,
             offset: 0,
-            record_bytes: 0,
             profile: String::new(),
             library: String::new(),
             schemas: HashMap::new(),
@@ -238,7 +258,7 @@ impl<'o> State<'o> {
         }
     }
 
-    fn last_message(&self) -> Option<MessageRef> {
+    fn last_read(&self) -> Option<MessageRef> {
         let (c, index) = self.last?;
         let ch = self.channels.get(c)?;
         Some(MessageRef {
@@ -252,11 +272,11 @@ impl<'o> State<'o> {
         McapError::Format {
             source,
             offset: self.offset,
-            last: self.last_message(),
+            last: self.last_read(),
         }
     }
 
-    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<(), McapError> {
+    fn on_record(&mut self, opcode: u8, data: &[u8]) -> Result<(), McapError> {
         match opcode {
             op::MESSAGE => self.message(data),
             op::DATA_END => {
@@ -619,6 +639,33 @@ impl<'o> State<'o> {
             aux_tolerance_ns: self.options.aux_tolerance_ns,
             aux_sources: join.sources,
         })
+    }
+}
+
+impl RecordSink for State<'_> {
+    fn set_offset(&mut self, offset: u64) {
+        self.offset = offset;
+    }
+
+    fn last_message(&self) -> Option<MessageRef> {
+        self.last_read()
+    }
+
+    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<(), McapError> {
+        self.on_record(opcode, data)
+    }
+}
+
+/// A message payload that is one zstd frame (rosbag2's `compression_mode: message`), inflated
+/// to at most `limit` bytes; other payloads as they are.
+pub(super) fn maybe_inflate(
+    payload: &[u8],
+    limit: usize,
+) -> Result<std::borrow::Cow<'_, [u8]>, String> {
+    if payload.starts_with(&super::ZSTD_MAGIC) {
+        inflate_message(payload, limit).map(std::borrow::Cow::Owned)
+    } else {
+        Ok(std::borrow::Cow::Borrowed(payload))
     }
 }
 
