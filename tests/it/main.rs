@@ -8,6 +8,7 @@ mod common;
 mod mcap_util;
 mod support;
 
+mod attitude_mcap;
 mod calibration_golden;
 mod calibration_statistics;
 mod cli_bad_input;

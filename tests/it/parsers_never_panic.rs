@@ -8,6 +8,7 @@
 
 use std::io::Cursor;
 
+use magcal::attitude::AttitudeError;
 use magcal::jobs::cron::CronSchedule;
 use magcal::orbit::eop::parse_iers;
 use magcal::orbit::{EarthOrientation, Ephemeris, Frame, OrbitError};
@@ -114,6 +115,21 @@ fn assert_orbit_error_located(e: &OrbitError) {
 }
 
 const OEM: &str = include_str!("../data/ephemeris/sample_oem.txt");
+const AEM_V1: &str = "CCSDS_AEM_VERS = 1.0\nCREATION_DATE = 2026-06-01T00:00:00\nORIGINATOR = MAGCAL\n\
+     META_START\nOBJECT_NAME = SAT\nOBJECT_ID = 2026-001A\nREF_FRAME_A = EME2000\nREF_FRAME_B = SC_BODY_1\n\
+     ATTITUDE_DIR = B2A\nTIME_SYSTEM = TAI\nSTART_TIME = 2026-152T00:00:00\nUSEABLE_START_TIME = 2026-06-01T00:00:01\n\
+     STOP_TIME = 2026-06-01T00:00:02\nATTITUDE_TYPE = QUATERNION/RATE\nQUATERNION_TYPE = FIRST\nMETA_STOP\n\
+     DATA_START\n2026-06-01T00:00:00 1 0 0 0 0.1 0.2 0.3\n2026-06-01T00:00:02 0.7071067811865476 0 0.7071067811865476 0 0 0 0\nDATA_STOP\n";
+const AEM_V2: &str = "CCSDS_AEM_VERS = 2.0\nCREATION_DATE = 2026-06-01T00:00:00\nORIGINATOR = MAGCAL\nMESSAGE_ID = X\n\
+     META_START\nOBJECT_NAME = SAT\nOBJECT_ID = 2026-001A\nREF_FRAME_A = SC_BODY_1\nREF_FRAME_B = ITRF2014\n\
+     TIME_SYSTEM = UTC\nSTART_TIME = 2026-06-01T00:00:00\nSTOP_TIME = 2026-06-01T00:00:02\n\
+     ATTITUDE_TYPE = QUATERNION/DERIVATIVE\nMETA_STOP\nDATA_START\n\
+     2026-06-01T00:00:00 0 0 0 1 0 0 0 0\n2026-06-01T00:00:02 0 0 0.6 0.8 0 0 0 0\nDATA_STOP\n\
+     META_START\nOBJECT_NAME = SAT\nOBJECT_ID = 2026-001A\nREF_FRAME_A = GCRF\nREF_FRAME_B = SC_BODY_1\n\
+     TIME_SYSTEM = UTC\nSTART_TIME = 2026-06-01T00:00:02\nSTOP_TIME = 2026-06-01T00:00:03\n\
+     ATTITUDE_TYPE = QUATERNION\nMETA_STOP\nDATA_START\n2026-06-01T00:00:03 0 0 0 1\nDATA_STOP\n";
+const ATTITUDE_CSV: &str = "time,qw,qx,qy,qz\n2026-06-01T00:00:00Z,1,0,0,0\n\
+     2026-06-01T00:00:01.5Z,0.70710678,0,0,0.70710678\n";
 const OEM_XML: &str = include_str!("../data/ephemeris/sample_oem.xml");
 const TELEMETRY: &str = "time,bx_nt,by_nt,bz_nt\n2026-06-01T00:00:00Z,7269.016,2819.758,26588.308\n\
      2026-06-01T00:00:10Z,4667.759,5460.360,26774.553\n2026-06-01T00:00:20+01:00,1,2,3\n";
@@ -186,6 +202,79 @@ fn assert_aux_consistent(aux: &AuxColumns, n: usize) {
             c.name
         );
     }
+}
+
+fn assert_attitude_error_located(e: &AttitudeError, text: &str) {
+    let shown = e.to_string();
+    match e {
+        AttitudeError::Parse { line, .. } => {
+            assert!(shown.starts_with(&format!("line {line}")), "{shown}");
+            assert!(*line <= text.split('\n').count(), "{shown}");
+        }
+        AttitudeError::Csv(c) => assert_csv_error_located(c, content_lines(text).next().is_some()),
+        AttitudeError::LengthMismatch { .. } | AttitudeError::Option(_) => {
+            panic!("a parse error without a line: {shown}")
+        }
+    }
+}
+
+/// An Imu (or QuaternionStamped) CDR message.
+fn attitude_cdr_seed(imu: bool) -> Vec<u8> {
+    use magcal::attitude::Quaternion;
+    use magcal::telemetry::cdr_attitude::{OrientationMsg, encode_orientation};
+    let msg = OrientationMsg {
+        stamp_sec: 1_780_000_000,
+        stamp_nanosec: 5,
+        frame_id: "body".into(),
+        orientation: Quaternion::new(0.5, 0.5, -0.5, 0.5),
+        no_orientation: false,
+    };
+    encode_orientation(&msg, imu.then_some(0.0))
+}
+
+/// A small MCAP with a QuaternionStamped topic `/att` (lz4 chunks).
+fn attitude_mcap_seed() -> Vec<u8> {
+    use crate::mcap_util::{ChannelSpec, MsgSpec, ros2_options, write_mcap};
+    let channel = ChannelSpec {
+        topic: "/att",
+        schema_name: "geometry_msgs/msg/QuaternionStamped",
+        schema_encoding: "ros2msg",
+        schema_data: b"std_msgs/Header header\ngeometry_msgs/Quaternion quaternion\n".to_vec(),
+        message_encoding: "cdr",
+    };
+    let messages: Vec<MsgSpec> = (0..3)
+        .map(|k| {
+            let mut data = attitude_cdr_seed(false);
+            data[4] = k as u8;
+            MsgSpec {
+                channel: 0,
+                log_time: 1_780_000_000_000_000_000 + k,
+                data,
+            }
+        })
+        .collect();
+    write_mcap(
+        ros2_options(Some(mcap::Compression::Lz4)),
+        &[channel],
+        &messages,
+    )
+}
+
+/// The attitude seeds are valid inputs, so their mutations reach past the first line.
+#[test]
+fn attitude_seeds_are_valid() {
+    let v1 = magcal::attitude::aem::parse(AEM_V1).unwrap();
+    assert_eq!(v1.history.record_count(), 2);
+    let v2 = magcal::attitude::aem::parse(AEM_V2).unwrap();
+    assert_eq!(v2.history.segments().len(), 2);
+    magcal::attitude::csv::parse(ATTITUDE_CSV, Frame::Eme2000).unwrap();
+    let options = magcal::telemetry::mcap::attitude::AttitudeMcapOptions::new("/att", Frame::Gcrf);
+    let got = magcal::telemetry::mcap::attitude::read_mcap_attitude(
+        Cursor::new(attitude_mcap_seed()),
+        &options,
+    )
+    .unwrap();
+    assert_eq!(got.messages, 3);
 }
 
 fn mcap_fixture(name: &str) -> Vec<u8> {
@@ -388,6 +477,28 @@ proptest! {
     }
 
     #[test]
+    fn aem_never_panics_and_names_the_line(
+        text in prop_oneof![hostile_text(200), mutated(AEM_V1), mutated(AEM_V2)]
+    ) {
+        match magcal::attitude::aem::parse(&text) {
+            Err(e) => assert_attitude_error_located(&e, &text),
+            Ok(aem) => {
+                let (start, _) = aem.history.span();
+                let _ = aem.history.attitude_at(start, 1_000_000_000);
+            }
+        }
+    }
+
+    #[test]
+    fn attitude_csv_never_panics_and_names_line_and_column(
+        text in prop_oneof![hostile_text(120), mutated(ATTITUDE_CSV)]
+    ) {
+        if let Err(e) = magcal::attitude::csv::parse(&text, Frame::Eme2000) {
+            assert_attitude_error_located(&e, &text);
+        }
+    }
+
+    #[test]
     fn tle_never_panics_and_names_the_line(
         text in prop_oneof![hostile_text(200), mutated(TLE)]
     ) {
@@ -490,6 +601,37 @@ proptest! {
             assert_mcap_error_located(&e);
         }
     }
+    #[test]
+    fn attitude_cdr_and_mcap_never_panic_and_name_the_place(
+        cdr in prop_oneof![
+            proptest::collection::vec(any::<u8>(), 0..400),
+            mutated_bytes(attitude_cdr_seed(true)),
+        ],
+        bytes in prop_oneof![
+            mutated_bytes(attitude_mcap_seed()),
+            proptest::collection::vec(any::<u8>(), 0..64).prop_map(|tail| {
+                let mut b = b"\x89MCAP0\r\n".to_vec();
+                b.extend(tail);
+                b
+            }),
+        ]
+    ) {
+        use magcal::telemetry::cdr_attitude::{decode_imu, decode_quaternion_stamped};
+        for e in [decode_imu(&cdr).err(), decode_quaternion_stamped(&cdr).err()].into_iter().flatten() {
+            let shown = e.to_string();
+            prop_assert!(
+                shown.contains("at byte") || shown.contains("encapsulation") || shown.contains("nanosec"),
+                "{}", shown
+            );
+        }
+        use magcal::telemetry::mcap::attitude::{AttitudeMcapOptions, read_mcap_attitude};
+        let mut options = AttitudeMcapOptions::new("/att", Frame::Gcrf);
+        options.max_record_bytes = 1 << 20;
+        if let Err(e) = read_mcap_attitude(Cursor::new(&bytes), &options) {
+            assert_mcap_error_located(&e);
+        }
+    }
+
     #[test]
     fn rosbag2_metadata_never_panics_and_names_the_line(
         text in prop_oneof![
