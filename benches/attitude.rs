@@ -5,6 +5,10 @@
 //! transforms. Also the same with the attitude in ITRF (no frame rotation), and the AEM parse
 //! of the 100 000-record file.
 //!
+//! On a shared machine wall-clock throughput follows the load, so the bench also prints the
+//! thread CPU time per sample of a one-thread pass (slices below the parallel threshold, CPU
+//! time from `/proc/thread-self/schedstat`), which does not.
+//!
 //! Run: `cargo bench --bench attitude`.
 
 use std::hint::black_box;
@@ -66,11 +70,36 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    for (name, text) in [("eme2000", &eme), ("itrf", &aem_text("ITRF"))] {
+        let history = aem::parse(text).unwrap().history;
+        let slice = 50_000;
+        let mut best = f64::INFINITY;
+        for _ in 0..5 {
+            let before = thread_cpu_ns();
+            for (ts, fs) in times.chunks(slice).zip(fields.chunks(slice)) {
+                black_box(reference_to_body(&history, &eop, ts, fs, &options).unwrap());
+            }
+            best = best.min((thread_cpu_ns() - before) as f64 / SAMPLES as f64);
+        }
+        println!(
+            "attitude/{name}: one thread, {best:.1} ns CPU per sample = {:.2} M samples/s per core",
+            1e3 / best
+        );
+    }
     group.throughput(Throughput::Elements(28 * 3600 + 1));
     group.bench_function("aem_parse_100k_records", |b| {
         b.iter(|| aem::parse(black_box(&eme)).unwrap())
     });
     group.finish();
+}
+
+/// CPU time of the calling thread, ns (Linux: the first field of
+/// `/proc/thread-self/schedstat`).
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .expect("/proc/thread-self/schedstat")
 }
 
 criterion_group!(benches, bench);

@@ -115,50 +115,44 @@ pub fn reference_to_body(
     }
     let (max_gap_ns, step_ns) = options.checked()?;
     let mut out = BodyReference {
-        field_body_nt: Vec::with_capacity(times.len()),
+        field_body_nt: vec![None; times.len()],
         used: 0,
         outside_span: 0,
         in_gap: 0,
     };
     if times.len() < PARALLEL_MIN {
-        chunk(
+        let counts = chunk(
             attitude,
             eop,
             times,
             field_itrf_nt,
             max_gap_ns,
             step_ns,
-            &mut out,
+            &mut out.field_body_nt,
         );
+        (out.used, out.outside_span, out.in_gap) = counts;
         return Ok(out);
     }
     let per_chunk = times
         .len()
         .div_ceil(4 * rayon::current_num_threads())
         .max(PARALLEL_MIN / 2);
-    let parts: Vec<BodyReference> = times
-        .par_chunks(per_chunk)
+    let counts: Vec<(usize, usize, usize)> = out
+        .field_body_nt
+        .par_chunks_mut(per_chunk)
+        .zip(times.par_chunks(per_chunk))
         .zip(field_itrf_nt.par_chunks(per_chunk))
-        .map(|(ts, fs)| {
-            let mut part = BodyReference {
-                field_body_nt: Vec::with_capacity(ts.len()),
-                used: 0,
-                outside_span: 0,
-                in_gap: 0,
-            };
-            chunk(attitude, eop, ts, fs, max_gap_ns, step_ns, &mut part);
-            part
-        })
+        .map(|((dest, ts), fs)| chunk(attitude, eop, ts, fs, max_gap_ns, step_ns, dest))
         .collect();
-    for p in parts {
-        out.field_body_nt.extend(p.field_body_nt);
-        out.used += p.used;
-        out.outside_span += p.outside_span;
-        out.in_gap += p.in_gap;
+    for (used, outside, gap) in counts {
+        out.used += used;
+        out.outside_span += outside;
+        out.in_gap += gap;
     }
     Ok(out)
 }
 
+/// Fills `dest` for consecutive samples; returns the counts (used, outside span, in gap).
 fn chunk(
     attitude: &AttitudeHistory,
     eop: &EarthOrientation,
@@ -166,31 +160,27 @@ fn chunk(
     fields: &[[f64; 3]],
     max_gap_ns: i64,
     step_ns: i64,
-    out: &mut BodyReference,
-) {
+    dest: &mut [Option<[f64; 3]>],
+) -> (usize, usize, usize) {
     let mut cursor = attitude.cursor();
     let mut grid = FrameGrid::new(eop, step_ns);
-    for (&time, &field) in times.iter().zip(fields) {
+    let (mut used, mut outside, mut gap) = (0, 0, 0);
+    for ((&time, &field), slot) in times.iter().zip(fields).zip(dest) {
         let Ok(tai) = TaiInstant::from_utc(time) else {
-            out.outside_span += 1;
-            out.field_body_nt.push(None);
+            outside += 1;
             continue;
         };
         match cursor.at(tai, max_gap_ns) {
             Ok((frame, q)) => {
                 let in_frame = grid.rotate(frame, tai, field);
-                out.field_body_nt.push(Some(q.transform(in_frame)));
-                out.used += 1;
+                *slot = Some(q.transform(in_frame));
+                used += 1;
             }
-            Err(reason) => {
-                match reason {
-                    Exclusion::OutsideSpan => out.outside_span += 1,
-                    Exclusion::Gap => out.in_gap += 1,
-                }
-                out.field_body_nt.push(None);
-            }
+            Err(Exclusion::OutsideSpan) => outside += 1,
+            Err(Exclusion::Gap) => gap += 1,
         }
     }
+    (used, outside, gap)
 }
 
 /// The ITRF → F rotation of one frame F at one instant, as a quaternion (`v_F = A(q) v_itrf`),
@@ -218,6 +208,8 @@ fn node_quaternion(
 pub(crate) struct FrameGrid<'a> {
     rotator: ItrfRotator<'a>,
     step_ns: i64,
+    /// `1 / step_ns`.
+    inv_step: f64,
     nodes: HashMap<(Frame, i64), Quaternion>,
     /// The interval in use: frame, node index, arc.
     current: Option<(Frame, i64, SlerpArc)>,
@@ -228,6 +220,7 @@ impl<'a> FrameGrid<'a> {
         Self {
             rotator: ItrfRotator::new(eop),
             step_ns,
+            inv_step: 1.0 / step_ns as f64,
             nodes: HashMap::new(),
             current: None,
         }
@@ -260,7 +253,7 @@ impl<'a> FrameGrid<'a> {
                 arc
             }
         };
-        arc.at(ns.rem_euclid(self.step_ns) as f64 / self.step_ns as f64)
+        arc.at(ns.rem_euclid(self.step_ns) as f64 * self.inv_step)
     }
 
     /// `v` (ITRF components) in `frame` at `tai`.

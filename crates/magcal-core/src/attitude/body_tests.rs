@@ -199,14 +199,10 @@ fn parallel_batches_equal_the_sequential_pass_and_bad_calls_are_refused() {
         .collect();
     let fields: Vec<[f64; 3]> = (0..n).map(|k| [k as f64, 1.0, -2.0]).collect();
     let all = reference_to_body(&h, &eop, &times, &fields, &BodyOptions::default()).unwrap();
-    let mut one = BodyReference {
-        field_body_nt: Vec::new(),
-        used: 0,
-        outside_span: 0,
-        in_gap: 0,
-    };
-    chunk(&h, &eop, &times, &fields, 10 * S, 60 * S, &mut one);
-    assert_eq!(all, one);
+    let mut one = vec![None; n];
+    let counts = chunk(&h, &eop, &times, &fields, 10 * S, 60 * S, &mut one);
+    assert_eq!(all.field_body_nt, one);
+    assert_eq!((all.used, all.outside_span, all.in_gap), counts);
     assert!(all.outside_span > 0 && all.used > 0);
     assert!(matches!(
         reference_to_body(&h, &eop, &times, &fields[1..], &BodyOptions::default()),

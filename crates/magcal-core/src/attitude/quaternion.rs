@@ -201,7 +201,8 @@ pub struct SlerpArc {
     b: Quaternion,
     /// Angle between `a` and `b` as 4-vectors (half the rotation angle), radians.
     theta: f64,
-    /// `1 / sin(theta)` (unused when `theta` is tiny).
+    /// `cos(theta)` and `1 / sin(theta)` (unused when `theta` is tiny).
+    cos: f64,
     inv_sin: f64,
 }
 
@@ -212,11 +213,13 @@ impl SlerpArc {
         let d = Quaternion::new(a.w - b.w, a.x - b.x, a.y - b.y, a.z - b.z).norm();
         let s = Quaternion::new(a.w + b.w, a.x + b.x, a.y + b.y, a.z + b.z).norm();
         let theta = 2.0 * d.atan2(s);
+        let (sin, cos) = theta.sin_cos();
         Self {
             a,
             b,
             theta,
-            inv_sin: 1.0 / theta.sin(),
+            cos,
+            inv_sin: 1.0 / sin,
         }
     }
 
@@ -226,10 +229,9 @@ impl SlerpArc {
         let (wa, wb) = if self.theta < SLERP_LINEAR_BELOW {
             (1.0 - u, u)
         } else {
-            (
-                ((1.0 - u) * self.theta).sin() * self.inv_sin,
-                (u * self.theta).sin() * self.inv_sin,
-            )
+            // sin((1 − u)θ) = sin θ cos uθ − cos θ sin uθ: one sin_cos per interpolation.
+            let (s, c) = small_sin_cos(u * self.theta);
+            (c - self.cos * s * self.inv_sin, s * self.inv_sin)
         };
         let (a, b) = (self.a, self.b);
         Quaternion::new(
@@ -239,6 +241,23 @@ impl SlerpArc {
             wa * a.z + wb * b.z,
         )
     }
+}
+
+/// Below this argument (radians) [`small_sin_cos`] uses its series.
+const SERIES_BELOW: f64 = 0.01;
+
+/// `(sin x, cos x)`; for |x| < 0.01 (the arcs between attitude records a second apart, and
+/// between the frame-rotation grid nodes) by the Taylor series to x⁷ and x⁸, whose first
+/// omitted terms are below 3e-21 — rounding-level — at a fraction of the cost of `sin_cos`.
+#[inline]
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    if x.abs() >= SERIES_BELOW {
+        return x.sin_cos();
+    }
+    let x2 = x * x;
+    let sin = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
+    let cos = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    (sin, cos)
 }
 
 impl Mul for Quaternion {
@@ -325,6 +344,29 @@ mod tests {
         }
         // The far sign of b gives the same path.
         assert!(Quaternion::slerp(a, -b, 0.5).angle_to(Quaternion::slerp(a, b, 0.5)) < 1e-15);
+    }
+
+    #[test]
+    fn the_series_agrees_with_sin_cos() {
+        let mut worst: f64 = 0.0;
+        for k in 0..=2000 {
+            let x = SERIES_BELOW * (f64::from(k) / 1000.0 - 1.0) * 0.99999;
+            let (s, c) = small_sin_cos(x);
+            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+        }
+        assert!(worst <= 2.3e-16, "{worst:e}");
+        // Arcs on either side of the series bound interpolate alike.
+        for theta in [0.9 * SERIES_BELOW, 1.1 * SERIES_BELOW, 0.5] {
+            let a = Quaternion::from_axis_angle([0.0, 1.0, 1.0], 0.4).unwrap();
+            let b = a.then(Quaternion::from_axis_angle([1.0, 0.0, 0.0], 2.0 * theta).unwrap());
+            for u in [0.1, 0.5, 0.93] {
+                let expected =
+                    a.then(Quaternion::from_axis_angle([1.0, 0.0, 0.0], 2.0 * theta * u).unwrap());
+                let got = Quaternion::slerp(a, b, u);
+                assert!(got.angle_to(expected) < 1e-15, "θ {theta}, u {u}");
+                assert!((got.norm() - 1.0).abs() < 1e-15);
+            }
+        }
     }
 
     #[test]
