@@ -120,6 +120,37 @@ fn quaternion_stamped_and_imu_topics_are_read() {
 }
 
 #[test]
+fn compressed_files_and_messages_are_read() {
+    // The whole file as one zstd stream (rosbag2 `compression_mode: file`).
+    let plain = file(stamped_channel("/att"), None, None);
+    let whole = zstd::encode_all(plain.as_slice(), 3).unwrap();
+    let options = AttitudeMcapOptions::new("/att", Frame::Eme2000);
+    let a = read_mcap_attitude(Cursor::new(&plain), &options).unwrap();
+    let b = read_mcap_attitude(Cursor::new(&whole), &options).unwrap();
+    assert_eq!(a, b);
+    // Each message one zstd frame (rosbag2 `compression_mode: message`).
+    let messages: Vec<MsgSpec> = (0..3)
+        .map(|k| MsgSpec {
+            channel: 0,
+            log_time: (T0 + k) as u64,
+            data: zstd::encode_all(
+                orientation(T0 + k * 1_000_000_000, about_z(k as f64), None).as_slice(),
+                3,
+            )
+            .unwrap(),
+        })
+        .collect();
+    let bytes = write_mcap(ros2_options(None), &[stamped_channel("/att")], &messages);
+    let c = read_mcap_attitude(Cursor::new(&bytes), &options).unwrap();
+    assert!(
+        c.history.segments()[0].records[2]
+            .ref_to_body
+            .angle_to(about_z(2.0))
+            < 1e-15
+    );
+}
+
+#[test]
 fn imu_messages_without_orientation_are_skipped_and_counted() {
     let bytes = file(imu_channel("/att"), Some(-1.0), None);
     match read_mcap_attitude(

@@ -4,6 +4,7 @@ use super::*;
 use crate::attitude::history::Exclusion;
 use crate::orbit::Frame;
 use crate::time::Epoch;
+use std::f64::consts::FRAC_1_SQRT_2;
 
 /// The first example of the AEM 1.0 standard (504.0-B-1, the Mars Global Surveyor file),
 /// reconstructed from its text: comments, `QUATERNION_TYPE = LAST`, records before the usable
@@ -344,7 +345,7 @@ DATA_STOP
         .attitude_at(utc_tai("2026-06-01T00:00:10"), gap)
         .unwrap();
     assert_eq!(f, Frame::Icrf);
-    assert!(q.angle_to(unit(0.7071067811865476, 0.7071067811865476, 0.0, 0.0)) < 1e-15);
+    assert!(q.angle_to(unit(FRAC_1_SQRT_2, FRAC_1_SQRT_2, 0.0, 0.0)) < 1e-15);
 }
 
 /// Asserts that `text` is refused at `line` about `key`.

@@ -29,6 +29,7 @@ use super::quaternion::{Quaternion, SlerpArc};
 use crate::orbit::EarthOrientation;
 use crate::orbit::Frame;
 use crate::orbit::frames::ItrfRotator;
+use crate::reference::ReferenceSample;
 use crate::time::{Epoch, NANOS_PER_SECOND};
 use crate::timescale::TaiInstant;
 
@@ -150,6 +151,19 @@ pub fn reference_to_body(
         out.in_gap += gap;
     }
     Ok(out)
+}
+
+/// [`reference_to_body`] for the reference samples of [`crate::reference::reference_field`]
+/// (their instants and ECEF field vectors).
+pub fn reference_samples_to_body(
+    attitude: &AttitudeHistory,
+    eop: &EarthOrientation,
+    samples: &[ReferenceSample],
+    options: &BodyOptions,
+) -> Result<BodyReference, AttitudeError> {
+    let times: Vec<Epoch> = samples.iter().map(|s| s.time).collect();
+    let fields: Vec<[f64; 3]> = samples.iter().map(|s| s.field_ecef_nt).collect();
+    reference_to_body(attitude, eop, &times, &fields, options)
 }
 
 /// Fills `dest` for consecutive samples; returns the counts (used, outside span, in gap).

@@ -27,7 +27,7 @@ pub mod csv;
 pub mod history;
 pub mod quaternion;
 
-pub use body::{BodyOptions, BodyReference, reference_to_body};
+pub use body::{BodyOptions, BodyReference, reference_samples_to_body, reference_to_body};
 pub use history::{AttitudeHistory, AttitudeRecord, AttitudeSegment, Exclusion};
 pub use quaternion::{Quaternion, SlerpArc};
 
@@ -96,6 +96,59 @@ impl AttitudeError {
     }
 }
 
+/// The two text forms of an attitude input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum AttitudeKind {
+    /// A CCSDS AEM in KVN form ([`aem`]).
+    Aem,
+    /// An attitude CSV ([`csv`]).
+    Csv,
+}
+
+impl AttitudeKind {
+    /// The form of `text` from its first content line (blank, `COMMENT` and `#` lines
+    /// skipped): `CCSDS_AEM_VERS` means AEM, a header naming `qw` means CSV.
+    pub fn detect(text: &str) -> Option<Self> {
+        let first = text
+            .lines()
+            .map(str::trim)
+            .find(|l| !l.is_empty() && !l.starts_with("COMMENT") && !l.starts_with('#'))?;
+        if first.starts_with("CCSDS_AEM_VERS") {
+            Some(Self::Aem)
+        } else if first.split(',').any(|c| c.trim() == "qw") {
+            Some(Self::Csv)
+        } else {
+            None
+        }
+    }
+}
+
+/// Reads an attitude input of either text form ([`AttitudeKind::detect`]): an AEM states its
+/// frames, a CSV takes `csv_frame` (required for a CSV, refused for an AEM, so a frame is never
+/// silently ignored).
+pub fn parse_attitude(
+    text: &str,
+    csv_frame: Option<Frame>,
+) -> Result<AttitudeHistory, AttitudeError> {
+    match (AttitudeKind::detect(text), csv_frame) {
+        (Some(AttitudeKind::Aem), None) => Ok(aem::parse(text)?.history),
+        (Some(AttitudeKind::Aem), Some(f)) => Err(AttitudeError::Option(format!(
+            "an AEM names its own frames; the frame {f} applies to attitude CSVs only"
+        ))),
+        (Some(AttitudeKind::Csv), Some(f)) => csv::parse(text, f),
+        (Some(AttitudeKind::Csv), None) => Err(AttitudeError::Option(
+            "an attitude CSV needs its reference frame (EME2000, GCRF, ICRF or ITRF)".into(),
+        )),
+        (None, _) => Err(AttitudeError::parse(
+            text.lines()
+                .position(|l| !l.trim().is_empty())
+                .map_or(0, |i| i + 1),
+            None,
+            "neither an AEM (CCSDS_AEM_VERS first) nor an attitude CSV (a header with time,qw,qx,qy,qz)",
+        )),
+    }
+}
+
 /// The unit quaternion of components read from a file, or why it is refused (its norm is not
 /// within [`UNIT_NORM_TOLERANCE`] of 1, or a component is not finite).
 pub fn unit_quaternion(q: Quaternion) -> Result<Quaternion, String> {
@@ -111,4 +164,38 @@ pub fn unit_quaternion(q: Quaternion) -> Result<Quaternion, String> {
     }
     q.normalized()
         .ok_or_else(|| format!("quaternion {q:?} cannot be normalised"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn either_form_is_detected_and_the_frame_rule_holds() {
+        let csv_text = "# star tracker\ntime,qw,qx,qy,qz\n2026-06-01T00:00:00Z,1,0,0,0\n";
+        let aem_text = "COMMENT x\nCCSDS_AEM_VERS = 2.0\nCREATION_DATE = 2026-06-01T00:00:00\n\
+            ORIGINATOR = M\nMETA_START\nOBJECT_NAME = S\nOBJECT_ID = X\nREF_FRAME_A = GCRF\n\
+            REF_FRAME_B = SC_BODY_1\nTIME_SYSTEM = UTC\nSTART_TIME = 2026-06-01T00:00:00\n\
+            STOP_TIME = 2026-06-01T00:00:00\nATTITUDE_TYPE = QUATERNION\nMETA_STOP\n\
+            DATA_START\n2026-06-01T00:00:00 0 0 0 1\nDATA_STOP\n";
+        assert_eq!(AttitudeKind::detect(csv_text), Some(AttitudeKind::Csv));
+        assert_eq!(AttitudeKind::detect(aem_text), Some(AttitudeKind::Aem));
+        assert_eq!(AttitudeKind::detect("time,x_km\n"), None);
+        let h = parse_attitude(csv_text, Some(Frame::Itrf)).unwrap();
+        assert_eq!(h.segments()[0].frame, Frame::Itrf);
+        let h = parse_attitude(aem_text, None).unwrap();
+        assert_eq!(h.segments()[0].frame, Frame::Gcrf);
+        assert!(matches!(
+            parse_attitude(csv_text, None),
+            Err(AttitudeError::Option(_))
+        ));
+        assert!(matches!(
+            parse_attitude(aem_text, Some(Frame::Gcrf)),
+            Err(AttitudeError::Option(_))
+        ));
+        assert_eq!(
+            parse_attitude("\nhello\n", None).unwrap_err().line(),
+            Some(2)
+        );
+    }
 }

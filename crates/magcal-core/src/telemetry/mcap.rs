@@ -525,9 +525,18 @@ fn skipped_list(skipped: &[(String, String)]) -> String {
 
 /// Reads a whole MCAP stream and decodes its magnetometer channels (see the module doc).
 pub fn read_mcap<R: std::io::Read>(
-    mut reader: R,
+    reader: R,
     options: &McapOptions,
 ) -> Result<McapContents, McapError> {
+    reader::read(open_stream(reader)?, options)
+}
+
+/// The MCAP bytes of a stream: the stream itself, or, for a file compressed as a whole
+/// (`.mcap.zstd`, as rosbag2's `compression_mode: file` writes it), a streaming decoder over it
+/// (offsets in errors are then offsets in the decompressed stream).
+pub(crate) fn open_stream<'a, R: std::io::Read + 'a>(
+    mut reader: R,
+) -> Result<Box<dyn std::io::Read + 'a>, McapError> {
     let mut head = [0u8; 4];
     let mut got = 0;
     while got < head.len() {
@@ -541,14 +550,11 @@ pub fn read_mcap<R: std::io::Read>(
     let head = head.get(..got).unwrap_or_default();
     let whole = std::io::Cursor::new(head.to_vec()).chain(reader);
     if head == ZSTD_MAGIC {
-        // A file compressed as a whole (`.mcap.zstd`, as rosbag2's `compression_mode: file`
-        // writes it): read through a streaming decoder; offsets in errors are then offsets in
-        // the decompressed stream.
         let decoder = zstd::stream::read::Decoder::new(whole)
             .map_err(|source| McapError::Io { source, offset: 0 })?;
-        reader::read(decoder, options)
+        Ok(Box::new(decoder))
     } else {
-        reader::read(whole, options)
+        Ok(Box::new(whole))
     }
 }
 

@@ -3,7 +3,8 @@
 //! schema encoding `ros2msg` or `ros2idl`), read into an [`AttitudeHistory`].
 //!
 //! The file is read by the same record loop as the magnetometer import (every CRC checked,
-//! the same memory and decompression bounds, per-message zstd inflated). The ROS orientation
+//! the same memory and decompression bounds, per-message zstd inflated, a file compressed as a
+//! whole read through a zstd decoder). The ROS orientation
 //! is the reference → body quaternion as written ([`crate::telemetry::cdr_attitude`]); the
 //! reference frame is not in the messages and is named by the caller. An Imu message whose
 //! `orientation_covariance[0]` is −1 carries no orientation: it is skipped and counted. The
@@ -131,7 +132,7 @@ pub fn read_mcap_attitude<R: Read>(
         last: None,
     };
     drive(
-        reader,
+        super::open_stream(reader)?,
         options.max_record_bytes,
         options.max_decompressed_bytes,
         &mut sink,
