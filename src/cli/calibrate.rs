@@ -28,7 +28,8 @@ pub struct Args {
     /// Estimator: consistent (default), twostep or centered.
     #[arg(long, default_value = "consistent")]
     pub method: Method,
-    /// Parameters to estimate: symmetric (default, 9), diagonal (6) or bias (3).
+    /// Parameters to estimate: symmetric (default, 9), diagonal (6), bias (3) or auto (the
+    /// largest that converges, is physical and whose added parameters are significant).
     #[arg(long, default_value = "symmetric")]
     pub fit: Fit,
     /// Isotropic sensor noise sigma, in the units of the file; estimated from the residuals
@@ -267,9 +268,23 @@ pub fn report(c: &Calibration) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "magcal calibrate: method {}, fit {}, {} samples used ({} rejected), {} iterations",
-        c.method, c.fit, c.samples.used, c.samples.rejected, c.iterations
+        "magcal calibrate: method {}, fit {}, {} samples used ({} rejected), {} iterations{}",
+        c.method,
+        c.fit,
+        c.samples.used,
+        c.samples.rejected,
+        c.iterations,
+        if c.converged {
+            ""
+        } else {
+            " (NOT converged: the last iterate)"
+        }
     );
+    if let Some(selection) = &c.fit_selection {
+        for t in &selection.tried {
+            let _ = writeln!(s, "fit auto: {}: {}", t.fit, t.reason);
+        }
+    }
     let _ = writeln!(
         s,
         "\n{:<10} {:>18} {:>14}",
@@ -290,7 +305,11 @@ pub fn report(c: &Calibration) -> String {
     );
     match (c.noise.sigma, c.noise.estimated) {
         (Some(sigma), true) => {
-            let _ = writeln!(s, "noise sigma: {sigma:.6} (estimated from the residuals)");
+            let _ = writeln!(
+                s,
+                "noise sigma: {sigma:.6} (estimated from the residuals' first differences; residual rms {:.6})",
+                c.noise.total_rms
+            );
         }
         (Some(sigma), false) => {
             let _ = writeln!(s, "noise sigma: {sigma:.6}");
@@ -317,6 +336,13 @@ pub fn report(c: &Calibration) -> String {
         c.condition_number
     );
     let _ = writeln!(s, "centered step: {}", c.centered_step.as_str());
+    if let Some(h) = &c.diagnostics.halves {
+        let _ = writeln!(
+            s,
+            "split-window check: the halves differ by at most {:.2} sigma ({})",
+            h.max_abs_z, h.parameter
+        );
+    }
     if c.warnings.is_empty() {
         let _ = writeln!(s, "warnings: none");
     } else {

@@ -45,7 +45,10 @@ fn split_window_is_quiet_on_ideal_data() {
         worst = worst.max(halves.max_abs_z);
         flagged += usize::from(has(&c, WarningCode::UnstableAcrossWindow));
     }
-    assert!(flagged <= 2, "{flagged} of 100 ideal runs flagged (worst |z| {worst:.2})");
+    assert!(
+        flagged <= 2,
+        "{flagged} of 100 ideal runs flagged (worst |z| {worst:.2})"
+    );
 }
 
 /// A bias step of 10 σ (σ of the half-window fit) halfway through the window is caught in at
@@ -55,7 +58,12 @@ fn split_window_catches_a_bias_step() {
     let truth = golden_truth();
     // σ of b1 from one half-window fit of this geometry (measured once, below).
     let mut r = rng(7);
-    let probe = simulate(&truth, &sphere_fields(500, 200.0, 500.0, &mut r), SIGMA, &mut r);
+    let probe = simulate(
+        &truth,
+        &sphere_fields(500, 200.0, 500.0, &mut r),
+        SIGMA,
+        &mut r,
+    );
     let half = calibration::calibrate(
         &probe,
         Noise::Isotropic { sigma: SIGMA },
@@ -155,13 +163,20 @@ fn white_noise_is_separated_from_a_slow_misfit() {
         assert!(c.noise.estimated);
         assert_eq!(c.noise.method, calibration::NoiseMethod::FirstDifferences);
         assert!((sigma / SIGMA - 1.0).abs() < 0.15, "white σ {sigma}");
-        assert!(c.noise.total_rms > 3.0 * sigma, "total {}", c.noise.total_rms);
+        assert!(
+            c.noise.total_rms > 3.0 * sigma,
+            "total {}",
+            c.noise.total_rms
+        );
         assert!(has(&c, WarningCode::MisfitDominates));
         assert!(has(&c, WarningCode::CorrelatedResiduals));
         let inside = (0..3).all(|i| (c.bias[i] - truth.b[i]).abs() <= c.sigma3[i]);
         covered += usize::from(inside);
     }
-    assert!(covered as u64 >= runs - 4, "3σ covered the truth in {covered} of {runs} runs");
+    assert!(
+        covered as u64 >= runs - 4,
+        "3σ covered the truth in {covered} of {runs} runs"
+    );
 }
 
 /// `fit: auto` picks the symmetric fit when D has off-diagonal terms, the diagonal fit when
@@ -185,7 +200,10 @@ fn fit_auto_chooses_the_supported_model() {
             &opts(Method::Consistent, Fit::Auto),
         )
         .unwrap();
-        let selection = c.fit_selection.as_ref().expect("auto reports its selection");
+        let selection = c
+            .fit_selection
+            .as_ref()
+            .expect("auto reports its selection");
         assert_eq!(c.fit, expected, "{:?}", selection);
         assert_eq!(selection.chosen, expected);
         let tried: Vec<Fit> = selection.tried.iter().map(|t| t.fit).collect();

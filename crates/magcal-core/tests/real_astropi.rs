@@ -66,16 +66,32 @@ fn survey() {
                         "{name:10} {method:10} {fit:9} ok conv={} eig={:.3} eta={:?} it={:3} rms={:7.1} sigma={:7.1} b=({:8.0},{:8.0},{:8.0}) s3b=({:6.0},{:6.0},{:6.0}) lags={} halves={:?} {:.1}ms warn={:?}",
                         c.converged,
                         magcal_core::calibration::linalg::symmetric_eigen(&c.correction).0[0],
-                        c.eta_history.iter().rev().take(3).map(|e| format!("{e:.1e}")).collect::<Vec<_>>(),
+                        c.eta_history
+                            .iter()
+                            .rev()
+                            .take(3)
+                            .map(|e| format!("{e:.1e}"))
+                            .collect::<Vec<_>>(),
                         c.iterations,
                         c.residual_rms.after,
                         c.noise.sigma.unwrap_or(f64::NAN),
-                        c.bias[0], c.bias[1], c.bias[2],
-                        c.sigma3[0], c.sigma3[1], c.sigma3[2],
+                        c.bias[0],
+                        c.bias[1],
+                        c.bias[2],
+                        c.sigma3[0],
+                        c.sigma3[1],
+                        c.sigma3[2],
                         c.diagnostics.newey_west_lags,
-                        c.diagnostics.halves.as_ref().map(|h| (h.parameter.clone(), (h.max_abs_z * 10.0).round() / 10.0)),
+                        c.diagnostics
+                            .halves
+                            .as_ref()
+                            .map(|h| (h.parameter.clone(), (h.max_abs_z * 10.0).round() / 10.0)),
                         ms,
-                        c.warnings.iter().map(|w| w.code()).filter(|w| *w != "not_significant").collect::<Vec<_>>()
+                        c.warnings
+                            .iter()
+                            .map(|w| w.code())
+                            .filter(|w| *w != "not_significant")
+                            .collect::<Vec<_>>()
                     ),
                     Err(e) => println!("{name:10} {method:10} {fit:9} ERR {e}"),
                 }
@@ -83,7 +99,6 @@ fn survey() {
         }
     }
 }
-
 
 const METHODS: [Method; 2] = [Method::Consistent, Method::TwoStep];
 const FITS: [Fit; 4] = [Fit::Bias, Fit::Diagonal, Fit::Symmetric, Fit::Auto];
@@ -105,9 +120,15 @@ fn every_fit_answers_on_every_piece() {
     for (name, range) in pieces(samples.len()) {
         for method in METHODS {
             for fit in FITS {
-                let r = calibration::calibrate(&samples[range.clone()], Noise::Unknown, &options(method, fit));
+                let r = calibration::calibrate(
+                    &samples[range.clone()],
+                    Noise::Unknown,
+                    &options(method, fit),
+                );
                 match (fit, r) {
-                    (Fit::Bias, Ok(c)) => assert!(c.converged, "{name} {method} bias did not converge"),
+                    (Fit::Bias, Ok(c)) => {
+                        assert!(c.converged, "{name} {method} bias did not converge")
+                    }
                     (Fit::Auto, Ok(c)) => {
                         let selection = c.fit_selection.expect("auto says what it chose");
                         assert_eq!(selection.chosen, c.fit);
@@ -116,10 +137,17 @@ fn every_fit_answers_on_every_piece() {
                     (_, Ok(c)) => {
                         assert_eq!(c.fit, fit);
                         if !c.converged {
-                            assert!(c.warnings.iter().any(|w| w.code == WarningCode::NotConverged));
+                            assert!(
+                                c.warnings
+                                    .iter()
+                                    .any(|w| w.code == WarningCode::NotConverged)
+                            );
                         }
                     }
-                    (Fit::Diagonal | Fit::Symmetric, Err(e @ CalibrationError::NotPhysical { .. })) => {
+                    (
+                        Fit::Diagonal | Fit::Symmetric,
+                        Err(e @ CalibrationError::NotPhysical { .. }),
+                    ) => {
                         let text = e.to_string();
                         assert!(text.contains("boundary of positive definiteness"), "{text}");
                         assert!(text.contains("fit is supported"), "{text}");
@@ -157,11 +185,18 @@ fn halves_agree_within_their_sigma_or_the_window_is_flagged() {
             }
             let whole = calibration::calibrate(&samples, Noise::Unknown, &o).unwrap();
             assert!(
-                whole.warnings.iter().any(|w| w.code == WarningCode::UnstableAcrossWindow),
+                whole
+                    .warnings
+                    .iter()
+                    .any(|w| w.code == WarningCode::UnstableAcrossWindow),
                 "{method} {fit}: halves differ by {worst:.1}σ without a warning"
             );
             let halves = whole.diagnostics.halves.unwrap();
-            assert!((halves.max_abs_z - worst).abs() < 0.05 * worst, "{} vs {worst}", halves.max_abs_z);
+            assert!(
+                (halves.max_abs_z - worst).abs() < 0.05 * worst,
+                "{} vs {worst}",
+                halves.max_abs_z
+            );
         }
     }
 }
@@ -171,7 +206,11 @@ fn halves_agree_within_their_sigma_or_the_window_is_flagged() {
 fn least_squares_rms(samples: &[Sample], start: [f64; 9]) -> f64 {
     use nalgebra::{DMatrix, DVector};
     let residuals = |p: &[f64; 9]| -> DVector<f64> {
-        let d = [[1.0 + p[3], p[6], p[7]], [p[6], 1.0 + p[4], p[8]], [p[7], p[8], 1.0 + p[5]]];
+        let d = [
+            [1.0 + p[3], p[6], p[7]],
+            [p[6], 1.0 + p[4], p[8]],
+            [p[7], p[8], 1.0 + p[5]],
+        ];
         DVector::from_iterator(
             samples.len(),
             samples.iter().map(|s| {
@@ -229,8 +268,12 @@ fn least_squares_rms(samples: &[Sample], start: [f64; 9]) -> f64 {
 #[test]
 fn consistent_symmetric_reaches_the_least_squares_optimum() {
     let samples = load();
-    let c = calibration::calibrate(&samples, Noise::Unknown, &options(Method::Consistent, Fit::Symmetric))
-        .unwrap();
+    let c = calibration::calibrate(
+        &samples,
+        Noise::Unknown,
+        &options(Method::Consistent, Fit::Symmetric),
+    )
+    .unwrap();
     // The optimum over the samples the fit kept (the start-up rows are rejected as outliers).
     let kept: Vec<Sample> = samples
         .iter()
@@ -238,18 +281,37 @@ fn consistent_symmetric_reaches_the_least_squares_optimum() {
         .filter(|(k, _)| c.rejected_indices.binary_search(k).is_err())
         .map(|(_, s)| *s)
         .collect();
-    let bias = calibration::calibrate(&kept, Noise::Unknown, &options(Method::Consistent, Fit::Bias)).unwrap();
+    let bias = calibration::calibrate(
+        &kept,
+        Noise::Unknown,
+        &options(Method::Consistent, Fit::Bias),
+    )
+    .unwrap();
     let mut start = [0.0; 9];
     start[..3].copy_from_slice(&bias.bias);
     let optimum = least_squares_rms(&kept, start);
     let rms = c.residual_rms.after;
-    assert!((rms / optimum - 1.0).abs() < 0.10, "consistent rms {rms:.1} nT vs optimum {optimum:.1} nT");
+    assert!(
+        (rms / optimum - 1.0).abs() < 0.10,
+        "consistent rms {rms:.1} nT vs optimum {optimum:.1} nT"
+    );
     let sigma = c.noise.sigma.unwrap();
     assert!(sigma < 400.0, "white noise {sigma:.1} nT");
     assert!(c.noise.total_rms > 3.0 * sigma);
-    for code in [WarningCode::MisfitDominates, WarningCode::CorrelatedResiduals, WarningCode::PlanarField] {
+    for code in [
+        WarningCode::MisfitDominates,
+        WarningCode::CorrelatedResiduals,
+        WarningCode::PlanarField,
+    ] {
         assert!(c.warnings.iter().any(|w| w.code == code), "{code} missing");
     }
-    assert_eq!(c.diagnostics.covariance_reported, calibration::CovarianceSource::NeweyWest);
-    assert!(c.diagnostics.newey_west_lags > 100, "lags {}", c.diagnostics.newey_west_lags);
+    assert_eq!(
+        c.diagnostics.covariance_reported,
+        calibration::CovarianceSource::NeweyWest
+    );
+    assert!(
+        c.diagnostics.newey_west_lags > 100,
+        "lags {}",
+        c.diagnostics.newey_west_lags
+    );
 }

@@ -65,8 +65,13 @@ pub(crate) fn assemble<const N: usize>(
     let total = included.len();
     let summary = quality::summarize(problem, included, &fin.params);
     let (condition_number, _, vectors) = linalg::equilibrated_condition(&fin.information_p);
-    let serial =
-        serial_diagnostics::<N>(problem, included, &fin.params, &fin.covariance_p, fin.levels);
+    let serial = serial_diagnostics::<N>(
+        problem,
+        included,
+        &fin.params,
+        &fin.covariance_p,
+        fin.levels,
+    );
     let unscale = |m: &Mat<N>| {
         let mut out = [[0.0; 9]; 9];
         for i in 0..N {
@@ -167,9 +172,11 @@ pub(crate) fn assemble<const N: usize>(
         chi_square,
     );
     if correlated {
-        calibration
-            .warnings
-            .push(diagnostics::correlated_warning(serial.lag1, used, serial.threshold));
+        calibration.warnings.push(diagnostics::correlated_warning(
+            serial.lag1,
+            used,
+            serial.threshold,
+        ));
     }
     calibration
 }

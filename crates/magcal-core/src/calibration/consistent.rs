@@ -132,7 +132,8 @@ pub(crate) fn iterate<const N: usize>(
     let out = solver::run(&mut objective, &start, settings, |t| {
         Params::from_p::<N>(&std::array::from_fn(|i| t[i])).is_admissible()
     })?;
-    let information = std::array::from_fn(|i| std::array::from_fn(|j| out.last.information.at(i, j)));
+    let information =
+        std::array::from_fn(|i| std::array::from_fn(|j| out.last.information.at(i, j)));
     if EquilibratedCholesky::factor(&information).is_none() {
         return Err(CalibrationError::SingularInformation {
             what: "Fisher information of the consistent estimator".into(),
@@ -159,11 +160,9 @@ fn score<const N: usize>(
         Some(Levels { white, total }) => {
             let h = pass.h.map(|row| row.map(|v| v / total));
             let correction = pass.correction.map(|c| c * white / total);
-            let g = std::array::from_fn(|i| {
-                (pass.jd[i] - white * pass.jq[i]) / total - correction[i]
-            });
-            let cost =
-                0.5 * (pass.d2 - 2.0 * white * pass.dq + white * white * pass.q2) / total;
+            let g =
+                std::array::from_fn(|i| (pass.jd[i] - white * pass.jq[i]) / total - correction[i]);
+            let cost = 0.5 * (pass.d2 - 2.0 * white * pass.dq + white * white * pass.q2) / total;
             (h, g, cost, correction)
         }
         None => (
@@ -299,12 +298,20 @@ mod tests {
 
     /// Plain Fisher scoring, the iteration before the damped one: full steps (halved only to
     /// stay admissible), stop at η < tol.
-    fn plain<const N: usize>(problem: &Problem<'_>, included: &[bool], start: Params, s2: f64) -> Params {
+    fn plain<const N: usize>(
+        problem: &Problem<'_>,
+        included: &[bool],
+        start: Params,
+        s2: f64,
+    ) -> Params {
         let mut p = start;
         for _ in 0..50 {
             let pass = run_pass::<N>(problem, included, &p, true).unwrap();
             let (h, g, _, _) = score(&pass, Some(Levels::known(s2)));
-            let step = EquilibratedCholesky::factor(&h).unwrap().solve(&g).map(|v| -v);
+            let step = EquilibratedCholesky::factor(&h)
+                .unwrap()
+                .solve(&g)
+                .map(|v| -v);
             let eta = linalg::quad_form(&h, &step);
             let base = p.to_p::<N>();
             let mut lambda = 1.0;
@@ -331,7 +338,9 @@ mod tests {
         let inv = linalg::invert(&truth.correction()).unwrap();
         let mut state = 99u64;
         let mut uniform = move || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         };
         let samples: Vec<Sample> = (0..2000)
@@ -365,8 +374,15 @@ mod tests {
             tolerance: 1e-10,
             max_iterations: 50,
         };
-        let damped = iterate::<9>(&problem, &included, start, settings, Some(Levels::known(s2)), false)
-            .unwrap();
+        let damped = iterate::<9>(
+            &problem,
+            &included,
+            start,
+            settings,
+            Some(Levels::known(s2)),
+            false,
+        )
+        .unwrap();
         assert!(damped.converged);
         let reference = plain::<9>(&problem, &included, start, s2);
         for (a, b) in damped.params.to_p9().iter().zip(reference.to_p9()) {

@@ -84,7 +84,7 @@ pub struct Halves {
     /// Samples in the first and in the second half (before any subsampling).
     pub samples: [usize; 2],
     /// Every k-th sample of each half entered its fit (1: all; large windows are thinned to at
-    /// most 65,536 samples per half).
+    /// most 16,384 samples per half).
     pub stride: usize,
 }
 

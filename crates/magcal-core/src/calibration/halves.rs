@@ -5,7 +5,7 @@
 //! and on the second half of the time-ordered samples and compares the two estimates in the
 //! halves' own reported σ: `z_i = (p1_i − p2_i) / sqrt(P1_ii + P2_ii)`. On data that satisfy the
 //! model |z_i| > 4 has probability 6·10⁻⁵ per parameter; above 4 the result warns
-//! `unstable_across_window`, naming the parameter. Halves of more than 65,536 samples are
+//! `unstable_across_window`, naming the parameter. Halves of more than 16,384 samples are
 //! thinned to every k-th sample, which keeps the check's cost near a tenth of the fit on large
 //! windows (the z values stay valid; only the halves' σ grow).
 
@@ -14,21 +14,27 @@ use super::quality::Warning;
 use super::{Calibration, Fit, Noise, Options, PARAMETER_NAMES, Sample, calibrate_fit};
 
 /// At most this many samples enter each half's fit.
-pub const HALF_SAMPLES: usize = 65_536;
+pub const HALF_SAMPLES: usize = 16_384;
 
 /// |z| above which the window counts as unstable.
 pub const UNSTABLE_Z: f64 = 4.0;
 
 /// Fits the halves with the calibration's own fit and records the check (and the warning)
 /// in `calibration`; leaves `diagnostics.halves` empty when a half cannot be fitted.
-pub fn attach(calibration: &mut Calibration, samples: &[Sample], noise: Noise<'_>, options: &Options) {
+pub fn attach(
+    calibration: &mut Calibration,
+    samples: &[Sample],
+    noise: Noise<'_>,
+    options: &Options,
+) {
     let Some(halves) = check(samples, noise, options, calibration.fit) else {
         return;
     };
     if halves.max_abs_z > UNSTABLE_Z {
-        calibration
-            .warnings
-            .push(Warning::unstable_across_window(&halves.parameter, halves.max_abs_z));
+        calibration.warnings.push(Warning::unstable_across_window(
+            &halves.parameter,
+            halves.max_abs_z,
+        ));
     }
     calibration.diagnostics.halves = Some(halves);
 }
@@ -81,7 +87,11 @@ fn fit_half(
         };
         return calibrate_fit(&samples[range], noise, options, fit).ok();
     }
-    let picked: Vec<Sample> = samples[range.clone()].iter().step_by(stride).copied().collect();
+    let picked: Vec<Sample> = samples[range.clone()]
+        .iter()
+        .step_by(stride)
+        .copied()
+        .collect();
     match noise {
         Noise::PerSample(c) => {
             let covariances: Vec<[[f64; 3]; 3]> =

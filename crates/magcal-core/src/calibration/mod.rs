@@ -54,9 +54,9 @@ pub use centered::CenteredStatus;
 pub use diagnostics::{
     BandwidthRule, CorrelationTarget, CovarianceSource, Diagnostics, Halves, ResidualCorrelation,
 };
-pub use observability::Observability;
 pub use flight::{FlightCalibration, FlightData, FlightError, ModelOptions, calibrate_flight};
 pub use model::{PARAMETER_NAMES, Params};
+pub use observability::Observability;
 pub use quality::{ChiSquare, Warning, WarningCode};
 pub use result::{Calibration, NoiseMethod, NoiseReport, ResidualRms, SampleCounts};
 
@@ -310,7 +310,9 @@ pub enum CalibrationError {
         /// The largest smaller fit to try.
         supported: Fit,
     },
-    /// The iteration did not converge.
+    /// The iteration did not converge. [`calibrate`] no longer returns it (a cap reached is a
+    /// result with `converged: false` and the warning `not_converged`); kept for callers that
+    /// match on it.
     #[error(
         "fit did not converge after {iterations} iterations (last eta {eta:.3e}, limit {max_iterations})"
     )]

@@ -102,7 +102,9 @@ mod tests {
         let mut gauss = || {
             // Box–Muller from a small LCG: deterministic, good enough for a variance check.
             let mut u = || {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
             };
             let (a, b) = (u(), u());
@@ -118,6 +120,9 @@ mod tests {
         let levels = estimate(&sums, 3);
         assert!((levels.white.sqrt() - 1.0).abs() < 0.03, "{levels:?}");
         let expected_total = (1.0 + 200.0_f64).sqrt();
-        assert!((levels.total.sqrt() / expected_total - 1.0).abs() < 0.1, "{levels:?}");
+        assert!(
+            (levels.total.sqrt() / expected_total - 1.0).abs() < 0.1,
+            "{levels:?}"
+        );
     }
 }

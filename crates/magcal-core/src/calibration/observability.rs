@@ -78,8 +78,9 @@ fn direction_spread(
         n += 1.0;
     }
     let n = f64::max(n, 1.0);
-    let cov: [[f64; 3]; 3] =
-        std::array::from_fn(|i| std::array::from_fn(|j| outer[i][j] / n - sum[i] * sum[j] / (n * n)));
+    let cov: [[f64; 3]; 3] = std::array::from_fn(|i| {
+        std::array::from_fn(|j| outer[i][j] / n - sum[i] * sum[j] / (n * n))
+    });
     let (values, vectors) = linalg::symmetric_eigen(&cov);
     let axes = std::array::from_fn(|c| [vectors[0][c], vectors[1][c], vectors[2][c]]);
     (axes, values.map(|v| v.max(0.0).sqrt()))

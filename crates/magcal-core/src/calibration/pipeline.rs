@@ -20,8 +20,8 @@ use super::noise::{self, Levels, ResidualSums};
 use super::problem::{Problem, ScaledNoise};
 use super::solver::Settings;
 use super::twostep::{self, TwoStepSolution};
-use super::{CalibrationError, Method, Noise, Options, Sample, repeated, robust};
 use super::{Calibration, Fit};
+use super::{CalibrationError, Method, Noise, Options, Sample, repeated, robust};
 
 /// Runs a calibration with N estimated parameters (3, 6 or 9).
 pub(crate) fn run<const N: usize>(
@@ -67,7 +67,9 @@ pub(crate) fn run<const N: usize>(
         unsettled,
         repeats: &repeats,
     };
-    Ok(assemble::assemble(&problem, &included, &stage, fin, &context))
+    Ok(assemble::assemble(
+        &problem, &included, &stage, fin, &context,
+    ))
 }
 
 fn check_count(
@@ -260,13 +262,15 @@ fn chain<const N: usize>(
     let (start, levels) = match N {
         3 => (bias_start, levels),
         6 => {
-            let bias =
-                consistent::iterate::<3>(problem, included, bias_start, settings, levels, estimate)?;
+            let bias = consistent::iterate::<3>(
+                problem, included, bias_start, settings, levels, estimate,
+            )?;
             (bias.params, bias.levels)
         }
         _ => {
-            let bias =
-                consistent::iterate::<3>(problem, included, bias_start, settings, levels, estimate)?;
+            let bias = consistent::iterate::<3>(
+                problem, included, bias_start, settings, levels, estimate,
+            )?;
             let diagonal = consistent::iterate::<6>(
                 problem,
                 included,
@@ -389,7 +393,8 @@ fn better<const N: usize>(
     match (a, b) {
         (Ok(a), Ok(b)) => {
             let total = |s: &ConsistentSolution<N>| s.levels.map_or(0.0, |l| l.total);
-            if b.converged && !a.converged || (b.converged == a.converged && total(&b) < total(&a)) {
+            if b.converged && !a.converged || (b.converged == a.converged && total(&b) < total(&a))
+            {
                 Ok(b)
             } else {
                 Ok(a)

@@ -72,8 +72,6 @@ pub(crate) struct Outcome {
     pub eta_history: Vec<f64>,
     /// Whether a stopping rule was met within the cap.
     pub converged: bool,
-    /// Damped trial steps that were rejected (0 when every full step was taken).
-    pub rejected_steps: usize,
 }
 
 /// Damping tries per iteration before the iteration gives up (μ then exceeds 10¹⁰·diag H).
@@ -88,19 +86,17 @@ pub(crate) fn run<O: Objective>(
     admissible: impl Fn(&[f64]) -> bool,
 ) -> Result<Outcome, CalibrationError> {
     let n = objective.dim();
-    let first = objective
-        .pass(start)?
-        .filter(|_| admissible(start))
-        .ok_or(CalibrationError::NotPositiveDefinite {
+    let first = objective.pass(start)?.filter(|_| admissible(start)).ok_or(
+        CalibrationError::NotPositiveDefinite {
             stage: "start of the iteration",
-        })?;
+        },
+    )?;
     objective.reweight(&first);
     let mut current = objective.evaluate(&first);
     let mut theta = start.to_vec();
     let mut eta_history = Vec::new();
     let mut mu = 0.0_f64;
     let mut nu = 2.0;
-    let mut rejected_steps = 0;
     for iteration in 1..=settings.max_iterations {
         let mut accepted = None;
         for _ in 0..MAX_TRIES {
@@ -115,7 +111,6 @@ pub(crate) fn run<O: Objective>(
             }
             let candidate: Vec<f64> = theta.iter().zip(&step).map(|(t, s)| t + s).collect();
             if !admissible(&candidate) {
-                rejected_steps += 1;
                 (mu, nu) = grow(mu, nu);
                 continue;
             }
@@ -127,7 +122,6 @@ pub(crate) fn run<O: Objective>(
                 break;
             }
             let Some(sums) = objective.pass(&candidate)? else {
-                rejected_steps += 1;
                 (mu, nu) = grow(mu, nu);
                 continue;
             };
@@ -140,13 +134,21 @@ pub(crate) fn run<O: Objective>(
                     .zip(&step)
                     .map(|(c, s)| c * s)
                     .sum::<f64>();
-            let predicted = current.score.iter().zip(&step).map(|(g, s)| g * s).sum::<f64>()
+            let predicted = current
+                .score
+                .iter()
+                .zip(&step)
+                .map(|(g, s)| g * s)
+                .sum::<f64>()
                 + 0.5 * eta;
             let rounding = 1e-12 * current.cost.abs().max(1.0);
-            if actual <= rounding.max(0.0) || (predicted.abs() <= rounding && actual <= rounding)
-            {
+            if actual <= rounding.max(0.0) || (predicted.abs() <= rounding && actual <= rounding) {
                 if mu > 0.0 {
-                    let rho = if predicted < 0.0 { actual / predicted } else { 1.0 };
+                    let rho = if predicted < 0.0 {
+                        actual / predicted
+                    } else {
+                        1.0
+                    };
                     mu *= f64::max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0).powi(3));
                     nu = 2.0;
                     if mu < 1e-12 {
@@ -156,7 +158,6 @@ pub(crate) fn run<O: Objective>(
                 accepted = Some((candidate, step, eta, Some(sums)));
                 break;
             }
-            rejected_steps += 1;
             (mu, nu) = grow(mu, nu);
         }
         let Some((candidate, step, eta, sums)) = accepted else {
@@ -167,13 +168,9 @@ pub(crate) fn run<O: Objective>(
                 iterations: iteration - 1,
                 converged: eta_history.last().is_some_and(|e| *e < 1.0),
                 eta_history,
-                rejected_steps,
             });
         };
         eta_history.push(eta);
-        if std::env::var_os("MAGCAL_DEBUG_SOLVER").is_some() {
-            eprintln!("it {iteration} eta {eta:.3e} mu {mu:.2e} cost {:.6e} misfit {:.3} rejected {rejected_steps}", current.cost, current.misfit);
-        }
         let scaled_eta = eta / current.misfit.max(1.0);
         let converged = scaled_eta < settings.tolerance
             || at_working_precision(&step, &candidate)
@@ -186,7 +183,6 @@ pub(crate) fn run<O: Objective>(
                 iterations: iteration,
                 eta_history,
                 converged: true,
-                rejected_steps,
             });
         }
         let sums = match sums {
@@ -207,7 +203,6 @@ pub(crate) fn run<O: Objective>(
         iterations: settings.max_iterations,
         eta_history,
         converged: false,
-        rejected_steps,
     })
 }
 
@@ -292,7 +287,9 @@ mod tests {
                     *h.at_mut(a, b) = (0..2).map(|k| j[k][a] * j[k][b]).sum();
                 }
             }
-            let g = (0..2).map(|a| (0..2).map(|k| j[k][a] * r[k]).sum()).collect();
+            let g = (0..2)
+                .map(|a| (0..2).map(|k| j[k][a] * r[k]).sum())
+                .collect();
             Evaluation {
                 information: h,
                 score: g,

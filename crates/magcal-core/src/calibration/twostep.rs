@@ -223,4 +223,3 @@ pub(crate) fn iterate<const N: usize>(
         cost: current.cost + 0.5 * sums.y_tilde_sq,
     })
 }
-

@@ -27,10 +27,10 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use crate::calibration::gram::RowGram;
-use crate::calibration::noise::{self, Levels, ResidualSums};
-use crate::calibration::solver::{self, Evaluation, Settings};
 use crate::calibration::linalg::{self, Mat3, Vec3};
+use crate::calibration::noise::{self, Levels, ResidualSums};
 use crate::calibration::quality::Warning;
+use crate::calibration::solver::{self, Evaluation, Settings};
 use crate::calibration::{self as cal, CalibrationError, Method, Noise, Options};
 
 use super::dense::{Cholesky, Matrix};
@@ -576,7 +576,10 @@ impl<'a> Terms<'a> {
     pub fn residual(&mut self, k: usize) -> Option<(f64, Vec3)> {
         let (d, rp) = eval_sample(self.prep, &self.t, k, &mut self.j, None)?;
         let r = d - self.levels.white / rp;
-        Some((r / self.levels.total.sqrt(), [-self.j[0], -self.j[1], -self.j[2]]))
+        Some((
+            r / self.levels.total.sqrt(),
+            [-self.j[0], -self.j[1], -self.j[2]],
+        ))
     }
 }
 
@@ -703,7 +706,10 @@ fn attach_halves(
     let (Some(first), Some(second)) = (fit(0..mid), fit(mid..data.samples.len())) else {
         return;
     };
-    let (p1, p2) = (first.calibration.parameters(), second.calibration.parameters());
+    let (p1, p2) = (
+        first.calibration.parameters(),
+        second.calibration.parameters(),
+    );
     let (s1, s2) = (first.calibration.sigma(), second.calibration.sigma());
     let z: Vec<f64> = (0..n_p)
         .map(|i| {
@@ -808,7 +814,14 @@ fn calibrate_flight_fit(
         start = coarse.theta;
     }
     let mut included = vec![true; prep.len()];
-    let mut fit = iterate(&prep, &included, &start, levels_start, noise_unknown, options)?;
+    let mut fit = iterate(
+        &prep,
+        &included,
+        &start,
+        levels_start,
+        noise_unknown,
+        options,
+    )?;
     let mut unsettled = None;
     if let Some(robust) = options.robust {
         unsettled = Some(robust.max_rounds);
@@ -819,7 +832,14 @@ fn calibrate_flight_fit(
                 break;
             }
             included = kept;
-            fit = iterate(&prep, &included, &fit.theta, fit.levels, noise_unknown, options)?;
+            fit = iterate(
+                &prep,
+                &included,
+                &fit.theta,
+                fit.levels,
+                noise_unknown,
+                options,
+            )?;
         }
     }
     if let Some(rounds) = unsettled {
