@@ -1,9 +1,12 @@
 //! `magcal calibrate`: calibrate from a CSV of sensor vectors and reference magnitudes.
 //!
-//! Input: a headed CSV with columns `bx_nt,by_nt,bz_nt` and either `r_nt` (the reference
-//! magnitude) or `rx_nt,ry_nt,rz_nt` (the reference vector, ECEF). With `consistent` (the
-//! default) the flight model reads `time`, a position and every other column as an auxiliary
-//! channel (see `flight`); `twostep` and `centered` ignore other columns. Units are whatever
+//! Input: a headed CSV (a file, or standard input with `--input -`) with columns
+//! `bx_nt,by_nt,bz_nt` and the reference field: its magnitude `r_nt` (as `magcal reference`
+//! writes it) or `total_nt` (as `magcal field` writes it), or the ECEF vector `rx_nt,ry_nt,rz_nt`
+//! or `x_ecef_nt,y_ecef_nt,z_ecef_nt`. So the output of either command is calibration input
+//! as it is. With `consistent` (the default) the flight model reads `time`, a position and
+//! every other column as an auxiliary channel (see `flight`), except the reference field and
+//! position columns ([`NOT_CHANNELS`]); `twostep` and `centered` ignore other columns. Units are whatever
 //! the file uses, as long as they agree with `--sigma-nt`. Output: a text report, or the JSON of `docs/formats.md#calibration-json` with `--format json`.
 
 use std::fmt::Write as _;
@@ -13,16 +16,18 @@ use crate::calibration::flight::{AuxTerm, ExternalModel, ModelOptions};
 use crate::calibration::{
     self, Calibration, CalibrationError, Fit, Method, Noise, Options, Robust, Sample,
 };
-use crate::tabular::{CsvError, Table};
+use crate::tabular::{CsvError, Header};
 
-use super::{CliError, TextOrJson, read_input};
+use super::columns::{self, Selection};
+use super::{CliError, TextOrJson, input_name, read_input};
 
 mod flight;
 
 /// Arguments of `magcal calibrate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// CSV input: bx_nt,by_nt,bz_nt and r_nt (or rx_nt,ry_nt,rz_nt); other columns ignored.
+    /// CSV input (`-`: standard input): bx_nt,by_nt,bz_nt and the reference field, r_nt or
+    /// total_nt (or the ECEF vector rx_nt,ry_nt,rz_nt or x_ecef_nt,y_ecef_nt,z_ecef_nt).
     #[arg(long)]
     pub input: PathBuf,
     /// Estimator: consistent (default), twostep or centered.
@@ -80,10 +85,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             "--aux, --aux-scale, --external, --max-magnetic-latitude-deg and --mask-channel need --method consistent".into(),
         ));
     }
-    let file = args.input.display().to_string();
+    let file = input_name(&args.input);
     let text = read_input(&args.input)?;
     let (samples, lines) =
         read_samples(&text).map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
+    check_enough(&file, samples.len(), args.fit)?;
     let options = options(args)?;
     let noise = match args.sigma_nt {
         Some(sigma) => Noise::Isotropic { sigma },
@@ -97,8 +103,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         }
         TextOrJson::Text => report(&result),
     };
-    println!("{out}");
-    Ok(())
+    super::print_line(&out)
 }
 
 /// The model options of the command line, and the index file of `--external index:FILE`.
@@ -172,56 +177,124 @@ pub(super) fn options(args: &Args) -> Result<Options, CliError> {
     })
 }
 
+/// The column of the reference magnitude, in order of preference: `r_nt` (as
+/// `magcal reference` writes it) or `total_nt` (as `magcal field` writes it).
+pub const MAGNITUDE_COLUMNS: [&str; 2] = ["r_nt", "total_nt"];
+
+/// The columns of the reference vector (ECEF), in order of preference: `rx_nt,ry_nt,rz_nt`
+/// (`magcal reference`) or `x_ecef_nt,y_ecef_nt,z_ecef_nt` (`magcal field`).
+pub const VECTOR_COLUMNS: [[&str; 3]; 2] = [
+    ["rx_nt", "ry_nt", "rz_nt"],
+    ["x_ecef_nt", "y_ecef_nt", "z_ecef_nt"],
+];
+
+/// The columns that are never auxiliary channels: the time, the measured field, the
+/// reference field in every form `magcal field` and `magcal reference` write it (magnitude,
+/// ECEF vector, NED components) and the position (ECEF, geodetic, velocity).
+pub const NOT_CHANNELS: [&str; 24] = [
+    "time",
+    "bx_nt",
+    "by_nt",
+    "bz_nt",
+    "r_nt",
+    "rx_nt",
+    "ry_nt",
+    "rz_nt",
+    "total_nt",
+    "x_ecef_nt",
+    "y_ecef_nt",
+    "z_ecef_nt",
+    "north_nt",
+    "east_nt",
+    "down_nt",
+    "x_km",
+    "y_km",
+    "z_km",
+    "lat_deg",
+    "lon_deg",
+    "alt_km",
+    "vx_km_s",
+    "vy_km_s",
+    "vz_km_s",
+];
+
+/// Where the reference field is in a header.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Reference {
+    /// A magnitude column: its index and name.
+    Magnitude(usize, &'static str),
+    /// An ECEF vector: the three indices.
+    Vector([usize; 3]),
+}
+
+/// The reference vector columns of `header`, if it has a full set of one of the namings.
+pub(super) fn vector_columns(header: &Header) -> Option<[usize; 3]> {
+    VECTOR_COLUMNS.iter().find_map(|names| {
+        Some([
+            header.position(names[0])?,
+            header.position(names[1])?,
+            header.position(names[2])?,
+        ])
+    })
+}
+
+/// The reference magnitude column of `header`, if any.
+pub(super) fn magnitude_column(header: &Header) -> Option<(usize, &'static str)> {
+    MAGNITUDE_COLUMNS
+        .iter()
+        .find_map(|&name| header.position(name).map(|i| (i, name)))
+}
+
+/// The message when a header has no reference field.
+pub(super) const NO_REFERENCE: &str = "missing the reference field: need r_nt (or total_nt), or rx_nt,ry_nt,rz_nt (or x_ecef_nt,y_ecef_nt,z_ecef_nt)";
+
 /// Reads the samples and the line number of each.
 pub fn read_samples(text: &str) -> Result<(Vec<Sample>, Vec<usize>), CsvError> {
-    let table = Table::parse(text)?;
-    let header = table.header();
+    let (header, body) = columns::header(text)?;
     let b = [
         header.require("bx_nt")?,
         header.require("by_nt")?,
         header.require("bz_nt")?,
     ];
-    let reference = match header.position("r_nt") {
-        Some(r) => Reference::Magnitude(r),
-        None => Reference::Vector([
-            header.require("rx_nt").map_err(|e| CsvError {
-                message: "need r_nt, or rx_nt,ry_nt,rz_nt".into(),
-                ..e
-            })?,
-            header.require("ry_nt")?,
-            header.require("rz_nt")?,
-        ]),
+    let reference = match (magnitude_column(&header), vector_columns(&header)) {
+        (Some((r, name)), _) => Reference::Magnitude(r, name),
+        (None, Some(v)) => Reference::Vector(v),
+        (None, None) => {
+            return Err(CsvError::at_line(0, NO_REFERENCE));
+        }
     };
-    let mut samples = Vec::with_capacity(table.len());
-    let mut lines = Vec::with_capacity(table.len());
-    for record in table.records() {
-        let record = record?;
-        let measured = [
-            record.finite(b[0])?,
-            record.finite(b[1])?,
-            record.finite(b[2])?,
-        ];
+    let mut numbers = b.to_vec();
+    match reference {
+        Reference::Magnitude(r, _) => numbers.push(r),
+        Reference::Vector(v) => numbers.extend(v),
+    }
+    let selection = Selection {
+        numbers: &numbers,
+        time: None,
+        keep_rows: false,
+    };
+    let c = columns::read(text, &header, body, selection)?;
+    let n = c.len();
+    let mut samples = Vec::with_capacity(n);
+    for k in 0..n {
+        let at = |i: usize| c.numbers[i][k];
+        let measured = [at(0), at(1), at(2)];
         let reference_magnitude = match reference {
-            Reference::Magnitude(r) => {
-                let v = record.finite(r)?;
+            Reference::Magnitude(_, name) => {
+                let v = at(3);
                 if v <= 0.0 {
                     return Err(CsvError::at_cell(
-                        record.line(),
-                        "r_nt",
+                        c.lines[k],
+                        name,
                         "reference magnitude must be positive",
                     ));
                 }
                 v
             }
-            Reference::Vector(r) => {
-                let v = [
-                    record.finite(r[0])?,
-                    record.finite(r[1])?,
-                    record.finite(r[2])?,
-                ];
-                let m = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            Reference::Vector(_) => {
+                let m = (at(3) * at(3) + at(4) * at(4) + at(5) * at(5)).sqrt();
                 if m <= 0.0 {
-                    return Err(CsvError::at_line(record.line(), "reference vector is zero"));
+                    return Err(CsvError::at_line(c.lines[k], "reference vector is zero"));
                 }
                 m
             }
@@ -230,17 +303,24 @@ pub fn read_samples(text: &str) -> Result<(Vec<Sample>, Vec<usize>), CsvError> {
             measured,
             reference_magnitude,
         });
-        lines.push(record.line());
     }
     if samples.is_empty() {
         return Err(CsvError::at_line(0, "no data rows after the header"));
     }
-    Ok((samples, lines))
+    Ok((samples, c.lines))
 }
 
-enum Reference {
-    Magnitude(usize),
-    Vector([usize; 3]),
+/// An error when `samples` rows cannot determine the parameters of `fit`: a file cut short
+/// (a pipeline whose first command stopped, or only the start-up rows of a log).
+pub(super) fn check_enough(file: &str, samples: usize, fit: Fit) -> Result<(), CliError> {
+    let parameters = fit.parameter_count();
+    if samples <= parameters {
+        return Err(CliError::BadInput(format!(
+            "{file}: {samples} samples (data rows) is too few for the {parameters} parameters of the {} fit: more samples than parameters are needed",
+            fit.as_str()
+        )));
+    }
+    Ok(())
 }
 
 pub(super) fn map_error(file: &str, lines: &[usize], e: CalibrationError) -> CliError {

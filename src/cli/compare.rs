@@ -103,6 +103,5 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         "SOME PARAMETERS ARE MORE THAN 3 SIGMA FROM THE TRUTH"
     };
     let _ = writeln!(out, "largest |error| {worst:.2} sigma: {verdict}");
-    print!("{out}");
-    Ok(())
+    super::write_stdout(out.as_bytes())
 }

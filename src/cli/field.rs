@@ -3,8 +3,10 @@
 //! Input: a headed CSV with the columns `time` (RFC 3339 UTC), `lat_deg`, `lon_deg` (WGS84
 //! geodetic degrees) and `alt_km` (km above the ellipsoid); other columns are passed through.
 //! Output: the input columns, then `north_nt,east_nt,down_nt` (geodetic NED), `total_nt` and
-//! `x_ecef_nt,y_ecef_nt,z_ecef_nt` (ECEF/ITRF axes), all nT at full `f64` precision; as CSV
-//! (default) or as a JSON array of objects. Every row is checked before anything is written;
+//! `x_ecef_nt,y_ecef_nt,z_ecef_nt` (ECEF/ITRF axes), all nT at full `f64` precision (the
+//! shortest text that reads back to the same `f64`); as CSV (default) or as a JSON array of
+//! objects. The CSV is calibration input as it is (`magcal calibrate` reads `total_nt` or the
+//! ECEF columns as the reference field). Reading, synthesis and formatting run in parallel. Every row is checked before anything is written;
 //! the first problem is reported with the file, line and column (exit code 2).
 
 use std::collections::BTreeMap;
@@ -13,10 +15,13 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use super::{CliError, read_input};
+use rayon::prelude::*;
+
+use super::columns::{self, Columns, Selection};
+use super::{CliError, input_name, output_error, read_input};
 use crate::geodesy::{GeodesyError, Geodetic};
 use crate::geomag::{FieldComponents, FieldError, Igrf14};
-use crate::tabular::{CsvError, Table};
+use crate::tabular::CsvError;
 use crate::time::Epoch;
 
 /// The output columns appended to the input columns, in order.
@@ -34,7 +39,7 @@ pub const OUTPUT_COLUMNS: [&str; 7] = [
 #[derive(Debug, clap::Args)]
 pub struct FieldArgs {
     /// CSV with header `time,lat_deg,lon_deg,alt_km` (RFC 3339 UTC; WGS84 geodetic degrees; km
-    /// above the ellipsoid). Other columns are copied to the output.
+    /// above the ellipsoid), or `-` for standard input. Other columns are copied to the output.
     #[arg(long)]
     pub input: PathBuf,
     /// Output format.
@@ -51,29 +56,30 @@ pub enum CsvOrJson {
     Json,
 }
 
-/// Runs `magcal field`: reads the file, evaluates IGRF-14 and prints the table to stdout.
+/// Runs `magcal field`: reads the file (or standard input), evaluates IGRF-14 and prints the
+/// table to stdout.
 pub fn run(args: &FieldArgs) -> Result<(), CliError> {
     let text = read_input(&args.input)?;
-    let output = field_table(&text, &args.input.display().to_string(), args.format)?;
+    let pieces = field_pieces(&text, &input_name(&args.input), args.format)?;
     let mut stdout = std::io::stdout().lock();
-    stdout
-        .write_all(output.as_bytes())
-        .and_then(|()| stdout.flush())
-        .map_err(|e| CliError::Failed(format!("cannot write the output: {e}")))
+    for piece in &pieces {
+        stdout.write_all(piece.as_bytes()).map_err(output_error)?;
+    }
+    stdout.flush().map_err(output_error)
 }
 
-/// One checked input row.
-struct Row<'a> {
-    fields: Vec<&'a str>,
-    epoch: Epoch,
-    position: Geodetic,
-}
+/// Rows per piece of the parallel synthesis and formatting.
+const PIECE_ROWS: usize = 4096;
 
 /// The whole subcommand on text: `input` is the CSV, `source` names it in errors.
 pub fn field_table(input: &str, source: &str, format: CsvOrJson) -> Result<String, CliError> {
+    Ok(field_pieces(input, source, format)?.concat())
+}
+
+/// The output of the subcommand as consecutive pieces of text (formatted in parallel).
+fn field_pieces(input: &str, source: &str, format: CsvOrJson) -> Result<Vec<String>, CliError> {
     let bad = |e: CsvError| CliError::BadInput(format!("{source}: {e}"));
-    let table = Table::parse(input).map_err(bad)?;
-    let header = table.header();
+    let (header, body) = columns::header(input).map_err(bad)?;
     let columns = [
         header.require("time").map_err(bad)?,
         header.require("lat_deg").map_err(bad)?,
@@ -87,38 +93,74 @@ pub fn field_table(input: &str, source: &str, format: CsvOrJson) -> Result<Strin
             "the input already has this output column",
         )));
     }
+    let selection = Selection {
+        numbers: &columns[1..],
+        time: Some(columns[0]),
+        keep_rows: true,
+    };
+    let read = columns::read(input, &header, body, selection).map_err(bad)?;
 
     let igrf = Igrf14::get();
-    let mut rows = Vec::with_capacity(table.len());
-    for record in table.records() {
-        let record = record.map_err(bad)?;
-        let line = record.line();
-        let epoch = record.epoch(columns[0]).map_err(bad)?;
+    let mut points = Vec::with_capacity(read.len());
+    for k in 0..read.len() {
+        let epoch = read.times[k];
         let position = Geodetic {
-            lat_deg: record.finite(columns[1]).map_err(bad)?,
-            lon_deg: record.finite(columns[2]).map_err(bad)?,
-            alt_km: record.finite(columns[3]).map_err(bad)?,
+            lat_deg: read.numbers[0][k],
+            lon_deg: read.numbers[1][k],
+            alt_km: read.numbers[2][k],
         };
-        let located = |e: FieldError| bad(locate(line, &e));
+        let located = |e: FieldError| bad(locate(read.lines[k], &e));
         igrf.check_time(epoch).map_err(located)?;
         Igrf14::check_geodetic(&position).map_err(located)?;
-        rows.push(Row {
-            fields: record.fields().to_vec(),
-            epoch,
-            position,
-        });
+        points.push((epoch, position));
     }
 
-    let points: Vec<(Epoch, Geodetic)> = rows.iter().map(|r| (r.epoch, r.position)).collect();
-    let mut fields = Vec::with_capacity(rows.len());
-    for (row, result) in rows.iter().zip(igrf.field_geodetic_batch(&points)) {
-        // Every row was checked above, so an error here is unexpected; report it all the same.
-        let field = result.map_err(|e| CliError::Failed(format!("{source}: {e}")))?;
-        fields.push((row, field));
-    }
+    // Every row was checked above, so an error here is unexpected; report it all the same.
+    let failed = |e: FieldError| CliError::Failed(format!("{source}: {e}"));
     match format {
-        CsvOrJson::Csv => Ok(csv(header.names(), &fields)),
-        CsvOrJson::Json => json(header.names(), columns, &fields),
+        CsvOrJson::Csv => {
+            let mut head = header.names().join(",");
+            for c in OUTPUT_COLUMNS {
+                head.push(',');
+                head.push_str(c);
+            }
+            head.push('\n');
+            let starts: Vec<usize> = (0..points.len()).step_by(PIECE_ROWS).collect();
+            let body: Result<Vec<String>, CliError> = starts
+                .into_par_iter()
+                .map(|start| {
+                    let end = (start + PIECE_ROWS).min(points.len());
+                    let fields = igrf.field_geodetic_batch(&points[start..end]);
+                    let mut out = String::with_capacity((end - start) * 200);
+                    let mut buffer = zmij::Buffer::new();
+                    for (row, field) in read.rows[start..end].iter().zip(fields) {
+                        out.push_str(row);
+                        for v in Outputs::new(&field.map_err(failed)?).values() {
+                            out.push(',');
+                            out.push_str(buffer.format_finite(v));
+                        }
+                        out.push('\n');
+                    }
+                    Ok(out)
+                })
+                .collect();
+            let mut pieces = vec![head];
+            pieces.extend(body?);
+            Ok(pieces)
+        }
+        CsvOrJson::Json => {
+            let mut fields = Vec::with_capacity(points.len());
+            for result in igrf.field_geodetic_batch(&points) {
+                fields.push(result.map_err(failed)?);
+            }
+            Ok(vec![json(
+                header.names(),
+                columns,
+                &read,
+                &points,
+                &fields,
+            )?])
+        }
     }
 }
 
@@ -183,23 +225,6 @@ impl Outputs {
     }
 }
 
-fn csv(names: &[String], rows: &[(&Row<'_>, FieldComponents)]) -> String {
-    let mut out = names.join(",");
-    for c in OUTPUT_COLUMNS {
-        out.push(',');
-        out.push_str(c);
-    }
-    out.push('\n');
-    for (row, field) in rows {
-        out.push_str(&row.fields.join(","));
-        for v in Outputs::new(field).values() {
-            out.push_str(&format!(",{v}"));
-        }
-        out.push('\n');
-    }
-    out
-}
-
 /// One JSON output object: the four input fields (typed), any other input columns as text,
 /// and the field.
 #[derive(Serialize)]
@@ -217,23 +242,30 @@ struct JsonRow<'a> {
 fn json(
     names: &[String],
     columns: [usize; 4],
-    rows: &[(&Row<'_>, FieldComponents)],
+    read: &Columns<'_>,
+    points: &[(Epoch, Geodetic)],
+    fields: &[FieldComponents],
 ) -> Result<String, CliError> {
-    let objects: Vec<JsonRow<'_>> = rows
+    let objects: Vec<JsonRow<'_>> = read
+        .rows
         .iter()
-        .map(|(row, field)| JsonRow {
-            time: row.fields.get(columns[0]).copied().unwrap_or_default(),
-            lat_deg: row.position.lat_deg,
-            lon_deg: row.position.lon_deg,
-            alt_km: row.position.alt_km,
-            other: names
-                .iter()
-                .zip(&row.fields)
-                .enumerate()
-                .filter(|(i, _)| !columns.contains(i))
-                .map(|(_, (name, text))| (name.as_str(), *text))
-                .collect(),
-            outputs: Outputs::new(field),
+        .zip(points.iter().zip(fields))
+        .map(|(row, ((_, position), field))| {
+            let cells: Vec<&str> = row.split(',').map(str::trim).collect();
+            JsonRow {
+                time: cells.get(columns[0]).copied().unwrap_or_default(),
+                lat_deg: position.lat_deg,
+                lon_deg: position.lon_deg,
+                alt_km: position.alt_km,
+                other: names
+                    .iter()
+                    .zip(&cells)
+                    .enumerate()
+                    .filter(|(i, _)| !columns.contains(i))
+                    .map(|(_, (name, text))| (name.as_str(), *text))
+                    .collect(),
+                outputs: Outputs::new(field),
+            }
         })
         .collect();
     let mut text = serde_json::to_string_pretty(&objects)

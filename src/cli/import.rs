@@ -17,7 +17,7 @@
 //! satellite or sensor, or a bad mapping; 1 when the database fails.
 
 use std::fmt::Write as _;
-use std::io::{BufReader, Write};
+use std::io::BufReader;
 use std::path::PathBuf;
 
 use clap::Subcommand;
@@ -171,11 +171,7 @@ fn run_mcap(args: &McapArgs) -> Result<(), CliError> {
             TextOrJson::Text => report_text(report, &args.satellite),
         }
     };
-    let mut stdout = std::io::stdout().lock();
-    stdout
-        .write_all(text.as_bytes())
-        .and_then(|()| stdout.flush())
-        .map_err(|e| CliError::Failed(format!("cannot write the output: {e}")))
+    super::write_stdout(text.as_bytes())
 }
 
 /// The MCAP files to read: the file itself, or the storage files of a rosbag2 folder in the

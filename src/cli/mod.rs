@@ -5,11 +5,14 @@
 //! one-line message naming the file, line and field, 1 when valid input cannot be processed
 //! (for example a fit that does not converge).
 
+use std::io::{Read as _, Write as _};
+use std::path::Path;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
 pub mod calibrate;
+pub mod columns;
 pub mod compare;
 pub mod field;
 pub mod import;
@@ -61,6 +64,10 @@ pub enum CliError {
     /// The input is valid but the work failed (exit code 1).
     #[error("{0}")]
     Failed(String),
+    /// The reader of standard output closed it (`magcal … | head -1`): the command stops
+    /// quietly with exit code 0, as there is no one left to tell.
+    #[error("standard output closed")]
+    OutputClosed,
 }
 
 impl CliError {
@@ -69,6 +76,7 @@ impl CliError {
         match self {
             CliError::BadInput(_) => 2,
             CliError::Failed(_) => 1,
+            CliError::OutputClosed => 0,
         }
     }
 }
@@ -88,7 +96,7 @@ pub fn main() -> ExitCode {
         Command::Openapi(args) => openapi::run(&args),
     };
     match outcome {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) | Err(CliError::OutputClosed) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("magcal: error: {e}");
             ExitCode::from(e.exit_code())
@@ -105,8 +113,79 @@ pub enum TextOrJson {
     Json,
 }
 
-/// Reads a whole input file as UTF-8, naming the file in the error.
-pub fn read_input(path: &std::path::Path) -> Result<String, CliError> {
-    std::fs::read_to_string(path)
-        .map_err(|e| CliError::BadInput(format!("{}: cannot read: {e}", path.display())))
+/// The path that names standard input on the command line (`--input -`).
+pub const STDIN_PATH: &str = "-";
+
+/// How errors name standard input.
+pub const STDIN_NAME: &str = "<stdin>";
+
+/// Whether `path` is `-`, standard input.
+pub fn is_stdin(path: &Path) -> bool {
+    path.as_os_str() == STDIN_PATH
+}
+
+/// The name of an input in messages: the path, or `<stdin>` for `-`.
+pub fn input_name(path: &Path) -> String {
+    if is_stdin(path) {
+        STDIN_NAME.to_string()
+    } else {
+        path.display().to_string()
+    }
+}
+
+/// Reads a whole input as UTF-8, naming it in the error: a file, or standard input for `-`.
+///
+/// Standard input is usually the output of another command, so it is checked for the two
+/// ways a pipeline whose first command failed shows: nothing at all, or a last line without
+/// its end of line (the writer stopped in the middle of a line).
+pub fn read_input(path: &Path) -> Result<String, CliError> {
+    if !is_stdin(path) {
+        return std::fs::read_to_string(path)
+            .map_err(|e| CliError::BadInput(format!("{}: cannot read: {e}", path.display())));
+    }
+    let mut text = String::new();
+    std::io::stdin()
+        .lock()
+        .read_to_string(&mut text)
+        .map_err(|e| CliError::BadInput(format!("{STDIN_NAME}: cannot read: {e}")))?;
+    if text.trim().is_empty() {
+        return Err(CliError::BadInput(format!(
+            "{STDIN_NAME}: empty input, expected a CSV header line (did the command before the pipe fail?)"
+        )));
+    }
+    if !text.ends_with('\n') {
+        let line = text.lines().count();
+        return Err(CliError::BadInput(format!(
+            "{STDIN_NAME}: line {line}: the input ends in the middle of a line (no end of line): it was cut off (did the command before the pipe fail?)"
+        )));
+    }
+    Ok(text)
+}
+
+/// Writes `bytes` to standard output and flushes; a closed pipe is [`CliError::OutputClosed`]
+/// (a quiet exit), any other failure [`CliError::Failed`].
+pub fn write_stdout(bytes: &[u8]) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(bytes)
+        .and_then(|()| out.flush())
+        .map_err(output_error)
+}
+
+/// Writes `text` and a newline to standard output, as `println!` does but without its panic
+/// on a closed pipe.
+pub fn print_line(text: &str) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush())
+        .map_err(output_error)
+}
+
+/// The error of a failed write to standard output.
+pub fn output_error(e: std::io::Error) -> CliError {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        CliError::OutputClosed
+    } else {
+        CliError::Failed(format!("cannot write the output: {e}"))
+    }
 }

@@ -4,7 +4,6 @@
 //! Regenerate the committed file with `cargo run --release -- openapi > openapi/openapi.json`
 //! or write it directly with `--output`; `tests/it/openapi.rs` fails when the two differ.
 
-use std::io::Write as _;
 use std::path::PathBuf;
 
 use super::CliError;
@@ -24,9 +23,6 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     match &args.output {
         Some(path) => std::fs::write(path, text)
             .map_err(|e| CliError::Failed(format!("{}: cannot write: {e}", path.display()))),
-        None => std::io::stdout()
-            .lock()
-            .write_all(text.as_bytes())
-            .map_err(|e| CliError::Failed(format!("standard output: {e}"))),
+        None => super::write_stdout(text.as_bytes()),
     }
 }

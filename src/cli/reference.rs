@@ -1,30 +1,34 @@
 //! `magcal reference`: the IGRF-14 reference field along an orbit.
 //!
-//! Inputs: an ephemeris (`--ephemeris`: CCSDS OEM in KVN form, TLE, or state-vector CSV; the
-//! form is detected unless `--kind` says it; a CSV needs `--frame`, which is never guessed),
-//! and a CSV of instants (`--times`) with a `time` column in RFC 3339 UTC (other columns are
-//! ignored). Optionally an IERS `finals2000A.all` or C04 file (`--eop` or `MAGCAL_EOP_FILE`) for
+//! Inputs: an ephemeris (`--ephemeris`: CCSDS OEM in KVN form, TLE, state-vector CSV or a CSV
+//! of WGS84 geodetic positions `time,lat_deg,lon_deg,alt_km`; the form is detected unless
+//! `--kind` says it; a state-vector CSV needs `--frame`, which is never guessed),
+//! and a CSV of instants (`--times`, a file or `-` for standard input) with a `time` column in
+//! RFC 3339 UTC, usually the telemetry itself. Optionally an IERS `finals2000A.all` or C04 file (`--eop` or `MAGCAL_EOP_FILE`) for
 //! UT1 − UTC and polar motion; without it UT1 = UTC, an ITRF position error below 0.5 km.
 //!
-//! Output (stdout): CSV `time,x_km,y_km,z_km,lat_deg,lon_deg,alt_km,rx_nt,ry_nt,rz_nt,r_nt`
-//! (ITRF/ECEF position, WGS84 geodetic coordinates, field in ECEF axes and its magnitude), or
+//! Output (stdout): CSV, the columns of the times file as they are (so the output of
+//! `--times telemetry.csv` is calibration input), then `x_km,y_km,z_km,lat_deg,lon_deg,alt_km,
+//! rx_nt,ry_nt,rz_nt,r_nt` (ITRF/ECEF position, WGS84 geodetic coordinates, field in ECEF axes
+//! and its magnitude); formatted in parallel and written as it is formatted. Or
 //! with `--format json` the same plus the NED components and the inputs' description. Notes
 //! about the ephemeris (e.g. a declared interpolation degree the data cannot support) go to
 //! stderr as `magcal: note: …`.
 
-use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::PathBuf;
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::geomag::FieldModel;
 use crate::geomag::igrf::Igrf14;
 use crate::orbit::{EarthOrientation, Ephemeris, EphemerisKind, Frame, OrbitError};
 use crate::reference::{self, ReferenceError, ReferenceSample};
-use crate::tabular::{CsvError, Table};
-use crate::time::Epoch;
+use crate::tabular::CsvError;
 
-use super::{CliError, read_input};
+use super::columns::{self, Selection};
+use super::{CliError, input_name, output_error, read_input};
 
 /// The ephemeris forms on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -33,7 +37,8 @@ pub enum Kind {
     Oem,
     /// Two- or three-line element sets (SGP4).
     Tle,
-    /// State-vector CSV `time,x_km,y_km,z_km[,vx_km_s,vy_km_s,vz_km_s]`.
+    /// State-vector CSV `time,x_km,y_km,z_km[,vx_km_s,vy_km_s,vz_km_s]`, or geodetic
+    /// positions `time,lat_deg,lon_deg,alt_km`.
     Csv,
 }
 
@@ -59,16 +64,19 @@ pub enum Format {
 /// Arguments of `magcal reference`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Ephemeris file: CCSDS OEM (KVN), TLE (2- or 3-line) or state-vector CSV.
+    /// Ephemeris file: CCSDS OEM (KVN), TLE (2- or 3-line), state-vector CSV or a CSV of WGS84
+    /// geodetic positions `time,lat_deg,lon_deg,alt_km`.
     #[arg(long)]
     pub ephemeris: PathBuf,
     /// Form of the ephemeris; detected from its first lines when omitted.
     #[arg(long, value_enum)]
     pub kind: Option<Kind>,
-    /// Frame of a state-vector CSV: EME2000, GCRF, ICRF, ITRF or TEME (CSV only).
+    /// Frame of a state-vector CSV: EME2000, GCRF, ICRF, ITRF or TEME (CSV only; a CSV of
+    /// geodetic positions time,lat_deg,lon_deg,alt_km is ITRF and needs none).
     #[arg(long)]
     pub frame: Option<String>,
-    /// CSV with a `time` column (RFC 3339 UTC); other columns are ignored.
+    /// CSV with a `time` column (RFC 3339 UTC), or `-` for standard input; its other columns
+    /// are copied to the output (so telemetry in, calibration input out).
     #[arg(long)]
     pub times: PathBuf,
     /// IERS finals2000A.all file (UT1 − UTC, polar motion); without it UT1 = UTC.
@@ -85,28 +93,77 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     for note in ephemeris.notes() {
         eprintln!("magcal: note: {}: {note}", args.ephemeris.display());
     }
-    let times_file = args.times.display().to_string();
-    let (times, lines) = read_times(&read_input(&args.times)?)
-        .map_err(|e| CliError::BadInput(format!("{times_file}: {e}")))?;
-    let model = Igrf14::get();
-    let samples = reference::reference_field(&ephemeris, model, &times)
-        .map_err(|e| map_error(&times_file, &lines, e))?;
-    let out = match args.format {
-        Format::Csv => csv(&samples),
-        Format::Json => json(args, &ephemeris, model, &samples)?,
+    let times_file = input_name(&args.times);
+    let text = read_input(&args.times)?;
+    let bad = |e: CsvError| CliError::BadInput(format!("{times_file}: {e}"));
+    let (header, body) = columns::header(&text).map_err(bad)?;
+    let time = header.require("time").map_err(bad)?;
+    if let Some(clash) = OUTPUT_COLUMNS.iter().find(|c| header.position(c).is_some()) {
+        return Err(bad(CsvError::at_cell(
+            0,
+            clash,
+            "the times file already has this output column",
+        )));
+    }
+    let selection = Selection {
+        numbers: &[],
+        time: Some(time),
+        keep_rows: args.format == Format::Csv,
     };
-    print!("{out}");
-    Ok(())
+    let read = columns::read(&text, &header, body, selection).map_err(bad)?;
+    if read.is_empty() {
+        return Err(bad(CsvError::at_line(
+            1,
+            "no instants: the file has a header but no rows",
+        )));
+    }
+    let model = Igrf14::get();
+    let samples = reference::reference_field(&ephemeris, model, &read.times)
+        .map_err(|e| map_error(&times_file, &read.lines, e))?;
+    match args.format {
+        Format::Csv => {
+            let mut stdout = std::io::stdout().lock();
+            let mut head = header.names().join(",");
+            for c in OUTPUT_COLUMNS {
+                head.push(',');
+                head.push_str(c);
+            }
+            head.push('\n');
+            stdout.write_all(head.as_bytes()).map_err(output_error)?;
+            let starts: Vec<usize> = (0..samples.len()).step_by(PIECE_ROWS).collect();
+            // Pieces are formatted in parallel, a window of them at a time, and written in order.
+            for window in starts.chunks(4 * rayon::current_num_threads()) {
+                let pieces: Vec<String> = window
+                    .par_iter()
+                    .map(|&start| {
+                        let end = (start + PIECE_ROWS).min(samples.len());
+                        csv_rows(&read.rows[start..end], &samples[start..end])
+                    })
+                    .collect();
+                for piece in pieces {
+                    stdout.write_all(piece.as_bytes()).map_err(output_error)?;
+                }
+            }
+            stdout.flush().map_err(output_error)
+        }
+        Format::Json => {
+            let out = json(args, &ephemeris, model, &samples)?;
+            super::write_stdout(out.as_bytes())
+        }
+    }
 }
 
+/// Rows per piece of the parallel formatting.
+const PIECE_ROWS: usize = 8192;
+
 fn load_ephemeris(args: &Args) -> Result<Ephemeris, CliError> {
-    let file = args.ephemeris.display().to_string();
+    let file = input_name(&args.ephemeris);
     let text = read_input(&args.ephemeris)?;
     let kind = match args.kind {
         Some(k) => EphemerisKind::from(k),
         None => EphemerisKind::detect(&text).ok_or_else(|| {
             CliError::BadInput(format!(
-                "{file}: cannot tell the ephemeris form (not an OEM, a TLE or a CSV with time,x_km,...); give --kind oem|tle|csv"
+                "{file}: cannot tell the ephemeris form (not an OEM, a TLE, a CSV with time,x_km,... or one with time,lat_deg,lon_deg,alt_km); give --kind oem|tle|csv"
             ))
         })?,
     };
@@ -119,7 +176,7 @@ fn load_ephemeris(args: &Args) -> Result<Ephemeris, CliError> {
         })?),
     };
     let ephemeris = match (kind, frame) {
-        (EphemerisKind::Csv, None) => {
+        (EphemerisKind::Csv, None) if Ephemeris::csv_needs_frame(&text) => {
             return Err(CliError::BadInput(format!(
                 "{file}: a state-vector CSV does not state its frame: give --frame EME2000|GCRF|ICRF|ITRF|TEME"
             )));
@@ -142,26 +199,6 @@ fn load_ephemeris(args: &Args) -> Result<Ephemeris, CliError> {
     Ok(ephemeris.with_earth_orientation(eop))
 }
 
-/// The instants of the `time` column and their line numbers.
-fn read_times(text: &str) -> Result<(Vec<Epoch>, Vec<usize>), CsvError> {
-    let table = Table::parse(text)?;
-    let column = table.header().require("time")?;
-    let mut times = Vec::with_capacity(table.len());
-    let mut lines = Vec::with_capacity(table.len());
-    for record in table.records() {
-        let r = record?;
-        times.push(r.epoch(column)?);
-        lines.push(r.line());
-    }
-    if times.is_empty() {
-        return Err(CsvError::at_line(
-            1,
-            "no instants: the file has a header but no rows",
-        ));
-    }
-    Ok((times, lines))
-}
-
 fn map_error(file: &str, lines: &[usize], e: ReferenceError) -> CliError {
     let line = lines.get(e.index()).copied().unwrap_or(0);
     let message = format!("{file}: line {line}, column \"time\": {e}");
@@ -174,24 +211,79 @@ fn map_error(file: &str, lines: &[usize], e: ReferenceError) -> CliError {
     }
 }
 
-/// The CSV columns of `docs/formats.md#reference-and-field-csv`.
+/// The CSV columns appended to the columns of the times file
+/// (`docs/formats.md#reference-and-field-csv`).
+pub const OUTPUT_COLUMNS: [&str; 10] = [
+    "x_km", "y_km", "z_km", "lat_deg", "lon_deg", "alt_km", "rx_nt", "ry_nt", "rz_nt", "r_nt",
+];
+
+/// The CSV header when the times file has only the `time` column.
 pub const CSV_HEADER: &str = "time,x_km,y_km,z_km,lat_deg,lon_deg,alt_km,rx_nt,ry_nt,rz_nt,r_nt";
 
-fn csv(samples: &[ReferenceSample]) -> String {
-    let mut out = String::with_capacity(samples.len() * 140 + 80);
-    out.push_str(CSV_HEADER);
-    out.push('\n');
-    for s in samples {
-        let [x, y, z] = s.position_itrf_km;
-        let [bx, by, bz] = s.field_ecef_nt;
+/// The CSV lines of `samples`: each the row of the times file, then the output columns (km to
+/// 1 mm, degrees to 1e-8, nT to 0.001).
+fn csv_rows(rows: &[std::borrow::Cow<'_, str>], samples: &[ReferenceSample]) -> String {
+    let mut out =
+        String::with_capacity(samples.len() * (150 + rows.first().map_or(0, |r| r.len())));
+    for (row, s) in rows.iter().zip(samples) {
+        out.push_str(row);
         let g = &s.geodetic;
-        let _ = writeln!(
-            out,
-            "{},{x:.6},{y:.6},{z:.6},{:.8},{:.8},{:.6},{bx:.3},{by:.3},{bz:.3},{:.3}",
-            s.time, g.lat_deg, g.lon_deg, g.alt_km, s.magnitude_nt
-        );
+        for v in s.position_itrf_km {
+            push_fixed(&mut out, v, 6);
+        }
+        push_fixed(&mut out, g.lat_deg, 8);
+        push_fixed(&mut out, g.lon_deg, 8);
+        push_fixed(&mut out, g.alt_km, 6);
+        for v in s.field_ecef_nt {
+            push_fixed(&mut out, v, 3);
+        }
+        push_fixed(&mut out, s.magnitude_nt, 3);
+        out.push('\n');
     }
     out
+}
+
+/// Powers of ten for [`push_fixed`].
+const POW10: [i64; 10] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+];
+
+/// Appends `,` and `value` with `decimals` (at most 9) digits after the point: the value
+/// times `10^decimals`, rounded half away from zero, printed as an integer with the point put
+/// in (`itoa`), for values below 2^53 in that unit; `format!` otherwise.
+pub fn push_fixed(out: &mut String, value: f64, decimals: usize) {
+    out.push(',');
+    let scale = POW10.get(decimals).copied().unwrap_or(1);
+    let scaled = (value * scale as f64).round();
+    if !(scaled.abs() < 9_007_199_254_740_992.0) || decimals >= POW10.len() {
+        out.push_str(&format!("{value:.decimals$}"));
+        return;
+    }
+    let units = scaled as i64;
+    if units < 0 {
+        out.push('-');
+    }
+    let units = units.unsigned_abs();
+    let scale = scale.unsigned_abs();
+    let mut buffer = itoa::Buffer::new();
+    out.push_str(buffer.format(units / scale));
+    if decimals > 0 {
+        out.push('.');
+        let fraction = buffer.format(units % scale);
+        for _ in fraction.len()..decimals {
+            out.push('0');
+        }
+        out.push_str(fraction);
+    }
 }
 
 #[derive(Serialize)]

@@ -178,8 +178,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
             .collect::<Vec<_>>()
             .join("\n"),
     };
-    let mut stdout = std::io::stdout().lock();
-    writeln!(stdout, "{}", out.trim_end()).map_err(|e| CliError::Failed(e.to_string()))
+    super::print_line(out.trim_end())
 }
 
 /// The simulation settings from the arguments; out-of-range values are bad input.
@@ -328,8 +327,7 @@ fn run_flight(args: &SimulateArgs, settings: Settings) -> Result<(), CliError> {
                 dir.display()
             ),
         };
-        println!("{out}");
-        return Ok(());
+        return super::print_line(&out);
     }
     let bar = ProgressBar::new("flight", settings.monte_carlo.runs);
     let report = flight_report::run(&settings, &settings.sensor, &effects, &|d| bar.update(d))
@@ -341,8 +339,7 @@ fn run_flight(args: &SimulateArgs, settings: Settings) -> Result<(), CliError> {
         }
         MarkdownOrJson::Markdown => report.to_markdown(),
     };
-    println!("{}", out.trim_end());
-    Ok(())
+    super::print_line(out.trim_end())
 }
 
 /// Exactly N comma-separated finite numbers.
@@ -401,8 +398,7 @@ fn write_dataset(dir: &Path, settings: &Settings, format: MarkdownOrJson) -> Res
             dir.display()
         ),
     };
-    println!("{out}");
-    Ok(())
+    super::print_line(&out)
 }
 
 fn create_dir(dir: &Path) -> Result<(), CliError> {

@@ -95,26 +95,25 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                     "magcal: token {:?} with role {} created; it is shown once:",
                     token.name, token.role
                 );
-                println!("{secret}");
-                Ok(())
+                super::print_line(&secret)
             }
             Action::List => {
-                println!(
-                    "{:<24} {:<9} {:<32} {:<32} revoked",
+                let mut out = format!(
+                    "{:<24} {:<9} {:<32} {:<32} revoked\n",
                     "name", "role", "created", "expires"
                 );
                 let or_dash = |e: Option<Epoch>| e.map_or_else(|| "-".into(), Epoch::to_rfc3339);
                 for t in store.tokens().await.map_err(store_error)? {
-                    println!(
-                        "{:<24} {:<9} {:<32} {:<32} {}",
+                    out.push_str(&format!(
+                        "{:<24} {:<9} {:<32} {:<32} {}\n",
                         t.name,
                         t.role,
                         t.created.to_rfc3339(),
                         or_dash(t.expires),
                         or_dash(t.revoked)
-                    );
+                    ));
                 }
-                Ok(())
+                super::write_stdout(out.as_bytes())
             }
             Action::Revoke { name } => {
                 let t = store.revoke_token(name).await.map_err(store_error)?;

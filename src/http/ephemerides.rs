@@ -47,9 +47,11 @@ pub struct EphemerisText(pub String);
 #[schema(value_type = String)]
 pub struct OemXml(pub String);
 
-/// State vectors as `text/csv`: a header naming `time` (RFC 3339),
+/// Positions as `text/csv`: a header naming `time` (RFC 3339),
 /// `x_km`, `y_km`, `z_km` and optionally all of `vx_km_s`, `vy_km_s`, `vz_km_s`, then one
-/// state per line, times strictly increasing, in the frame given by `?frame=`.
+/// state per line, times strictly increasing, in the frame given by `?frame=`; or a header
+/// naming `time`, `lat_deg`, `lon_deg`, `alt_km` (WGS84 geodetic, Earth-fixed: no frame), one
+/// position per line, as GPS receivers and on-board logs give them.
 // Documentation type (never built): the schema of a body the handler writes or reads as bytes.
 #[derive(ToSchema)]
 #[schema(value_type = String, example = "time,x_km,y_km,z_km,vx_km_s,vy_km_s,vz_km_s\n2026-06-01T00:00:00Z,6878.137,0,0,0,1.0,7.5\n")]
@@ -187,10 +189,10 @@ async fn list_ephemerides(
     tag = "ephemerides",
     params(
         ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
-        ("frame" = Option<String>, Query, pattern = "^(EME2000|GCRF|ICRF|ITRF|TEME)$", description = "The frame of `text/csv` state vectors (required for them, refused otherwise): `EME2000`, `GCRF`, `ICRF`, `ITRF` or `TEME`."),
+        ("frame" = Option<String>, Query, pattern = "^(EME2000|GCRF|ICRF|ITRF|TEME)$", description = "The frame of `text/csv` state vectors (required for them, refused otherwise): `EME2000`, `GCRF`, `ICRF`, `ITRF` or `TEME`. A CSV of geodetic positions needs none (it is ITRF; `ITRF` is accepted, any other frame refused)."),
     ),
     request_body(
-        description = "UTF-8 text: a CCSDS OEM (KVN or NDM/XML) or a TLE as `text/plain` (detected), an NDM/XML OEM as `application/xml`, or state vectors as `text/csv`.",
+        description = "UTF-8 text: a CCSDS OEM (KVN or NDM/XML) or a TLE as `text/plain` (detected), an NDM/XML OEM as `application/xml`, or as `text/csv` either state vectors `time,x_km,y_km,z_km[,vx_km_s,vy_km_s,vz_km_s]` or WGS84 geodetic positions `time,lat_deg,lon_deg,alt_km` (told by the header; stored as kind `csv`, frame `ITRF`; other columns ignored).",
         content(
             (EphemerisText = "text/plain"),
             (OemXml = "application/xml"),
@@ -199,7 +201,7 @@ async fn list_ephemerides(
     ),
     responses(
         (status = 201, description = "Stored: the ephemeris, its usable span, gaps and reader notes.", body = UploadView),
-        (status = 400, description = "The text does not parse (the message names the line and field), is not UTF-8, is neither OEM nor TLE, or `frame` is missing, unknown or given for OEM/TLE.", body = ErrorBody),
+        (status = 400, description = "The text does not parse (the message names the line and field), is not UTF-8, is neither OEM nor TLE, or `frame` is missing (state vectors), unknown, given for OEM/TLE, or other than ITRF for geodetic positions.", body = ErrorBody),
         (status = 404, description = "No such satellite.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `text/plain`, `application/xml` or `text/csv`.", body = ErrorBody),
@@ -237,10 +239,17 @@ async fn upload_ephemeris(
     };
     check_content_length(&headers, state.config.max_body_bytes)?;
     let text = read_text(body, state.config.max_body_bytes).await?;
+    // A CSV of geodetic positions (time,lat_deg,lon_deg,alt_km) is Earth-fixed: it is stored
+    // with the frame ITRF, the one it is in.
+    let geodetic = is_csv && !Ephemeris::csv_needs_frame(&text);
+    let frame = match (geodetic, frame) {
+        (true, None) => Some(Frame::Itrf),
+        (_, frame) => frame,
+    };
     let kind = if is_csv {
         if frame.is_none() {
             return Err(ApiError::BadRequest(
-                "state vectors need their frame: add ?frame=EME2000|GCRF|ICRF|ITRF|TEME".into(),
+                "state vectors need their frame: add ?frame=EME2000|GCRF|ICRF|ITRF|TEME (a CSV of geodetic positions time,lat_deg,lon_deg,alt_km needs none)".into(),
             ));
         }
         EphemerisKind::Csv

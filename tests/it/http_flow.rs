@@ -280,3 +280,87 @@ async fn failed_jobs_say_why() {
     assert_eq!(s, 422);
     server.stop().await;
 }
+
+/// The pass's orbit as WGS84 geodetic positions every 10 s, as a GPS receiver logs them.
+fn geodetic_positions(data: &support::Dataset) -> String {
+    use magcal::geomag::igrf::Igrf14;
+    use magcal::orbit::Ephemeris;
+    use magcal::reference::reference_field;
+    let ephemeris = Ephemeris::from_oem(&data.oem).unwrap();
+    let start = data.first.checked_add_ns(-300_000_000_000).unwrap();
+    let count = (data.last.unix_ns() - start.unix_ns()) / 10_000_000_000 + 31;
+    let times: Vec<_> = (0..count)
+        .map(|k| start.checked_add_ns(k * 10_000_000_000).unwrap())
+        .collect();
+    let field = reference_field(&ephemeris, Igrf14::get(), &times).unwrap();
+    let mut out = String::from("time,lat_deg,lon_deg,alt_km\n");
+    for (t, r) in times.iter().zip(&field) {
+        let g = r.geodetic;
+        out.push_str(&format!("{t},{},{},{}\n", g.lat_deg, g.lon_deg, g.alt_km));
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn geodetic_positions_are_an_ephemeris_for_jobs() {
+    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+    let data = dataset(3000, 2.0, 11);
+    server
+        .create_sensor("gps-sat", "mag-1", Some(data.sigma_nt))
+        .await;
+    let (s, r) = server
+        .post_body(
+            "/satellites/gps-sat/sensors/mag-1/telemetry",
+            "text/csv",
+            data.telemetry_csv.clone(),
+        )
+        .await;
+    assert_eq!(s, 200, "{r}");
+
+    // A bad line is named; a frame other than ITRF is refused.
+    let bad = "time,lat_deg,lon_deg,alt_km\n2026-06-01T00:00:00Z,10,0,500\n2026-06-01T00:00:10Z,-91,0,500\n";
+    let (s, e) = server
+        .post_body("/satellites/gps-sat/ephemerides", "text/csv", bad.into())
+        .await;
+    assert_eq!(s, 400, "{e}");
+    let message = e["error"]["message"].as_str().unwrap();
+    assert!(
+        message.contains("line 3") && message.contains("lat_deg"),
+        "{message}"
+    );
+    let positions = geodetic_positions(&data);
+    let (s, e) = server
+        .post_body(
+            "/satellites/gps-sat/ephemerides?frame=GCRF",
+            "text/csv",
+            positions.clone(),
+        )
+        .await;
+    assert_eq!(s, 400, "{e}");
+
+    let (s, eph) = server
+        .post_body("/satellites/gps-sat/ephemerides", "text/csv", positions)
+        .await;
+    assert_eq!(s, 201, "{eph}");
+    assert_eq!(eph["kind"], "csv");
+    assert_eq!(eph["frame"], "ITRF");
+
+    let window = json!({"satellite": "gps-sat", "sensor": "mag-1", "start": data.first.to_rfc3339(),
+                        "end": data.last.checked_add_ns(1).unwrap().to_rfc3339()});
+    let done = server.run_job(window).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let v = server.job_version(&done).await;
+    assert_eq!(v["ephemeris"]["kind"], "csv");
+    let got = version_parameters(&v);
+    let truth = data.truth.to_p9();
+    for i in 0..9 {
+        let s3 = v["sigma3"][i].as_f64().unwrap();
+        assert!(
+            (got[i] - truth[i]).abs() < s3,
+            "parameter {i}: {} vs {} ± {s3}",
+            got[i],
+            truth[i]
+        );
+    }
+    server.stop().await;
+}

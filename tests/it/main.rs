@@ -14,6 +14,7 @@ mod cli_bad_input;
 mod cli_calibrate;
 mod cli_field;
 mod cli_flight;
+mod cli_pipeline;
 mod cli_simulate;
 mod console;
 mod ephemeris_stitching;

@@ -36,14 +36,22 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// The output columns of every row (after the columns of the times file, which the header
+/// must list before [`HEADER`]'s output columns).
 fn rows(out: &Output) -> Vec<Vec<f64>> {
     let text = String::from_utf8(out.stdout.clone()).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some(HEADER));
+    let header = lines.next().unwrap();
+    let outputs = HEADER.strip_prefix("time").unwrap();
+    assert!(
+        header.starts_with("time") && header.ends_with(outputs),
+        "{header}"
+    );
+    let skip = header.split(',').count() - 10;
     lines
         .map(|l| {
             l.split(',')
-                .skip(1)
+                .skip(skip)
                 .map(|v| v.parse::<f64>().unwrap())
                 .collect()
         })
@@ -67,12 +75,17 @@ fn oem_reference_field_as_csv() {
         "{stderr}"
     );
     assert!(!stderr.contains("Warning"), "{stderr}");
+    // The columns of the times file come first, as they are.
     let text = String::from_utf8(out.stdout.clone()).unwrap();
+    assert_eq!(
+        text.lines().next().unwrap(),
+        format!("time,note{}", HEADER.strip_prefix("time").unwrap())
+    );
     assert!(
         text.lines()
             .nth(2)
             .unwrap()
-            .starts_with("2026-01-01T00:00:30.500Z,")
+            .starts_with("2026-01-01T00:00:30.5Z,b,")
     );
     let rows = rows(&out);
     assert_eq!(rows.len(), 3);

@@ -1,9 +1,11 @@
 //! `magcal calibrate` with the flight model (the `consistent` method): channels, reference
 //! vector, position, index series.
 //!
-//! Columns: `bx_nt,by_nt,bz_nt`; `r_nt` or `rx_nt,ry_nt,rz_nt` (ECEF); `time` (RFC 3339);
-//! a position `x_km,y_km,z_km` (ECEF) or `lat_deg,lon_deg,alt_km` (WGS84; the ECEF columns win
-//! when both are present). Every other column is a channel (a finite number per row).
+//! Columns: `bx_nt,by_nt,bz_nt`; the reference field, `r_nt` or `total_nt`, or the ECEF
+//! vector `rx_nt,ry_nt,rz_nt` or `x_ecef_nt,y_ecef_nt,z_ecef_nt`; `time` (RFC 3339); a position
+//! `x_km,y_km,z_km` (ECEF) or `lat_deg,lon_deg,alt_km` (WGS84; the ECEF columns win when both
+//! are present). Every other column is a channel (a finite number per row), except those of
+//! [`NOT_CHANNELS`] (the reference field in any of its forms, positions, velocities).
 
 use std::path::Path;
 
@@ -12,16 +14,15 @@ use crate::calibration::flight::{
 };
 use crate::calibration::{CalibrationError, Noise, Sample};
 use crate::geodesy::Geodetic;
-use crate::tabular::{CsvError, Table};
+use crate::tabular::CsvError;
 use crate::time::Epoch;
 
-use super::super::{CliError, TextOrJson, read_input};
-use super::{Args, map_error, options, report};
-
-const KNOWN: [&str; 14] = [
-    "time", "bx_nt", "by_nt", "bz_nt", "r_nt", "rx_nt", "ry_nt", "rz_nt", "x_km", "y_km", "z_km",
-    "lat_deg", "lon_deg", "alt_km",
-];
+use super::super::columns::{self, Selection};
+use super::super::{CliError, TextOrJson, input_name, read_input};
+use super::{
+    Args, NO_REFERENCE, NOT_CHANNELS, check_enough, magnitude_column, map_error, options, report,
+    vector_columns,
+};
 
 /// The parsed input.
 struct Input {
@@ -34,25 +35,25 @@ fn missing(column: &str, option: &str) -> CliError {
     CliError::BadInput(format!("missing column {column:?}: needed by {option}"))
 }
 
+/// Where the position is in a header.
+#[derive(Clone, Copy)]
+enum Position {
+    Ecef([usize; 3]),
+    Geodetic([usize; 3]),
+}
+
 fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliError>> {
-    let table = Table::parse(text).map_err(Ok)?;
-    let header = table.header();
+    let (header, body) = columns::header(text).map_err(Ok)?;
     let col = |name: &str| header.position(name);
     let b = [
         header.require("bx_nt").map_err(Ok)?,
         header.require("by_nt").map_err(Ok)?,
         header.require("bz_nt").map_err(Ok)?,
     ];
-    let rvec = match (col("rx_nt"), col("ry_nt"), col("rz_nt")) {
-        (Some(x), Some(y), Some(z)) => Some([x, y, z]),
-        _ => None,
-    };
-    let rmag = col("r_nt");
+    let rvec = vector_columns(&header);
+    let rmag = magnitude_column(&header);
     if rmag.is_none() && rvec.is_none() {
-        return Err(Err(CliError::BadInput(
-            "missing column \"r_nt\" (or \"rx_nt\",\"ry_nt\",\"rz_nt\"): the reference field"
-                .into(),
-        )));
+        return Err(Err(CliError::BadInput(NO_REFERENCE.into())));
     }
     let needs_vector = model.external != ExternalModel::None;
     if needs_vector && rvec.is_none() {
@@ -63,16 +64,17 @@ fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliE
         return Err(Err(missing(name, "--external")));
     }
     let ecef = match (col("x_km"), col("y_km"), col("z_km")) {
-        (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+        (Some(x), Some(y), Some(z)) => Some(Position::Ecef([x, y, z])),
         _ => None,
     };
     let geodetic = match (col("lat_deg"), col("lon_deg"), col("alt_km")) {
-        (Some(a), Some(o), Some(h)) => Some([a, o, h]),
+        (Some(a), Some(o), Some(h)) => Some(Position::Geodetic([a, o, h])),
         _ => None,
     };
+    let position = ecef.or(geodetic);
     let time = col("time");
     let needs_position = model.max_magnetic_latitude_deg.is_some();
-    if needs_position && ecef.is_none() && geodetic.is_none() {
+    if needs_position && position.is_none() {
         let name = ["x_km", "y_km", "z_km"]
             .into_iter()
             .find(|c| col(c).is_none())
@@ -92,7 +94,7 @@ fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliE
         .names()
         .iter()
         .enumerate()
-        .filter(|(_, n)| !KNOWN.contains(&n.as_str()))
+        .filter(|(_, n)| !NOT_CHANNELS.contains(&n.as_str()))
         .map(|(i, n)| (i, n.clone()))
         .collect();
     for name in model
@@ -103,93 +105,97 @@ fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliE
         .chain(&model.mask_channel)
     {
         if !channel_cols.iter().any(|(_, n)| n == name) {
-            return Err(Err(missing(name, "a channel option")));
+            let why = if NOT_CHANNELS.contains(&name.as_str()) {
+                "a channel option (the reference field, the position and the time are never channels)"
+            } else {
+                "a channel option"
+            };
+            return Err(Err(missing(name, why)));
         }
     }
-    let mut data = FlightData {
-        channels: channel_cols
-            .iter()
-            .map(|(_, n)| Channel {
-                name: n.clone(),
-                values: Vec::with_capacity(table.len()),
-            })
-            .collect(),
-        ..FlightData::default()
+    // The number columns, in this order: field, reference vector, magnitude, position,
+    // channels.
+    let mut numbers: Vec<usize> = b.to_vec();
+    let vector_at = numbers.len();
+    numbers.extend(rvec.into_iter().flatten());
+    let magnitude_at = numbers.len();
+    numbers.extend(rmag.map(|(i, _)| i));
+    let position_at = numbers.len();
+    match position {
+        Some(Position::Ecef(p) | Position::Geodetic(p)) => numbers.extend(p),
+        None => {}
+    }
+    let channels_at = numbers.len();
+    numbers.extend(channel_cols.iter().map(|(i, _)| *i));
+    let selection = Selection {
+        numbers: &numbers,
+        time,
+        keep_rows: false,
     };
-    let mut times = time.map(|_| Vec::with_capacity(table.len()));
-    let mut dirs = rvec.map(|_| Vec::with_capacity(table.len()));
-    let mut positions: Option<Vec<[f64; 3]>> =
-        (ecef.is_some() || geodetic.is_some()).then(|| Vec::with_capacity(table.len()));
-    let mut lines = Vec::with_capacity(table.len());
-    for record in table.records() {
-        let record = record.map_err(Ok)?;
-        let f = |i: usize| record.finite(i);
-        let measured = [
-            f(b[0]).map_err(Ok)?,
-            f(b[1]).map_err(Ok)?,
-            f(b[2]).map_err(Ok)?,
-        ];
-        let vector = match rvec {
-            Some(r) => Some([
-                f(r[0]).map_err(Ok)?,
-                f(r[1]).map_err(Ok)?,
-                f(r[2]).map_err(Ok)?,
-            ]),
-            None => None,
-        };
+    let mut c = columns::read(text, &header, body, selection).map_err(Ok)?;
+    let n = c.len();
+    if n == 0 {
+        return Err(Ok(CsvError::at_line(0, "no data rows after the header")));
+    }
+    let mut samples = Vec::with_capacity(n);
+    let mut dirs = rvec.map(|_| Vec::with_capacity(n));
+    for k in 0..n {
+        let at = |i: usize| c.numbers[i][k];
+        let measured = [at(0), at(1), at(2)];
+        let vector = rvec.map(|_| [at(vector_at), at(vector_at + 1), at(vector_at + 2)]);
         let magnitude = match (rmag, vector) {
-            (Some(r), _) => f(r).map_err(Ok)?,
+            (Some(_), _) => at(magnitude_at),
             (None, Some(v)) => (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt(),
             (None, None) => 0.0,
         };
         if magnitude <= 0.0 || magnitude.is_nan() {
             return Err(Ok(match rmag {
-                Some(_) => CsvError::at_cell(
-                    record.line(),
-                    "r_nt",
-                    "reference magnitude must be positive",
-                ),
-                None => CsvError::at_line(record.line(), "reference vector is zero"),
+                Some((_, name)) => {
+                    CsvError::at_cell(c.lines[k], name, "reference magnitude must be positive")
+                }
+                None => CsvError::at_line(c.lines[k], "reference vector is zero"),
             }));
         }
         if let (Some(d), Some(v)) = (dirs.as_mut(), vector) {
             d.push(v.map(|x| x / magnitude.max(f64::MIN_POSITIVE)));
         }
-        if let (Some(t), Some(c)) = (times.as_mut(), time) {
-            t.push(record.epoch(c).map_err(Ok)?);
-        }
-        if let Some(p) = positions.as_mut() {
-            let pos = match (ecef, geodetic) {
-                (Some(e), _) => [
-                    f(e[0]).map_err(Ok)?,
-                    f(e[1]).map_err(Ok)?,
-                    f(e[2]).map_err(Ok)?,
-                ],
-                (None, Some(g)) => {
-                    let geo = Geodetic::new(
-                        f(g[0]).map_err(Ok)?,
-                        f(g[1]).map_err(Ok)?,
-                        f(g[2]).map_err(Ok)?,
-                    )
-                    .map_err(|e| Ok(CsvError::at_line(record.line(), e.to_string())))?;
-                    geo.to_ecef_km()
-                }
-                (None, None) => [0.0; 3],
-            };
-            p.push(pos);
-        }
-        for ((i, _), ch) in channel_cols.iter().zip(data.channels.iter_mut()) {
-            ch.values.push(f(*i).map_err(Ok)?);
-        }
-        data.samples.push(Sample {
+        samples.push(Sample {
             measured,
             reference_magnitude: magnitude,
         });
-        lines.push(record.line());
     }
-    if data.samples.is_empty() {
-        return Err(Ok(CsvError::at_line(0, "no data rows after the header")));
+    let positions: Option<Vec<[f64; 3]>> = match position {
+        None => None,
+        Some(Position::Ecef(_)) => Some(
+            (0..n)
+                .map(|k| {
+                    let at = |i: usize| c.numbers[position_at + i][k];
+                    [at(0), at(1), at(2)]
+                })
+                .collect(),
+        ),
+        Some(Position::Geodetic(_)) => {
+            let mut p = Vec::with_capacity(n);
+            for k in 0..n {
+                let at = |i: usize| c.numbers[position_at + i][k];
+                let geo = Geodetic::new(at(0), at(1), at(2))
+                    .map_err(|e| Ok(CsvError::at_line(c.lines[k], e.to_string())))?;
+                p.push(geo.to_ecef_km());
+            }
+            Some(p)
+        }
+    };
+    let mut data = FlightData {
+        samples,
+        ..FlightData::default()
+    };
+    for (j, (_, name)) in channel_cols.iter().enumerate() {
+        data.channels.push(Channel {
+            name: name.clone(),
+            values: std::mem::take(&mut c.numbers[channels_at + j]),
+        });
     }
+    let times = time.map(|_| std::mem::take(&mut c.times));
     if let Some(t) = &times {
         let t0 = t[0];
         data.time_s = t.iter().map(|x| x.seconds_since(t0)).collect();
@@ -205,12 +211,16 @@ fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliE
         }
     }
     data.reference_direction = dirs;
-    Ok(Input { data, times, lines })
+    Ok(Input {
+        data,
+        times,
+        lines: c.lines,
+    })
 }
 
 /// Runs the flight calibration of `magcal calibrate`.
 pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Result<(), CliError> {
-    let file = args.input.display().to_string();
+    let file = input_name(&args.input);
     let text = read_input(&args.input)?;
     let mut input = read(&text, model).map_err(|e| match e {
         Ok(csv) => CliError::BadInput(format!("{file}: {csv}")),
@@ -219,6 +229,7 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
             other => other,
         },
     })?;
+    check_enough(&file, input.data.samples.len(), args.fit)?;
     if let Some(path) = index {
         let name = path.display().to_string();
         let text = read_input(path)?;
@@ -243,8 +254,7 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
         }
         TextOrJson::Text => text_report(&result),
     };
-    println!("{out}");
-    Ok(())
+    super::super::print_line(&out)
 }
 
 fn map_flight_error(file: &str, lines: &[usize], e: FlightError) -> CliError {
@@ -302,4 +312,56 @@ fn text_report(c: &FlightCalibration) -> String {
         d.covariance_reported
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::field::{CsvOrJson, field_table};
+
+    const ASTROPI: &str =
+        include_str!("../../../tests/data/real/astropi_mk2/astropi_mk2_points.csv");
+
+    /// The output of `magcal field` on the Astro Pi file: its only channel is the
+    /// temperature; the reference field (NED, total, ECEF) and the position are not channels.
+    #[test]
+    fn the_astro_pi_channels_are_the_telemetry_only() {
+        let head: Vec<&str> = ASTROPI.lines().take(301).collect();
+        let points = head.join("\n") + "\n";
+        let field = field_table(&points, "astropi.csv", CsvOrJson::Csv).unwrap();
+        let input = read(&field, &ModelOptions::default()).unwrap_or_else(|e| panic!("{e:?}"));
+        let names: Vec<&str> = input
+            .data
+            .channels
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect();
+        assert_eq!(names, ["temp_c"]);
+        assert_eq!(input.data.samples.len(), 300);
+        // total_nt is the reference magnitude, x_ecef_nt.. the direction; lat/lon/alt the
+        // position.
+        let first = input.data.samples[0];
+        assert_eq!(first.measured, [-5400.0, -10600.0, -4400.0]);
+        assert!((first.reference_magnitude - 29_304.456_192_257_425).abs() < 1e-9);
+        assert!(input.data.reference_direction.is_some());
+        assert!(input.data.magnetic_latitude_deg.is_some());
+        assert_eq!(input.lines[0], 2);
+    }
+
+    #[test]
+    fn a_channel_option_on_a_reference_column_is_refused() {
+        let text = "time,bx_nt,by_nt,bz_nt,r_nt,north_nt\n2026-01-01T00:00:00Z,1,2,3,4,5\n";
+        let model = ModelOptions {
+            aux: vec![flight::AuxTerm {
+                name: "north_nt".into(),
+                reference: 0.0,
+            }],
+            ..ModelOptions::default()
+        };
+        match read(text, &model) {
+            Err(Err(CliError::BadInput(m))) => assert!(m.contains("never"), "{m}"),
+            Err(other) => panic!("{other:?}"),
+            Ok(_) => panic!("accepted"),
+        }
+    }
 }

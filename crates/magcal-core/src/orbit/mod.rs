@@ -6,7 +6,8 @@
 //! * a CCSDS OEM in KVN form ([`oem`]): tabulated states, interpolated ([`interpolate`]);
 //!   [`oem_write`] writes one;
 //! * two- or three-line element sets ([`tle`]), propagated with SGP4 (satkit) in TEME;
-//! * a CSV of state vectors ([`statevectors`]) in a frame the caller names.
+//! * a CSV of state vectors ([`statevectors`]) in a frame the caller names, or of WGS84
+//!   geodetic positions `time,lat_deg,lon_deg,alt_km` ([`geodetic_csv`], Earth-fixed: ITRF).
 //!
 //! Positions are computed in the source's frame and rotated to ITRF ([`frames`], through
 //! satkit) with an explicit Earth-orientation model ([`eop`]; none by default, error below
@@ -18,6 +19,7 @@
 
 pub mod eop;
 pub mod frames;
+pub mod geodetic_csv;
 pub mod interpolate;
 pub mod oem;
 pub mod oem_write;
@@ -132,7 +134,8 @@ pub enum EphemerisKind {
     Oem,
     /// Two- or three-line element sets.
     Tle,
-    /// CSV state vectors `time,x_km,y_km,z_km[,vx_km_s,vy_km_s,vz_km_s]`.
+    /// CSV state vectors `time,x_km,y_km,z_km[,vx_km_s,vy_km_s,vz_km_s]` in a named frame,
+    /// or WGS84 geodetic positions `time,lat_deg,lon_deg,alt_km` (ITRF; told by the header).
     Csv,
 }
 
@@ -140,7 +143,8 @@ impl EphemerisKind {
     /// Guesses the form of `text` from its first content line: `CCSDS_OEM_VERS` or XML (`<`)
     /// means OEM, a
     /// line starting with `1 ` (or a name line followed by one) means TLE, a header naming
-    /// `time` and `x_km` means CSV. The frame of a CSV is never guessed.
+    /// `time` and `x_km`, or `time,lat_deg,lon_deg,alt_km`, means CSV. The frame of a
+    /// state-vector CSV is never guessed (a geodetic one is ITRF).
     pub fn detect(text: &str) -> Option<Self> {
         let mut lines = text
             .lines()
@@ -151,7 +155,9 @@ impl EphemerisKind {
             return Some(Self::Oem);
         }
         let columns: Vec<&str> = first.split(',').map(str::trim).collect();
-        if columns.contains(&"time") && columns.contains(&"x_km") {
+        if columns.contains(&"time") && columns.contains(&"x_km")
+            || geodetic_csv::COLUMNS.iter().all(|c| columns.contains(c))
+        {
             return Some(Self::Csv);
         }
         let second = lines.next();
@@ -306,12 +312,45 @@ impl Ephemeris {
         ))
     }
 
-    /// Reads `text` as `kind`; `frame` is required for (and only allowed with) CSV.
+    /// Reads a CSV of WGS84 geodetic positions `time,lat_deg,lon_deg,alt_km` (ITRF).
+    pub fn from_geodetic_csv(text: &str) -> Result<Self, OrbitError> {
+        let segment = geodetic_csv::parse(text)?;
+        let notes = segment.degree_note().into_iter().collect();
+        Ok(Self::tabulated(
+            EphemerisKind::Csv,
+            vec![segment],
+            None,
+            notes,
+        ))
+    }
+
+    /// Whether a CSV ephemeris needs its frame stated: true for state vectors, false for
+    /// geodetic positions (Earth-fixed, ITRF; told by the header).
+    pub fn csv_needs_frame(text: &str) -> bool {
+        !geodetic_csv::is_geodetic(text)
+    }
+
+    /// Reads `text` as `kind`; `frame` is required for (and only allowed with) a
+    /// state-vector CSV. A geodetic-position CSV ([`geodetic_csv`], told by its header) takes
+    /// no frame, or `ITRF`, the frame it is in.
     pub fn parse(
         text: &str,
         kind: EphemerisKind,
         frame: Option<Frame>,
     ) -> Result<Self, OrbitError> {
+        if kind == EphemerisKind::Csv && geodetic_csv::is_geodetic(text) {
+            return match frame {
+                None | Some(Frame::Itrf) => Self::from_geodetic_csv(text),
+                Some(other) => Err(OrbitError::parse(
+                    0,
+                    Some("frame"),
+                    format!(
+                        "a CSV of geodetic positions (time,lat_deg,lon_deg,alt_km) is Earth-fixed, ITRF, not {}",
+                        other.name()
+                    ),
+                )),
+            };
+        }
         match (kind, frame) {
             (EphemerisKind::Csv, Some(frame)) => Self::from_state_vectors_csv(text, frame),
             (EphemerisKind::Csv, None) => Err(OrbitError::parse(

@@ -1,0 +1,200 @@
+//! The command line at the core's speed, measured as a user runs it: the whole process (start,
+//! read, compute, write) of the release binary, on files generated once in a temp dir.
+//!
+//! - `cli/calibrate_twostep/100000`: `magcal calibrate --method twostep` on 10⁵ samples
+//!   (`bx_nt,by_nt,bz_nt,r_nt` at full `f64` precision, the slow case for the parser);
+//! - `cli/field_csv/200000`: `magcal field` on 2·10⁵ points, CSV written to a pipe that a
+//!   reader drains (points/s);
+//! - `cli/reference_into_calibrate/1000000`: `magcal reference --ephemeris orbit.oem --times
+//!   telemetry.csv | magcal calibrate --input -` on the 10⁶-sample pass of `benches/scale.rs`
+//!   (10 Hz, telemetry at 0.001 nT), whose service job (`scale/job_end_to_end`) is the
+//!   comparison.
+//!
+//! Run: `cargo bench --bench cli` (a few minutes; `MAGCAL_BENCH_PIPELINE=N` changes the
+//! pipeline's size).
+
+#[path = "../tests/it/support/mod.rs"]
+mod support;
+
+use std::fmt::Write as _;
+use std::io::Read as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use criterion::{Criterion, Throughput};
+use magcal::geomag::igrf::Igrf14;
+use magcal::orbit::Ephemeris;
+use magcal::reference::reference_field;
+use magcal::time::Epoch;
+use support::{Dataset, dataset};
+
+const BIN: &str = env!("CARGO_BIN_EXE_magcal");
+
+/// The dataset's telemetry rounded to 0.001 nT (as `benches/scale.rs` ingests it).
+fn quantized(csv: &str) -> String {
+    let mut out = String::with_capacity(csv.len() / 2);
+    for (k, line) in csv.lines().enumerate() {
+        if k == 0 {
+            out.push_str(line);
+            out.push('\n');
+            continue;
+        }
+        let mut fields = line.split(',');
+        out.push_str(fields.next().unwrap());
+        for f in fields {
+            let v: f64 = f.parse().unwrap();
+            let _ = write!(out, ",{v:.3}");
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// The pass's reference field at its samples.
+fn reference(data: &Dataset) -> Vec<magcal::reference::ReferenceSample> {
+    let times: Vec<Epoch> = data
+        .telemetry_csv
+        .lines()
+        .skip(1)
+        .map(|l| Epoch::parse_rfc3339(l.split(',').next().unwrap()).unwrap())
+        .collect();
+    let ephemeris = Ephemeris::from_oem(&data.oem).unwrap();
+    reference_field(&ephemeris, Igrf14::get(), &times).unwrap()
+}
+
+/// Calibration samples `bx_nt,by_nt,bz_nt,r_nt` at full precision.
+fn samples_csv(data: &Dataset) -> String {
+    let mut out = String::from("bx_nt,by_nt,bz_nt,r_nt\n");
+    for (line, r) in data.telemetry_csv.lines().skip(1).zip(reference(data)) {
+        let b = line.split_once(',').unwrap().1;
+        let _ = writeln!(out, "{b},{}", r.magnitude_nt);
+    }
+    out
+}
+
+/// Field points `time,lat_deg,lon_deg,alt_km` at full precision.
+fn points_csv(data: &Dataset) -> String {
+    let mut out = String::from("time,lat_deg,lon_deg,alt_km\n");
+    for (line, r) in data.telemetry_csv.lines().skip(1).zip(reference(data)) {
+        let time = line.split(',').next().unwrap();
+        let g = r.geodetic;
+        let _ = writeln!(out, "{time},{},{},{}", g.lat_deg, g.lon_deg, g.alt_km);
+    }
+    out
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Runs `magcal ARGS`, its output drained and dropped; panics unless it succeeds.
+fn run(args: &[&str]) {
+    let out = Command::new(BIN)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Runs `magcal FIRST` with its standard output read to the end by this process.
+fn run_drained(args: &[&str]) -> usize {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut buffer = vec![0_u8; 1 << 20];
+    let mut total = 0;
+    loop {
+        match stdout.read(&mut buffer) {
+            Ok(0) => break,
+            Ok(n) => total += n,
+            Err(e) => panic!("{e}"),
+        }
+    }
+    assert!(child.wait().unwrap().success(), "{args:?}");
+    total
+}
+
+/// Runs `magcal FIRST | magcal SECOND`; panics unless both succeed.
+fn run_pipe(first: &[&str], second: &[&str]) {
+    let mut a = Command::new(BIN)
+        .args(first)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let b = Command::new(BIN)
+        .args(second)
+        .stdin(Stdio::from(a.stdout.take().unwrap()))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(
+        b.status.success(),
+        "{second:?}: {}",
+        String::from_utf8_lossy(&b.stderr)
+    );
+    assert!(a.wait().unwrap().success(), "{first:?}");
+}
+
+fn main() {
+    let pipeline: usize = std::env::var("MAGCAL_BENCH_PIPELINE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1_000_000);
+    let dir = tempfile::tempdir().unwrap();
+    eprintln!("generating the inputs ...");
+    let small = dataset(100_000, 1.0, 3);
+    let samples = write(dir.path(), "samples.csv", &samples_csv(&small));
+    let points = write(
+        dir.path(),
+        "points.csv",
+        &points_csv(&dataset(200_000, 0.5, 4)),
+    );
+    let pass = dataset(pipeline, 0.1, 7);
+    let oem = write(dir.path(), "orbit.oem", &pass.oem);
+    let telemetry = write(dir.path(), "telemetry.csv", &quantized(&pass.telemetry_csv));
+    drop(pass);
+    let s = |p: &PathBuf| p.to_str().unwrap().to_string();
+    let (samples, points, oem, telemetry) = (s(&samples), s(&points), s(&oem), s(&telemetry));
+
+    let mut c = Criterion::default()
+        .configure_from_args()
+        .warm_up_time(Duration::from_secs(2));
+    let mut group = c.benchmark_group("cli");
+    group.sample_size(20);
+    group.throughput(Throughput::Elements(100_000));
+    group.bench_function("calibrate_twostep/100000", |b| {
+        b.iter(|| run(&["calibrate", "--input", &samples, "--method", "twostep"]))
+    });
+    group.throughput(Throughput::Elements(200_000));
+    group.bench_function("field_csv/200000", |b| {
+        b.iter(|| run_drained(&["field", "--input", &points]))
+    });
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(15));
+    group.throughput(Throughput::Elements(pipeline as u64));
+    group.bench_function(format!("reference_into_calibrate/{pipeline}"), |b| {
+        b.iter(|| {
+            run_pipe(
+                &["reference", "--ephemeris", &oem, "--times", &telemetry],
+                &["calibrate", "--input", "-"],
+            )
+        })
+    });
+    group.finish();
+    c.final_summary();
+}

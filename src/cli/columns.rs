@@ -1,0 +1,327 @@
+//! Column-major reading of the CSV inputs of the commands: selected number columns and an
+//! optional time column of a headed table, with the line number of every row.
+//!
+//! Two readers give the same result. The fast one cuts the body into pieces of about
+//! [`PIECE_BYTES`] at line ends and parses them in parallel (rayon): `memchr` splitting, the
+//! short-decimal and fixed-layout time fast paths of the core (`tabular::parse_short_decimal`,
+//! `Epoch::parse_rfc3339_fixed`), `str::parse` for longer numbers. It declines (returns `None`)
+//! at the first line that is not plain: a blank or comment line, a cell with surrounding
+//! whitespace, a wrong field count, a cell that is not a finite number or a time of the fixed
+//! layout. The general reader ([`crate::tabular::Table`]) then reads the whole input, and
+//! either accepts it (its rules are wider) or names the line and column of the first problem.
+
+use rayon::prelude::*;
+
+use crate::tabular::{
+    CsvError, Header, Table, content_lines, is_trimmed_ascii, parse_short_decimal,
+};
+use crate::time::Epoch;
+
+/// The size a piece of the body is cut at for the parallel reader, bytes.
+pub const PIECE_BYTES: usize = 1 << 20;
+
+/// What to read: number columns (by header index) and an optional time column.
+#[derive(Debug, Clone, Copy)]
+pub struct Selection<'s> {
+    /// Header indices of the number columns, in the order of [`Columns::numbers`].
+    pub numbers: &'s [usize],
+    /// Header index of the time column (RFC 3339 UTC), if read.
+    pub time: Option<usize>,
+    /// Keep the text of every row (its line without the line end), for commands that copy it.
+    pub keep_rows: bool,
+}
+
+/// The columns read, row by row in input order.
+#[derive(Debug, Default)]
+pub struct Columns<'a> {
+    /// `numbers[c][k]`: selected number column `c` at row `k`, finite.
+    pub numbers: Vec<Vec<f64>>,
+    /// The time of row `k`, when a time column was selected.
+    pub times: Vec<Epoch>,
+    /// The 1-based line number of row `k`.
+    pub lines: Vec<usize>,
+    /// The text of row `k`'s line (fields trimmed and joined by `,` when the general reader
+    /// read it), when [`Selection::keep_rows`].
+    pub rows: Vec<std::borrow::Cow<'a, str>>,
+}
+
+impl Columns<'_> {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.lines.len()
+    }
+
+    /// Whether there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.lines.is_empty()
+    }
+}
+
+/// The header of `text` (first content line) and the byte offset where the body starts.
+pub fn header(text: &str) -> Result<(Header, usize), CsvError> {
+    let Some((line, header_text)) = content_lines(text).next() else {
+        return Err(CsvError::at_line(0, "empty input: expected a header line"));
+    };
+    let header = Header::parse(header_text, line)?;
+    let start = header_text.as_ptr() as usize - text.as_ptr() as usize + header_text.len();
+    let body = text.get(start..).unwrap_or_default();
+    let skip = match body.find('\n') {
+        Some(p) => p + 1,
+        None => body.len(),
+    };
+    Ok((header, start + skip))
+}
+
+/// Reads the selected columns of `text` (whose header is `header`, its body at `body_start`),
+/// by the fast reader when it can and by the general one otherwise.
+pub fn read<'a>(
+    text: &'a str,
+    header: &Header,
+    body_start: usize,
+    selection: Selection<'_>,
+) -> Result<Columns<'a>, CsvError> {
+    let header_line = content_lines(text).next().map_or(1, |(l, _)| l);
+    let body = text.get(body_start..).unwrap_or_default();
+    // The first body line's number: the header line plus the line ends between them.
+    let first_line = header_line + 1;
+    if let Some(columns) = fast(body, first_line, header.names().len(), selection) {
+        return Ok(columns);
+    }
+    general(text, selection)
+}
+
+/// The general reader: the table's rules and its errors.
+fn general<'a>(text: &'a str, selection: Selection<'_>) -> Result<Columns<'a>, CsvError> {
+    let table = Table::parse(text)?;
+    let mut out = Columns {
+        numbers: vec![Vec::with_capacity(table.len()); selection.numbers.len()],
+        ..Columns::default()
+    };
+    for record in table.records() {
+        let record = record?;
+        for (column, &index) in out.numbers.iter_mut().zip(selection.numbers) {
+            column.push(record.finite(index)?);
+        }
+        if let Some(t) = selection.time {
+            out.times.push(record.epoch(t)?);
+        }
+        out.lines.push(record.line());
+        if selection.keep_rows {
+            out.rows.push(record.fields().join(",").into());
+        }
+    }
+    Ok(out)
+}
+
+/// One piece's result in the fast reader.
+struct Piece<'a> {
+    count: usize,
+    numbers: Vec<Vec<f64>>,
+    times: Vec<Epoch>,
+    rows: Vec<&'a str>,
+}
+
+/// The fast reader; `None` when any line is not plain (then the general reader decides).
+fn fast<'a>(
+    body: &'a str,
+    first_line: usize,
+    fields: usize,
+    selection: Selection<'_>,
+) -> Option<Columns<'a>> {
+    // What each field of a line is for: a number column's slot, the time, or nothing.
+    let mut roles = vec![Role::Skip; fields];
+    for (slot, &index) in selection.numbers.iter().enumerate() {
+        let role = roles.get_mut(index)?;
+        if *role != Role::Skip {
+            return None;
+        }
+        *role = Role::Number(slot);
+    }
+    if let Some(t) = selection.time {
+        let role = roles.get_mut(t)?;
+        if *role != Role::Skip {
+            return None;
+        }
+        *role = Role::Time;
+    }
+    let pieces = cut(body.as_bytes());
+    let parsed: Option<Vec<Piece<'a>>> = pieces
+        .into_par_iter()
+        .map(|(start, end)| {
+            let text = body.get(start..end)?;
+            parse_piece(text, &roles, selection)
+        })
+        .collect();
+    let parsed = parsed?;
+    let rows: usize = parsed.iter().map(|p| p.count).sum();
+    let mut out = Columns {
+        numbers: vec![Vec::with_capacity(rows); selection.numbers.len()],
+        times: Vec::with_capacity(if selection.time.is_some() { rows } else { 0 }),
+        lines: (first_line..first_line + rows).collect(),
+        rows: Vec::with_capacity(if selection.keep_rows { rows } else { 0 }),
+    };
+    for piece in parsed {
+        for (column, part) in out.numbers.iter_mut().zip(piece.numbers) {
+            column.extend(part);
+        }
+        out.times.extend(piece.times);
+        out.rows.extend(piece.rows.into_iter().map(Into::into));
+    }
+    Some(out)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Skip,
+    Number(usize),
+    Time,
+}
+
+/// Byte ranges of the pieces of `body`, each a run of whole lines.
+fn cut(body: &[u8]) -> Vec<(usize, usize)> {
+    let mut pieces = Vec::with_capacity(body.len() / PIECE_BYTES + 1);
+    let mut start = 0;
+    while start < body.len() {
+        let target = (start + PIECE_BYTES).min(body.len());
+        let end = match body.get(target..).and_then(|t| memchr::memchr(b'\n', t)) {
+            Some(p) if target < body.len() => target + p + 1,
+            _ => body.len(),
+        };
+        pieces.push((start, end));
+        start = end;
+    }
+    pieces
+}
+
+/// Parses one piece: every line must be plain (see the module documentation).
+fn parse_piece<'a>(text: &'a str, roles: &[Role], selection: Selection<'_>) -> Option<Piece<'a>> {
+    let estimate = text.len() / 32 + 1;
+    let mut piece = Piece {
+        count: 0,
+        numbers: vec![Vec::with_capacity(estimate); selection.numbers.len()],
+        times: Vec::with_capacity(if selection.time.is_some() {
+            estimate
+        } else {
+            0
+        }),
+        rows: Vec::with_capacity(if selection.keep_rows { estimate } else { 0 }),
+    };
+    let last = roles.len().checked_sub(1)?;
+    let mut rest = text.as_bytes();
+    let mut offset = 0;
+    while !rest.is_empty() {
+        let (raw, next) = match memchr::memchr(b'\n', rest) {
+            Some(p) => (rest.get(..p)?, rest.get(p + 1..)?),
+            None => (rest, &[][..]),
+        };
+        let line_start = offset;
+        offset += rest.len() - next.len();
+        rest = next;
+        let line = raw.strip_suffix(b"\r").unwrap_or(raw);
+        if line.len() > crate::tabular::MAX_LINE_BYTES {
+            return None;
+        }
+        let mut cells = line;
+        for (k, role) in roles.iter().enumerate() {
+            let cell = if k < last {
+                let comma = memchr::memchr(b',', cells)?;
+                let cell = cells.get(..comma)?;
+                cells = cells.get(comma + 1..)?;
+                cell
+            } else if memchr::memchr(b',', cells).is_some() {
+                return None;
+            } else {
+                cells
+            };
+            let (&first, &end) = (cell.first()?, cell.last()?);
+            if is_trimmed_ascii(first) || is_trimmed_ascii(end) || first == b'#' && k == 0 {
+                return None;
+            }
+            match *role {
+                Role::Skip => {}
+                Role::Number(slot) => piece.numbers.get_mut(slot)?.push(number(cell)?),
+                Role::Time => piece.times.push(Epoch::parse_rfc3339_fixed(cell)?),
+            }
+        }
+        piece.count += 1;
+        if selection.keep_rows {
+            piece
+                .rows
+                .push(text.get(line_start..line_start + line.len())?);
+        }
+    }
+    Some(piece)
+}
+
+/// A finite number: the short-decimal fast path, else `str::parse` (any text it accepts).
+fn number(cell: &[u8]) -> Option<f64> {
+    let value = match parse_short_decimal(cell) {
+        Some(v) => v,
+        None => std::str::from_utf8(cell).ok()?.parse::<f64>().ok()?,
+    };
+    value.is_finite().then_some(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn both(text: &str, numbers: &[usize], time: Option<usize>) -> (Columns<'_>, Columns<'_>) {
+        let (h, start) = header(text).unwrap();
+        let selection = Selection {
+            numbers,
+            time,
+            keep_rows: true,
+        };
+        let fast = read(text, &h, start, selection).unwrap();
+        (fast, general(text, selection).unwrap())
+    }
+
+    #[test]
+    fn the_fast_reader_agrees_with_the_general_one() {
+        let mut text = String::from("time,a,b,c\n");
+        for k in 0..50_000 {
+            text.push_str(&format!(
+                "2026-01-01T00:00:{:02}.{k:05}Z,{},-0.{k},{}e-3\n",
+                k % 60,
+                k as f64 * 1.234_567_890_123_4,
+                k
+            ));
+        }
+        let (fast, general) = both(&text, &[3, 1], Some(0));
+        assert_eq!(fast.len(), 50_000);
+        assert_eq!(fast.numbers, general.numbers);
+        assert_eq!(fast.times, general.times);
+        assert_eq!(fast.lines, general.lines);
+        assert_eq!(fast.rows, general.rows);
+        assert_eq!(fast.lines[0], 2);
+    }
+
+    #[test]
+    fn lines_the_fast_reader_declines_are_read_or_named_by_the_general_one() {
+        let spaced = "# c\na, b\n1, 2\n\n3,4\n";
+        let (h, start) = header(spaced).unwrap();
+        let s = Selection {
+            numbers: &[1, 0],
+            time: None,
+            keep_rows: false,
+        };
+        let c = read(spaced, &h, start, s).unwrap();
+        assert_eq!(c.numbers, vec![vec![2.0, 4.0], vec![1.0, 3.0]]);
+        assert_eq!(c.lines, vec![3, 5]);
+        let bad = "a,b\n1,2\n3,x\n";
+        let (h, start) = header(bad).unwrap();
+        let e = read(bad, &h, start, s).unwrap_err();
+        assert_eq!(e.to_string(), "line 3, column \"b\": \"x\" is not a number");
+        let short = "a,b\n1,2\n3\n";
+        let (h, start) = header(short).unwrap();
+        let e = read(short, &h, start, s).unwrap_err();
+        assert!(
+            e.to_string().starts_with("line 3: expected 2 fields"),
+            "{e}"
+        );
+        let inf = "a,b\n1,inf\n";
+        let (h, start) = header(inf).unwrap();
+        assert!(read(inf, &h, start, s).is_err());
+    }
+}
