@@ -266,7 +266,11 @@ fn number(cell: &[u8]) -> Option<f64> {
 mod tests {
     use super::*;
 
-    fn both(text: &str, numbers: &[usize], time: Option<usize>) -> (Columns<'_>, Columns<'_>) {
+    fn both<'a>(
+        text: &'a str,
+        numbers: &[usize],
+        time: Option<usize>,
+    ) -> (Columns<'a>, Columns<'a>) {
         let (h, start) = header(text).unwrap();
         let selection = Selection {
             numbers,

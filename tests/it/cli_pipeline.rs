@@ -174,7 +174,7 @@ fn field_output_is_calibration_input_through_a_pipe() {
         &["calibrate", "--input", "-", "--format", "json"],
     );
     let result = ok(&flight);
-    within_3_sigma(&result["calibration"], &data.truth.to_p9());
+    within_3_sigma(&result, &data.truth.to_p9());
     let text = String::from_utf8(flight.stdout).unwrap();
     assert!(text.contains("temp_c"), "the channel is reported: {text}");
     for name in NEVER_CHANNELS {
@@ -237,7 +237,7 @@ fn reference_output_keeps_the_telemetry_and_is_calibration_input() {
         &["calibrate", "--input", "-", "--format", "json"],
     );
     let result = ok(&flight);
-    within_3_sigma(&result["calibration"], &data.truth.to_p9());
+    within_3_sigma(&result, &data.truth.to_p9());
     let text = String::from_utf8(flight.stdout).unwrap();
     for name in NEVER_CHANNELS {
         assert!(!text.contains(name), "{name} appears in the output: {text}");
@@ -278,11 +278,7 @@ fn the_astro_pi_file_calibrates_through_a_pipe() {
         // The reading itself is checked below and in `src/cli/calibrate/flight.rs`'s
         // `the_astro_pi_channels_are_the_telemetry_only`, which pass today.
         let result = ok(&calibrate);
-        let calibration = if method == "consistent" {
-            &result["calibration"]
-        } else {
-            &result
-        };
+        let calibration = &result;
         assert_eq!(calibration["fit"], "bias", "{method}");
         let used = calibration["samples"]["used"].as_u64().unwrap();
         assert!((10_000..=13_723).contains(&used), "{method}: {used} used");
@@ -608,14 +604,35 @@ fn the_astro_pi_positions_are_an_ephemeris_for_its_telemetry() {
         telemetry.push_str(&format!("{},{}\n", cells[0], cells[4..].join(",")));
     }
     let times = write(dir.path(), "astropi_telemetry.csv", &telemetry);
-    let (reference, calibrate) = pipe(
-        &[
-            "reference",
-            "--ephemeris",
-            ASTROPI,
-            "--times",
-            times.to_str().unwrap(),
-        ],
+    let reference = [
+        "reference",
+        "--ephemeris",
+        ASTROPI,
+        "--times",
+        times.to_str().unwrap(),
+    ];
+    // At the logged instants the interpolated position is the logged one: the field is the
+    // one `magcal field` gives at the logged coordinates.
+    let out = magcal().args(reference).output().unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let by_reference = String::from_utf8(out.stdout).unwrap();
+    let out = magcal()
+        .args(["field", "--input", ASTROPI])
+        .output()
+        .unwrap();
+    let by_field = String::from_utf8(out.stdout).unwrap();
+    assert!(by_reference.starts_with("time,bx_nt,by_nt,bz_nt,temp_c,x_km,"));
+    let mut rows = 0;
+    for (a, b) in by_reference.lines().skip(1).zip(by_field.lines().skip(1)) {
+        let r_nt: f64 = a.rsplit(',').next().unwrap().parse().unwrap();
+        let total_nt: f64 = b.split(',').nth(11).unwrap().parse().unwrap();
+        assert!((r_nt - total_nt).abs() < 0.01, "{a} vs {b}");
+        rows += 1;
+    }
+    assert_eq!(rows, 13_723);
+    // And it is calibration input (the centered estimator: no iteration to converge).
+    let (_, calibrate) = pipe(
+        &reference,
         &[
             "calibrate",
             "--input",
@@ -623,13 +640,11 @@ fn the_astro_pi_positions_are_an_ephemeris_for_its_telemetry() {
             "--fit",
             "bias",
             "--method",
-            "twostep",
+            "centered",
             "--format",
             "json",
         ],
     );
-    assert!(reference.status.success(), "{reference:?}");
-    // NEEDS THE LEAD'S SOLVER (issue 22), as `the_astro_pi_file_calibrates_through_a_pipe`.
     let result = ok(&calibrate);
     assert_eq!(result["fit"], "bias");
     assert_eq!(result["samples"]["total"], 13_723);

@@ -320,7 +320,11 @@ async fn geodetic_positions_are_an_ephemeris_for_jobs() {
     // A bad line is named; a frame other than ITRF is refused.
     let bad = "time,lat_deg,lon_deg,alt_km\n2026-06-01T00:00:00Z,10,0,500\n2026-06-01T00:00:10Z,-91,0,500\n";
     let (s, e) = server
-        .post_body("/satellites/gps-sat/ephemerides", "text/csv", bad.into())
+        .post_body(
+            "/satellites/gps-sat/ephemerides",
+            "text/csv",
+            bad.to_string(),
+        )
         .await;
     assert_eq!(s, 400, "{e}");
     let message = e["error"]["message"].as_str().unwrap();
