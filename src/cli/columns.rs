@@ -113,15 +113,19 @@ fn general<'a>(text: &'a str, selection: Selection<'_>) -> Result<Columns<'a>, C
     Ok(out)
 }
 
-/// One piece's result in the fast reader.
-struct Piece<'a> {
+/// The output slices one piece of the fast reader fills: its rows of every column.
+struct Slots<'o, 'a> {
     count: usize,
-    numbers: Vec<Vec<f64>>,
-    times: Vec<Epoch>,
-    rows: Vec<&'a str>,
+    numbers: Vec<&'o mut [f64]>,
+    times: &'o mut [Epoch],
+    rows: &'o mut [std::borrow::Cow<'a, str>],
 }
 
 /// The fast reader; `None` when any line is not plain (then the general reader decides).
+///
+/// The lines of each piece are counted first, so the columns are allocated once at their
+/// size and every piece parses straight into its own rows of them (no per-piece buffers, no
+/// copy to join them).
 fn fast<'a>(
     body: &'a str,
     first_line: usize,
@@ -145,29 +149,66 @@ fn fast<'a>(
         *role = Role::Time;
     }
     let pieces = cut(body.as_bytes());
-    let parsed: Option<Vec<Piece<'a>>> = pieces
-        .into_par_iter()
-        .map(|(start, end)| {
-            let text = body.get(start..end)?;
-            parse_piece(text, &roles, selection)
+    let counts: Vec<usize> = pieces
+        .par_iter()
+        .map(|&(start, end)| {
+            let bytes = body.as_bytes().get(start..end).unwrap_or_default();
+            let ends = memchr::memchr_iter(b'\n', bytes).count();
+            ends + usize::from(bytes.last().is_some_and(|&b| b != b'\n'))
         })
         .collect();
-    let parsed = parsed?;
-    let rows: usize = parsed.iter().map(|p| p.count).sum();
+    let rows: usize = counts.iter().sum();
     let mut out = Columns {
-        numbers: vec![Vec::with_capacity(rows); selection.numbers.len()],
-        times: Vec::with_capacity(if selection.time.is_some() { rows } else { 0 }),
+        numbers: vec![vec![0.0; rows]; selection.numbers.len()],
+        times: if selection.time.is_some() {
+            vec![Epoch::from_unix_ns(0); rows]
+        } else {
+            Vec::new()
+        },
         lines: (first_line..first_line + rows).collect(),
-        rows: Vec::with_capacity(if selection.keep_rows { rows } else { 0 }),
+        rows: if selection.keep_rows {
+            vec![std::borrow::Cow::Borrowed(""); rows]
+        } else {
+            Vec::new()
+        },
     };
-    for piece in parsed {
-        for (column, part) in out.numbers.iter_mut().zip(piece.numbers) {
-            column.extend(part);
+    // Cut every output column at the pieces' row counts.
+    let mut slots: Vec<Slots<'_, 'a>> = Vec::with_capacity(pieces.len());
+    let mut numbers: Vec<&mut [f64]> = out.numbers.iter_mut().map(Vec::as_mut_slice).collect();
+    let mut times: &mut [Epoch] = &mut out.times;
+    let mut kept: &mut [std::borrow::Cow<'a, str>] = &mut out.rows;
+    for &count in &counts {
+        let mut piece_numbers = Vec::with_capacity(numbers.len());
+        for column in &mut numbers {
+            let (head, tail) = std::mem::take(column).split_at_mut(count);
+            piece_numbers.push(head);
+            *column = tail;
         }
-        out.times.extend(piece.times);
-        out.rows.extend(piece.rows.into_iter().map(Into::into));
+        let (t, rest) = std::mem::take(&mut times).split_at_mut(if selection.time.is_some() {
+            count
+        } else {
+            0
+        });
+        times = rest;
+        let (r, rest) =
+            std::mem::take(&mut kept).split_at_mut(if selection.keep_rows { count } else { 0 });
+        kept = rest;
+        slots.push(Slots {
+            count,
+            numbers: piece_numbers,
+            times: t,
+            rows: r,
+        });
     }
-    Some(out)
+    let parsed = pieces
+        .into_par_iter()
+        .zip(slots)
+        .all(|((start, end), slots)| {
+            body.get(start..end)
+                .and_then(|text| parse_piece(text, &roles, selection, slots))
+                .is_some()
+        });
+    parsed.then_some(out)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -193,22 +234,18 @@ fn cut(body: &[u8]) -> Vec<(usize, usize)> {
     pieces
 }
 
-/// Parses one piece: every line must be plain (see the module documentation).
-fn parse_piece<'a>(text: &'a str, roles: &[Role], selection: Selection<'_>) -> Option<Piece<'a>> {
-    let estimate = text.len() / 32 + 1;
-    let mut piece = Piece {
-        count: 0,
-        numbers: vec![Vec::with_capacity(estimate); selection.numbers.len()],
-        times: Vec::with_capacity(if selection.time.is_some() {
-            estimate
-        } else {
-            0
-        }),
-        rows: Vec::with_capacity(if selection.keep_rows { estimate } else { 0 }),
-    };
+/// Parses one piece into its slots: every line must be plain (see the module documentation)
+/// and the piece must have exactly as many lines as its slots have rows.
+fn parse_piece<'a>(
+    text: &'a str,
+    roles: &[Role],
+    selection: Selection<'_>,
+    mut slots: Slots<'_, 'a>,
+) -> Option<()> {
     let last = roles.len().checked_sub(1)?;
     let mut rest = text.as_bytes();
     let mut offset = 0;
+    let mut k = 0;
     while !rest.is_empty() {
         let (raw, next) = match memchr::memchr(b'\n', rest) {
             Some(p) => (rest.get(..p)?, rest.get(p + 1..)?),
@@ -222,8 +259,8 @@ fn parse_piece<'a>(text: &'a str, roles: &[Role], selection: Selection<'_>) -> O
             return None;
         }
         let mut cells = line;
-        for (k, role) in roles.iter().enumerate() {
-            let cell = if k < last {
+        for (c, role) in roles.iter().enumerate() {
+            let cell = if c < last {
                 let comma = memchr::memchr(b',', cells)?;
                 let cell = cells.get(..comma)?;
                 cells = cells.get(comma + 1..)?;
@@ -234,23 +271,21 @@ fn parse_piece<'a>(text: &'a str, roles: &[Role], selection: Selection<'_>) -> O
                 cells
             };
             let (&first, &end) = (cell.first()?, cell.last()?);
-            if is_trimmed_ascii(first) || is_trimmed_ascii(end) || first == b'#' && k == 0 {
+            if is_trimmed_ascii(first) || is_trimmed_ascii(end) || first == b'#' && c == 0 {
                 return None;
             }
             match *role {
                 Role::Skip => {}
-                Role::Number(slot) => piece.numbers.get_mut(slot)?.push(number(cell)?),
-                Role::Time => piece.times.push(Epoch::parse_rfc3339_fixed(cell)?),
+                Role::Number(slot) => *slots.numbers.get_mut(slot)?.get_mut(k)? = number(cell)?,
+                Role::Time => *slots.times.get_mut(k)? = Epoch::parse_rfc3339_fixed(cell)?,
             }
         }
-        piece.count += 1;
         if selection.keep_rows {
-            piece
-                .rows
-                .push(text.get(line_start..line_start + line.len())?);
+            *slots.rows.get_mut(k)? = text.get(line_start..line_start + line.len())?.into();
         }
+        k += 1;
     }
-    Some(piece)
+    (k == slots.count).then_some(())
 }
 
 /// A finite number: the short-decimal fast path, else `str::parse` (any text it accepts).

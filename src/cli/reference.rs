@@ -354,3 +354,50 @@ fn json(
     text.push('\n');
     Ok(text)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fixed_decimals_read_back_as_format_does() {
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.5,
+            6_778.137_000_4,
+            -6_778.137_000_6,
+            52_123.456_5,
+            -12_345.678_9,
+            0.000_4,
+            -0.000_4,
+            123.456_789_012_345,
+            1e20,
+            -3.0e-9,
+        ];
+        for v in values {
+            for decimals in [0, 3, 6, 8] {
+                let mut out = String::new();
+                push_fixed(&mut out, v, decimals);
+                let text = out.strip_prefix(',').unwrap();
+                let want = format!("{v:.decimals$}");
+                let (a, b): (f64, f64) = (text.parse().unwrap(), want.parse().unwrap());
+                let unit = 10_f64.powi(-(decimals as i32));
+                assert!(
+                    (a - b).abs() <= unit * 1.000_001,
+                    "{v} to {decimals}: {text} vs {want}"
+                );
+                assert_eq!(
+                    text.split_once('.').map_or(0, |(_, f)| f.len()),
+                    decimals,
+                    "{v} to {decimals}: {text}"
+                );
+            }
+        }
+        let mut out = String::new();
+        push_fixed(&mut out, -6_778.137_25, 3);
+        push_fixed(&mut out, 45_870.2, 3);
+        assert_eq!(out, ",-6778.137,45870.200");
+    }
+}
