@@ -264,7 +264,7 @@ pub fn push_fixed(out: &mut String, value: f64, decimals: usize) {
     out.push(',');
     let scale = POW10.get(decimals).copied().unwrap_or(1);
     let scaled = (value * scale as f64).round();
-    if !(scaled.abs() < 9_007_199_254_740_992.0) || decimals >= POW10.len() {
+    if scaled.is_nan() || scaled.abs() >= 9_007_199_254_740_992.0 || decimals >= POW10.len() {
         out.push_str(&format!("{value:.decimals$}"));
         return;
     }
