@@ -32,6 +32,13 @@ struct StatusLabel {
     status: String,
 }
 
+/// Labels of the per-sensor telemetry gauges.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, EncodeLabelSet)]
+struct SensorLabels {
+    satellite: String,
+    sensor: String,
+}
+
 /// Label of `magcal_job_duration_seconds`.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, EncodeLabelSet)]
 struct OutcomeLabel {
@@ -50,6 +57,8 @@ pub struct Metrics {
     jobs: Family<StatusLabel, Gauge>,
     job_duration: Family<OutcomeLabel, Histogram, fn() -> Histogram>,
     http: Family<HttpLabels, Counter>,
+    stored_bytes: Family<SensorLabels, Gauge>,
+    stored_samples: Family<SensorLabels, Gauge>,
 }
 
 impl Default for Metrics {
@@ -66,6 +75,8 @@ impl Metrics {
         let job_duration: Family<OutcomeLabel, Histogram, fn() -> Histogram> =
             Family::new_with_constructor(job_histogram);
         let http = Family::<HttpLabels, Counter>::default();
+        let stored_bytes = Family::<SensorLabels, Gauge>::default();
+        let stored_samples = Family::<SensorLabels, Gauge>::default();
         // The encoder ends every help text with a full stop.
         let mut registry = Registry::default();
         registry.register(
@@ -88,12 +99,24 @@ impl Metrics {
             "HTTP requests by matched route, method and status",
             http.clone(),
         );
+        registry.register(
+            "magcal_telemetry_stored_bytes",
+            "Encoded bytes of the telemetry blocks stored in the database per sensor",
+            stored_bytes.clone(),
+        );
+        registry.register(
+            "magcal_telemetry_stored_samples",
+            "Telemetry samples stored in the database per sensor",
+            stored_samples.clone(),
+        );
         Self {
             registry,
             samples_ingested,
             jobs,
             job_duration,
             http,
+            stored_bytes,
+            stored_samples,
         }
     }
 
@@ -124,8 +147,23 @@ impl Metrics {
     }
 
     /// The text exposition (Prometheus text format 0.0.4), with `jobs_by_status` (status,
-    /// count) from the database.
-    pub fn render(&self, jobs_by_status: &[(String, i64)]) -> String {
+    /// count) and the telemetry stored per sensor from the database.
+    pub fn render(
+        &self,
+        jobs_by_status: &[(String, i64)],
+        stored: &[crate::store::StoredTelemetry],
+    ) -> String {
+        // A sensor's gauges are set from the database at each scrape.
+        self.stored_bytes.clear();
+        self.stored_samples.clear();
+        for s in stored {
+            let labels = SensorLabels {
+                satellite: s.satellite_id.clone(),
+                sensor: s.sensor_id.clone(),
+            };
+            self.stored_bytes.get_or_create(&labels).set(s.bytes);
+            self.stored_samples.get_or_create(&labels).set(s.samples);
+        }
         for status in JOB_STATUSES {
             let n = jobs_by_status
                 .iter()
@@ -154,13 +192,21 @@ mod tests {
         m.add_samples(5);
         m.record_http("/api/v1/jobs", "POST", 202);
         m.observe_job("succeeded", 0.3);
-        let text = m.render(&[("queued".into(), 2)]);
+        let stored = [crate::store::StoredTelemetry {
+            satellite_id: "sat-1".into(),
+            sensor_id: "mag-1".into(),
+            samples: 7200,
+            bytes: 91_000,
+        }];
+        let text = m.render(&[("queued".into(), 2)], &stored);
         assert!(text.contains("magcal_samples_ingested_total 5\n"));
         for (family, kind) in [
             ("magcal_samples_ingested_total", "counter"),
             ("magcal_jobs", "gauge"),
             ("magcal_job_duration_seconds", "histogram"),
             ("magcal_http_requests_total", "counter"),
+            ("magcal_telemetry_stored_bytes", "gauge"),
+            ("magcal_telemetry_stored_samples", "gauge"),
         ] {
             assert!(
                 text.contains(&format!("# TYPE {family} {kind}\n")),
@@ -176,6 +222,12 @@ mod tests {
         );
         assert!(text.contains("magcal_job_duration_seconds_sum{outcome=\"succeeded\"} 0.3\n"));
         assert!(text.contains("magcal_jobs{status=\"queued\"} 2\n"));
+        assert!(text.contains(
+            "magcal_telemetry_stored_bytes{satellite=\"sat-1\",sensor=\"mag-1\"} 91000\n"
+        ));
+        assert!(text.contains(
+            "magcal_telemetry_stored_samples{satellite=\"sat-1\",sensor=\"mag-1\"} 7200\n"
+        ));
         assert!(text.contains("magcal_jobs{status=\"failed\"} 0\n"));
         assert!(
             text.contains(

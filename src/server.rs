@@ -1,7 +1,7 @@
 //! The service assembled: store, job workers and the HTTP API, with a clean shutdown.
 //!
 //! Start-up: open the database (migrations applied), create and print an admin token if there is
-//! none, start the workers (whose lease sweep queues again the jobs of dead instances once their
+//! none, start the workers, the telemetry retention sweep (whose lease sweep queues again the jobs of dead instances once their
 //! lease expires) and the schedule scheduler, serve HTTP. Shutdown (SIGINT, SIGTERM or the caller's future) has one deadline,
 //! [`ServiceConfig::shutdown_timeout`] from the signal: stop accepting connections, let the
 //! requests in flight finish while the scheduler and the workers stop (a running job is dropped
@@ -26,7 +26,7 @@ use crate::jobs::{
     JobQueue, Scheduler, SchedulerConfig, SchedulerWake, SystemClock, WorkerConfig, WorkerPool,
 };
 use crate::metrics::Metrics;
-use crate::store::{Role, Store, StoreError};
+use crate::store::{RetentionConfig, Role, Store, StoreError};
 
 /// Everything the service needs to start.
 #[derive(Debug, Clone)]
@@ -37,6 +37,8 @@ pub struct ServiceConfig {
     pub http: HttpConfig,
     /// Worker settings.
     pub workers: WorkerConfig,
+    /// Telemetry retention: the default days and the sweep interval.
+    pub retention: RetentionConfig,
     /// How long shutdown waits for running jobs to reach a stage boundary (capped by
     /// `shutdown_timeout`).
     pub shutdown_grace: Duration,
@@ -83,12 +85,19 @@ pub async fn run(
         SchedulerConfig::default(),
     )
     .start();
+    let stop_sweeps = CancellationToken::new();
+    let sweeps = tokio::spawn(sweep_telemetry(
+        store.clone(),
+        config.retention,
+        stop_sweeps.clone(),
+    ));
     let state = AppState {
         store: store.clone(),
         jobs: queue,
         schedules: wake,
         metrics,
         config: Arc::new(config.http.clone()),
+        retention: config.retention,
     };
     let address = listener.local_addr()?;
     tracing::info!(%address, database = %config.database.display(), "serving");
@@ -110,7 +119,11 @@ pub async fn run(
             "shutting down: draining requests, stopping the scheduler and the workers"
         );
         let grace = config.shutdown_grace.min(budget);
-        tokio::join!(scheduler.shutdown(grace), pool.shutdown(grace));
+        stop_sweeps.cancel();
+        let sweeps = async {
+            let _ = sweeps.await;
+        };
+        tokio::join!(scheduler.shutdown(grace), pool.shutdown(grace), sweeps);
     };
     let (served, ()) = tokio::join!(served, stopping);
     if tokio::time::timeout(reserve, store.close()).await.is_err() {
@@ -118,6 +131,34 @@ pub async fn run(
     }
     served?;
     Ok(())
+}
+
+/// The retention sweep: at start-up and then every [`RetentionConfig::sweep_interval`] until
+/// `stop`, drops the blocks older than each sensor's retention ([`Store::sweep_telemetry`]).
+/// A failed sweep is logged and tried again at the next interval.
+async fn sweep_telemetry(store: Store, retention: RetentionConfig, stop: CancellationToken) {
+    loop {
+        let sweep = store.sweep_telemetry(retention.default_days, crate::store::now());
+        tokio::select! {
+            result = sweep => match result {
+                Ok(report) if report.blocks > 0 => tracing::info!(
+                    sensors = report.sensors,
+                    blocks = report.blocks,
+                    samples = report.samples,
+                    bytes = report.bytes,
+                    pages_freed = report.pages_freed,
+                    "retention sweep removed telemetry"
+                ),
+                Ok(_) => tracing::debug!("retention sweep: nothing to remove"),
+                Err(e) => tracing::warn!(error = %e, "retention sweep failed"),
+            },
+            () = stop.cancelled() => return,
+        }
+        tokio::select! {
+            () = tokio::time::sleep(retention.sweep_interval) => {}
+            () = stop.cancelled() => return,
+        }
+    }
 }
 
 /// Serves HTTP/1.1 connections on `listener` until `stop`; then stops accepting, lets each

@@ -9,7 +9,7 @@ use super::CliError;
 use crate::http::HttpConfig;
 use crate::jobs::{EopInUse, WorkerConfig};
 use crate::server::{self, ServiceConfig};
-use crate::store::EarthOrientationSource;
+use crate::store::{EarthOrientationSource, MAX_RETENTION_DAYS, RetentionConfig};
 
 /// Arguments of `magcal serve`.
 #[derive(Debug, clap::Args)]
@@ -53,6 +53,14 @@ pub struct Args {
     /// The most samples a job's window may hold.
     #[arg(long, env = "MAGCAL_MAX_JOB_SAMPLES", default_value_t = 20_000_000)]
     pub max_job_samples: u64,
+    /// Days of telemetry kept per sensor (a sensor's own retention, set with `PUT
+    /// …/sensors/{sensor}/retention`, wins): stored blocks whose newest sample is older are
+    /// dropped by the sweep. Default: keep everything.
+    #[arg(long, env = "MAGCAL_RETAIN_TELEMETRY_DAYS")]
+    pub retain_telemetry_days: Option<u32>,
+    /// Seconds between two retention sweeps (the first runs at start-up).
+    #[arg(long, env = "MAGCAL_RETENTION_SWEEP_S", default_value_t = 3600)]
+    pub retention_sweep_s: u64,
     /// Log format: `text` or `json` (level from RUST_LOG, default info).
     #[arg(long, env = "MAGCAL_LOG_FORMAT", default_value = "text")]
     pub log_format: String,
@@ -72,6 +80,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         ("--lease-s", args.lease_s),
         ("--max-attempts", u64::from(args.max_attempts)),
         ("--max-job-samples", args.max_job_samples),
+        ("--retention-sweep-s", args.retention_sweep_s),
     ] {
         if value == 0 {
             return Err(CliError::BadInput(format!("{flag} must be at least 1")));
@@ -87,6 +96,18 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         )));
     }
     workers.tle_max_age_days = args.tle_max_age_days;
+    if let Some(days) = args
+        .retain_telemetry_days
+        .filter(|d| !(1..=MAX_RETENTION_DAYS).contains(d))
+    {
+        return Err(CliError::BadInput(format!(
+            "--retain-telemetry-days must be from 1 to {MAX_RETENTION_DAYS}, got {days}"
+        )));
+    }
+    let retention = RetentionConfig {
+        default_days: args.retain_telemetry_days,
+        sweep_interval: Duration::from_secs(args.retention_sweep_s),
+    };
     if let Some(path) = &args.eop {
         let text = super::read_input(path)?;
         let (format, eop) = crate::orbit::eop::parse_iers(&text)
@@ -105,6 +126,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             max_readback_samples: args.max_readback_samples,
         },
         workers,
+        retention,
         shutdown_grace: Duration::from_secs(30),
         shutdown_timeout: Duration::from_secs(args.shutdown_timeout_s.max(1)),
     };

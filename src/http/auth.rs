@@ -451,6 +451,7 @@ mod tests {
             store,
             jobs: crate::jobs::JobQueue::new(),
             schedules: crate::jobs::SchedulerWake::new(),
+            retention: crate::store::RetentionConfig::default(),
             metrics: Arc::new(crate::metrics::Metrics::new()),
             config: Arc::new(super::super::HttpConfig::default()),
         };

@@ -144,13 +144,61 @@ pub struct SummaryWindow {
 }
 
 /// The version list: full documents (`view=full`, the default) or digests (`view=summary`).
-#[derive(Debug, Serialize, ToSchema)]
+///
+/// Its schema is an `anyOf` of the two arrays, not a `oneOf`: an empty list `[]` is an array
+/// of either form, so under `oneOf` (exactly one branch) it would be invalid.
+#[derive(Debug, Serialize)]
 #[serde(untagged)]
 pub enum CalibrationList {
     /// `view=full`: every version's record and document.
     Full(Vec<CalibrationView>),
     /// `view=summary`: every version's digest.
     Summary(Vec<CalibrationSummaryView>),
+}
+
+impl utoipa::PartialSchema for CalibrationList {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{AnyOf, ArrayBuilder, Ref};
+        let array = |item: &str, description: &str| {
+            ArrayBuilder::new()
+                .items(Ref::from_schema_name(item))
+                .description(Some(description))
+                .build()
+        };
+        let any = AnyOf::builder()
+            .item(array(
+                "CalibrationView",
+                "`view=full`: every version's record and document.",
+            ))
+            .item(array(
+                "CalibrationSummaryView",
+                "`view=summary`: every version's digest.",
+            ))
+            .description(Some(
+                "The version list: full documents (`view=full`, the default) or digests \
+                 (`view=summary`). An empty list is an array of either form.",
+            ))
+            .build();
+        utoipa::openapi::schema::Schema::AnyOf(any).into()
+    }
+}
+
+impl ToSchema for CalibrationList {
+    fn schemas(
+        schemas: &mut Vec<(
+            String,
+            utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>,
+        )>,
+    ) {
+        use utoipa::PartialSchema;
+        schemas.push((CalibrationView::name().into(), CalibrationView::schema()));
+        <CalibrationView as ToSchema>::schemas(schemas);
+        schemas.push((
+            CalibrationSummaryView::name().into(),
+            CalibrationSummaryView::schema(),
+        ));
+        <CalibrationSummaryView as ToSchema>::schemas(schemas);
+    }
 }
 
 /// The form of the version list.

@@ -29,6 +29,7 @@ pub mod mcap;
 pub mod openapi;
 pub mod ops;
 pub mod residuals;
+pub mod retention;
 pub mod satellites;
 pub mod schedules;
 pub mod telemetry;
@@ -61,7 +62,7 @@ pub use error::ApiError;
 use crate::calibration::{Fit, Method};
 use crate::jobs::{JobQueue, SchedulerWake};
 use crate::metrics::Metrics;
-use crate::store::{Store, StoreError, WriteGate};
+use crate::store::{RetentionConfig, Store, StoreError, WriteGate};
 use crate::time::Epoch;
 
 /// Settings of the HTTP layer.
@@ -98,6 +99,8 @@ pub struct AppState {
     pub jobs: JobQueue,
     /// Wakes the scheduler when schedules change.
     pub schedules: SchedulerWake,
+    /// The service's telemetry retention (its default days).
+    pub retention: RetentionConfig,
     /// Counters and histograms for `/metrics`.
     pub metrics: Arc<Metrics>,
     /// Settings.
@@ -109,6 +112,7 @@ pub struct AppState {
 fn routes() -> OpenApiRouter<AppState> {
     let api = OpenApiRouter::default()
         .merge(satellites::router())
+        .merge(retention::router())
         .merge(fleet::router())
         .merge(telemetry::router())
         .merge(telemetry_read::router())

@@ -49,7 +49,9 @@ pub struct Health {
 
 /// The metrics in the Prometheus text exposition format 0.0.4: counters
 /// `magcal_http_requests_total{route,method,status}` and `magcal_samples_ingested_total`, the
-/// gauge `magcal_jobs{status}`, the histogram `magcal_job_duration_seconds{outcome}`.
+/// gauges `magcal_jobs{status}`, `magcal_telemetry_stored_bytes{satellite,sensor}` and
+/// `magcal_telemetry_stored_samples{satellite,sensor}`, the histogram
+/// `magcal_job_duration_seconds{outcome}`.
 // Documentation type (never built): the schema of a body the handler writes or reads as bytes.
 #[derive(utoipa::ToSchema)]
 #[schema(value_type = String)]
@@ -87,8 +89,8 @@ async fn healthz(State(state): State<AppState>) -> Result<Json<Health>, ApiError
 
 /// Prometheus metrics.
 ///
-/// HTTP requests by route, method and status, samples ingested, jobs by status and job
-/// durations.
+/// HTTP requests by route, method and status, samples ingested, jobs by status, job
+/// durations and the telemetry stored per sensor (bytes and samples).
 #[utoipa::path(
     get,
     path = "/metrics",
@@ -100,7 +102,8 @@ async fn healthz(State(state): State<AppState>) -> Result<Json<Health>, ApiError
 )]
 async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
     let jobs = state.store.job_counts().await?;
-    let text = state.metrics.render(&jobs);
+    let stored = state.store.stored_telemetry().await?;
+    let text = state.metrics.render(&jobs, &stored);
     Ok((
         [(
             header::CONTENT_TYPE,

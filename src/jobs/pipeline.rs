@@ -95,6 +95,15 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
 
     let mut timer = StageTimer::new();
     ctx.stage(0.02, "counting samples").await?;
+    if let Some(removed) = store
+        .removed_telemetry(job.sensor_key, job.start, job.end)
+        .await?
+    {
+        return Err(Stop::Failed(format!(
+            "telemetry before {} was removed by the retention policy ({} days)",
+            removed.before, removed.days
+        )));
+    }
     let count = store
         .telemetry_count(job.sensor_key, job.start, job.end)
         .await?;

@@ -20,6 +20,7 @@ mod job_model;
 mod jobs;
 mod mcap;
 mod residuals;
+mod retention;
 mod satellites;
 mod schedules;
 mod telemetry;
@@ -37,7 +38,9 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use sqlx::migrate::{Migration, MigrationType, Migrator};
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::sqlite::{
+    SqliteAutoVacuum, SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous,
+};
 use sqlx::{SqlSafeStr, SqlitePool};
 
 pub use calibrations::{
@@ -50,6 +53,9 @@ pub use indices::IndexRecord;
 pub use job_leases::{Claim, LeaseSweep};
 pub use job_model::{AuxSpec, ExternalSpec, JobModel, MAX_MODEL_NAME_CHARS, is_slug};
 pub use jobs::{Job, JobStatus, NewJob};
+pub use retention::{
+    MAX_RETENTION_DAYS, RemovedSpan, RetentionConfig, StoredTelemetry, SweepReport,
+};
 pub use satellites::{Satellite, Sensor};
 pub use schedules::{NewSchedule, RunOutcome, RunStatus, Schedule, ScheduleRun};
 pub use telemetry::IngestCounts;
@@ -192,6 +198,7 @@ impl Store {
         let options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
+            .auto_vacuum(SqliteAutoVacuum::Incremental)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .busy_timeout(BUSY_TIMEOUT)
@@ -200,6 +207,7 @@ impl Store {
             .max_connections(8)
             .connect_with(options)
             .await?;
+        enable_incremental_vacuum(&pool).await?;
         migrator().run(&pool).await?;
         telemetry_blocks::convert_legacy(&pool).await?;
         Ok(Self {
@@ -307,6 +315,28 @@ impl Store {
     }
 }
 
+/// Puts the file in `auto_vacuum = INCREMENTAL` mode, so the retention sweep can give freed
+/// pages back to the file system ([`Store::reclaim_space`]). A new file takes the mode from
+/// the connection options before its first table; a file created before (mode `NONE`) is
+/// rewritten once by a `VACUUM` (it needs as much free space as the file, and time in
+/// proportion to its size).
+async fn enable_incremental_vacuum(pool: &SqlitePool) -> Result<(), StoreError> {
+    const INCREMENTAL: i64 = 2;
+    let mode: i64 = sqlx::query_scalar("PRAGMA auto_vacuum")
+        .fetch_one(pool)
+        .await?;
+    if mode == INCREMENTAL {
+        return Ok(());
+    }
+    let mut conn = pool.acquire().await?;
+    sqlx::query("PRAGMA auto_vacuum = INCREMENTAL")
+        .execute(&mut *conn)
+        .await?;
+    tracing::info!("converting the database to incremental vacuum (a one-time VACUUM)");
+    sqlx::query("VACUUM").execute(&mut *conn).await?;
+    Ok(())
+}
+
 /// The schema migrations, embedded from `migrations/` (numbered, applied in order, each once).
 const MIGRATIONS: &[(i64, &str, &str)] = &[
     (
@@ -373,6 +403,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         16,
         "token expiry",
         include_str!("../../migrations/0016_token_expiry.sql"),
+    ),
+    (
+        17,
+        "telemetry retention",
+        include_str!("../../migrations/0017_telemetry_retention.sql"),
     ),
 ];
 

@@ -211,6 +211,22 @@ impl TestServer {
 
     /// Starts a server on the database in `dir`.
     pub async fn start_in(dir: tempfile::TempDir, workers: usize, max_body_bytes: u64) -> Self {
+        Self::start_with_retention(
+            dir,
+            workers,
+            max_body_bytes,
+            magcal::store::RetentionConfig::default(),
+        )
+        .await
+    }
+
+    /// Starts a server on the database in `dir` with the telemetry retention `retention`.
+    pub async fn start_with_retention(
+        dir: tempfile::TempDir,
+        workers: usize,
+        max_body_bytes: u64,
+        retention: magcal::store::RetentionConfig,
+    ) -> Self {
         let database = dir.path().join("magcal.db");
         let admin_token = admin_token(&database).await;
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -227,6 +243,7 @@ impl TestServer {
                 poll_interval: Duration::from_millis(50),
                 ..WorkerConfig::default()
             },
+            retention,
             shutdown_grace: Duration::from_secs(20),
             shutdown_timeout: Duration::from_secs(30),
         };
@@ -423,6 +440,8 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
         (M::GET, "/api/v1/satellites/sat/sensors", Some("viewer")),
         (M::POST, "/api/v1/satellites/sat/sensors", Some("operator")),
         (M::GET, leak(s.to_string()), Some("viewer")),
+        (M::GET, leak(format!("{s}/retention")), Some("viewer")),
+        (M::PUT, leak(format!("{s}/retention")), Some("operator")),
         (M::GET, leak(format!("{s}/telemetry")), Some("viewer")),
         (M::POST, leak(format!("{s}/telemetry")), Some("operator")),
         (
