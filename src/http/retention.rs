@@ -26,8 +26,26 @@ pub struct RetentionRequest {
     /// Days of telemetry kept for this sensor, 1 to 36500: the sweep drops stored blocks whose
     /// newest sample is older than this many days before now. `null` (or absent): the
     /// service's default (`serve --retain-telemetry-days`) applies.
-    #[schema(minimum = 1, maximum = 36500, example = 90)]
-    pub days: Option<u32>,
+    #[schema(value_type = Option<u32>, minimum = 1, maximum = 36500, example = 90)]
+    pub days: Option<f64>,
+}
+
+impl RetentionRequest {
+    /// The days asked for: a whole number from 1 to [`MAX_RETENTION_DAYS`] (JSON Schema counts
+    /// `90.0` as an integer too), or `None`; 422 otherwise.
+    fn days(&self) -> Result<Option<u32>, ApiError> {
+        let Some(days) = self.days else {
+            return Ok(None);
+        };
+        if days.fract() == 0.0 && (1.0..=f64::from(MAX_RETENTION_DAYS)).contains(&days) {
+            // Whole and in range: the conversion is exact.
+            Ok(Some(days as u32))
+        } else {
+            Err(ApiError::Unprocessable(format!(
+                "days must be a whole number from 1 to {MAX_RETENTION_DAYS}, got {days}"
+            )))
+        }
+    }
 }
 
 /// A span of telemetry the retention sweep removed.
@@ -142,7 +160,7 @@ async fn get_retention(
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "`days` is not from 1 to 36500.", body = ErrorBody),
+        (status = 422, description = "`days` is not a whole number from 1 to 36500.", body = ErrorBody),
     )
 )]
 async fn put_retention(
@@ -152,15 +170,8 @@ async fn put_retention(
     ApiJson(body): ApiJson<RetentionRequest>,
 ) -> Result<Json<RetentionView>, ApiError> {
     let sensor = state.store.sensor(&sat, &sensor).await?;
-    if let Some(days) = body.days.filter(|d| !(1..=MAX_RETENTION_DAYS).contains(d)) {
-        return Err(ApiError::Unprocessable(format!(
-            "days must be from 1 to {MAX_RETENTION_DAYS}, got {days}"
-        )));
-    }
+    let days = body.days()?;
     gate.commit()?;
-    state
-        .store
-        .set_sensor_retention(sensor.key, body.days)
-        .await?;
-    Ok(Json(retention_view(&state, sensor, body.days).await?))
+    state.store.set_sensor_retention(sensor.key, days).await?;
+    Ok(Json(retention_view(&state, sensor, days).await?))
 }

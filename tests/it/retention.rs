@@ -253,7 +253,9 @@ async fn over_http_versions_stay_and_a_job_over_removed_telemetry_fails() {
     for (body, status) in [
         (r#"{"days": 0}"#, 422),
         (r#"{"days": 36501}"#, 422),
-        (r#"{"days": -1}"#, 400),
+        (r#"{"days": -1}"#, 422),
+        (r#"{"days": 1.5}"#, 422),
+        (r#"{"days": "5"}"#, 400),
         (r#"{"days": 5, "extra": 1}"#, 400),
         (r#"{"days": "#, 400),
     ] {
@@ -278,7 +280,7 @@ async fn over_http_versions_stay_and_a_job_over_removed_telemetry_fails() {
         "not_found"
     );
 
-    let (s, r) = put(r#"{"days": 5}"#).await;
+    let (s, r) = put(r#"{"days": 5.0}"#).await;
     assert_eq!(s, 200, "{r}");
     assert_eq!(r["days"], 5);
     assert_eq!(r["effective_days"], 5);
