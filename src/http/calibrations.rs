@@ -639,7 +639,13 @@ mod tests {
             has_residuals: false,
         };
         let text = serde_json::to_string(&view(&sensor, record, Some(2), None)).unwrap();
-        for member in ["\"method\"", "\"fit\"", "\"status\"", "\"bias\""] {
+        // (`noise` has a `method` of its own: the top-level one is the estimator's.)
+        for member in [
+            "\"method\":\"consistent\"",
+            "\"fit\"",
+            "\"status\"",
+            "\"bias\"",
+        ] {
             assert_eq!(text.matches(member).count(), 1, "{member} in {text}");
         }
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();

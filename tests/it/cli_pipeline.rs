@@ -273,10 +273,8 @@ fn the_astro_pi_file_calibrates_through_a_pipe() {
         assert!(field.status.success(), "{field:?}");
         let stderr = String::from_utf8_lossy(&calibrate.stderr);
         assert!(!stderr.contains("panicked"), "{stderr}");
-        // NEEDS THE LEAD'S SOLVER (issue 22): with the estimators of today the bias fit of
-        // this file stops with "fit did not converge" (exit 1), by twostep and by consistent.
-        // The reading itself is checked below and in `src/cli/calibrate/flight.rs`'s
-        // `the_astro_pi_channels_are_the_telemetry_only`, which pass today.
+        // Before the damped iteration of issue 22 the bias fit of this file stopped with "fit
+        // did not converge" (exit 1), by twostep and by consistent; it must answer.
         let result = ok(&calibrate);
         let calibration = &result;
         assert_eq!(calibration["fit"], "bias", "{method}");

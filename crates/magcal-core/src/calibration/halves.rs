@@ -27,8 +27,13 @@ pub fn attach(
     noise: Noise<'_>,
     options: &Options,
 ) {
-    let Some(halves) = check(samples, noise, options, calibration.fit) else {
-        return;
+    let halves = match check(samples, noise, options, calibration.fit) {
+        Some(Ok(halves)) => halves,
+        Some(Err(refused)) => {
+            calibration.warnings.push(refused.warning(calibration.fit));
+            return;
+        }
+        None => return,
     };
     if halves.max_abs_z > UNSTABLE_Z {
         calibration.warnings.push(Warning::unstable_across_window(
@@ -39,17 +44,59 @@ pub fn attach(
     calibration.diagnostics.halves = Some(halves);
 }
 
-/// The split-window check of `fit` on `samples`; `None` when a half has fewer than ten samples
-/// per parameter or cannot be fitted.
-pub fn check(samples: &[Sample], noise: Noise<'_>, options: &Options, fit: Fit) -> Option<Halves> {
+/// A half of the window that refused the fit the whole window supports.
+#[derive(Debug, Clone)]
+pub struct HalfRefused {
+    /// `first` or `second`.
+    pub half: &'static str,
+    /// Why the half refused (a property of its data).
+    pub reason: String,
+}
+
+impl HalfRefused {
+    /// The `unstable_across_window` warning for it.
+    pub fn warning(&self, fit: Fit) -> Warning {
+        Warning::new(
+            super::WarningCode::UnstableAcrossWindow,
+            format!(
+                "the {} half of the window does not support the {fit} fit that the whole window gives ({}): the parameters are not stable across the window; use a shorter window, a smaller fit, or model the drift",
+                self.half, self.reason
+            ),
+        )
+    }
+}
+
+/// The split-window check of `fit` on `samples`: `None` when a half has fewer than ten samples
+/// per parameter or fails for a reason that is not a property of its data; `Err` when a half
+/// refuses the fit (`NotPhysical`, singular information).
+pub fn check(
+    samples: &[Sample],
+    noise: Noise<'_>,
+    options: &Options,
+    fit: Fit,
+) -> Option<Result<Halves, HalfRefused>> {
     let n_p = fit.parameter_count();
     let mid = samples.len() / 2;
     if mid < 10 * n_p {
         return None;
     }
     let stride = mid.div_ceil(HALF_SAMPLES).max(1);
-    let first = fit_half(samples, noise, options, fit, 0..mid, stride)?;
-    let second = fit_half(samples, noise, options, fit, mid..samples.len(), stride)?;
+    let refused = |half: &'static str, e: super::CalibrationError| match e {
+        super::CalibrationError::NotPhysical { .. }
+        | super::CalibrationError::SingularInformation { .. } => Some(Err(HalfRefused {
+            half,
+            reason: e.to_string(),
+        })),
+        _ => None,
+    };
+    let first = match fit_half(samples, noise, options, fit, 0..mid, stride) {
+        Ok(c) => c,
+        Err(e) => return refused("first", e),
+    };
+    let second = match fit_half(samples, noise, options, fit, mid..samples.len(), stride) {
+        Ok(c) => c,
+        Err(e) => return refused("second", e),
+    };
     let (p1, p2) = (first.parameters(), second.parameters());
     let (s1, s2) = (first.sigma(), second.sigma());
     let z: Vec<f64> = (0..n_p)
@@ -63,13 +110,13 @@ pub fn check(samples: &[Sample], noise: Noise<'_>, options: &Options, fit: Fit) 
         .map(|v| v.abs())
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(&b.1))?;
-    Some(Halves {
+    Some(Ok(Halves {
         max_abs_z,
         parameter: PARAMETER_NAMES[at].to_string(),
         z,
         samples: [mid, samples.len() - mid],
         stride,
-    })
+    }))
 }
 
 fn fit_half(
@@ -79,13 +126,13 @@ fn fit_half(
     fit: Fit,
     range: std::ops::Range<usize>,
     stride: usize,
-) -> Option<Calibration> {
+) -> Result<Calibration, super::CalibrationError> {
     if stride == 1 {
         let noise = match noise {
             Noise::PerSample(c) => Noise::PerSample(&c[range.clone()]),
             other => other,
         };
-        return calibrate_fit(&samples[range], noise, options, fit).ok();
+        return calibrate_fit(&samples[range], noise, options, fit);
     }
     let picked: Vec<Sample> = samples[range.clone()]
         .iter()
@@ -96,8 +143,8 @@ fn fit_half(
         Noise::PerSample(c) => {
             let covariances: Vec<[[f64; 3]; 3]> =
                 c[range].iter().step_by(stride).copied().collect();
-            calibrate_fit(&picked, Noise::PerSample(&covariances), options, fit).ok()
+            calibrate_fit(&picked, Noise::PerSample(&covariances), options, fit)
         }
-        other => calibrate_fit(&picked, other, options, fit).ok(),
+        other => calibrate_fit(&picked, other, options, fit),
     }
 }

@@ -279,6 +279,16 @@ pub(crate) fn assemble(
     if correlated {
         warnings.push(serial::correlated_warning(lag1, used, threshold));
     }
+    // The geometry is the 9-parameter start's: a planar field is said here too.
+    let narrow = base
+        .warnings
+        .iter()
+        .any(|w| w.code == WarningCode::NarrowCoverage);
+    if let Some(w) =
+        crate::calibration::observability::planar_warning(&base.observability).filter(|_| !narrow)
+    {
+        warnings.push(w);
+    }
     if !fit.converged {
         warnings.push(Warning::not_converged(
             options.max_iterations,

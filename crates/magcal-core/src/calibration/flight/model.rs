@@ -701,10 +701,32 @@ fn attach_halves(
         ..*options
     };
     let fit = |range: Range<usize>| {
-        calibrate_flight_fit(&data.slice(range, stride), noise, &half_options, model).ok()
+        calibrate_flight_fit(&data.slice(range, stride), noise, &half_options, model)
     };
-    let (Some(first), Some(second)) = (fit(0..mid), fit(mid..data.samples.len())) else {
-        return;
+    let refused = |half: &'static str, e: FlightError| match e {
+        FlightError::Calibration(
+            e @ (CalibrationError::NotPhysical { .. }
+            | CalibrationError::SingularInformation { .. }),
+        ) => Some(cal::halves::HalfRefused {
+            half,
+            reason: e.to_string(),
+        }),
+        _ => None,
+    };
+    let (first, second) = match (fit(0..mid), fit(mid..data.samples.len())) {
+        (Ok(a), Ok(b)) => (a, b),
+        (Err(e), _) => {
+            if let Some(r) = refused("first", e) {
+                result.calibration.warnings.push(r.warning(options.fit));
+            }
+            return;
+        }
+        (_, Err(e)) => {
+            if let Some(r) = refused("second", e) {
+                result.calibration.warnings.push(r.warning(options.fit));
+            }
+            return;
+        }
     };
     let (p1, p2) = (
         first.calibration.parameters(),
