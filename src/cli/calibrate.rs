@@ -388,7 +388,7 @@ pub fn report(c: &Calibration) -> String {
             let _ = writeln!(
                 s,
                 "noise sigma: {sigma:.6} (estimated from the residuals' first differences; residual rms {:.6})",
-                c.noise.total_rms
+                c.noise.total_rms.unwrap_or(f64::NAN)
             );
         }
         (Some(sigma), false) => {

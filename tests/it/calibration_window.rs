@@ -161,12 +161,15 @@ fn white_noise_is_separated_from_a_slow_misfit() {
         .unwrap();
         let sigma = c.noise.sigma.unwrap();
         assert!(c.noise.estimated);
-        assert_eq!(c.noise.method, calibration::NoiseMethod::FirstDifferences);
+        assert_eq!(
+            c.noise.method,
+            Some(calibration::NoiseMethod::FirstDifferences)
+        );
         assert!((sigma / SIGMA - 1.0).abs() < 0.15, "white σ {sigma}");
         assert!(
-            c.noise.total_rms > 3.0 * sigma,
+            c.noise.total_rms.unwrap() > 3.0 * sigma,
             "total {}",
-            c.noise.total_rms
+            c.noise.total_rms.unwrap()
         );
         assert!(has(&c, WarningCode::MisfitDominates));
         assert!(has(&c, WarningCode::CorrelatedResiduals));

@@ -297,7 +297,7 @@ fn consistent_symmetric_reaches_the_least_squares_optimum() {
     );
     let sigma = c.noise.sigma.unwrap();
     assert!(sigma < 400.0, "white noise {sigma:.1} nT");
-    assert!(c.noise.total_rms > 3.0 * sigma);
+    assert!(c.noise.total_rms.unwrap() > 3.0 * sigma);
     for code in [
         WarningCode::MisfitDominates,
         WarningCode::CorrelatedResiduals,

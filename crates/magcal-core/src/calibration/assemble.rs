@@ -205,14 +205,14 @@ fn noise_report<const N: usize>(
     NoiseReport {
         sigma,
         estimated: noise_unknown,
-        method: if noise_unknown {
+        method: Some(if noise_unknown {
             NoiseMethod::FirstDifferences
         } else if sigma.is_some() {
             NoiseMethod::Given
         } else {
             NoiseMethod::PerSample
-        },
-        total_rms,
+        }),
+        total_rms: Some(total_rms),
     }
 }
 
@@ -279,8 +279,9 @@ fn warnings<const N: usize>(
         out.push(Warning::poor_fit(&cs));
     }
     if let Some(sigma) = c.noise.sigma.filter(|_| c.noise.estimated) {
-        if c.noise.total_rms > MISFIT_RATIO * sigma {
-            out.push(Warning::misfit_dominates(sigma, c.noise.total_rms));
+        let total_rms = c.noise.total_rms.unwrap_or(0.0);
+        if total_rms > MISFIT_RATIO * sigma {
+            out.push(Warning::misfit_dominates(sigma, total_rms));
         }
     }
     let constant_magnitude = summary.magnitude_spread < quality::CONSTANT_MAGNITUDE;

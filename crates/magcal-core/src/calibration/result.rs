@@ -74,22 +74,22 @@ pub struct NoiseReport {
     pub sigma: Option<f64>,
     /// Whether σ was estimated from the residuals.
     pub estimated: bool,
-    /// How σ was obtained.
-    #[serde(default)]
-    pub method: NoiseMethod,
+    /// How σ was obtained (absent in versions stored before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<NoiseMethod>,
     /// RMS of the residuals |a_k| − |R_k| after calibration, units of the samples: the sensor
-    /// noise plus every misfit the model does not hold.
-    #[serde(default)]
-    pub total_rms: f64,
+    /// noise plus every misfit the model does not hold (absent in versions stored before it
+    /// was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub total_rms: Option<f64>,
 }
 
 /// How the noise σ of a calibration was obtained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum NoiseMethod {
     /// Given by the caller (the sensor's `noise_sigma_nt`, `--sigma-nt`).
-    #[default]
     Given,
     /// Per-sample covariances given by the caller.
     PerSample,

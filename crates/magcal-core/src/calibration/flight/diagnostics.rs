@@ -347,12 +347,12 @@ pub(crate) fn assemble(
         noise: NoiseReport {
             sigma: Some(fit.levels.white.sqrt() * h0),
             estimated: noise_unknown,
-            method: if noise_unknown {
+            method: Some(if noise_unknown {
                 NoiseMethod::FirstDifferences
             } else {
                 NoiseMethod::Given
-            },
-            total_rms: (after / count).sqrt(),
+            }),
+            total_rms: Some((after / count).sqrt()),
         },
         residual_rms: ResidualRms {
             before: (before / count).sqrt(),

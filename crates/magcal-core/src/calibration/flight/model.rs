@@ -820,7 +820,9 @@ fn calibrate_flight_fit(
             let white = base.noise.sigma.map_or(1e-6, |s| (s / h0).powi(2));
             Levels {
                 white,
-                total: (base.noise.total_rms / h0).powi(2).max(white),
+                total: (base.noise.total_rms.unwrap_or(0.0) / h0)
+                    .powi(2)
+                    .max(white),
             }
         }
     };
