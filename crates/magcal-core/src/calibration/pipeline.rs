@@ -221,25 +221,25 @@ fn twostep_from_best_start<const N: usize>(
 ) -> Result<TwoStepSolution<N>, CalibrationError> {
     let settings = settings(options);
     let mut best: Option<TwoStepSolution<N>> = None;
-    let mut keep = |candidate: TwoStepSolution<N>| -> bool {
-        let converged = candidate.converged;
+    let mut keep = |candidate: TwoStepSolution<N>| {
         if best.as_ref().is_none_or(|b| candidate.cost < b.cost) {
             best = Some(candidate);
         }
-        converged
     };
     for start in twostep::starting_points(sums, &centered.theta) {
-        if let Ok(solution) = twostep::iterate(sums, start, settings) {
-            if keep(solution) {
-                return Ok(best.expect("kept"));
-            }
+        match twostep::iterate(sums, start, settings) {
+            Ok(solution) if solution.converged => return Ok(solution),
+            Ok(solution) => keep(solution),
+            Err(_) => {}
         }
     }
     let levels = problem.isotropic_s2().map(Levels::known);
     if let Ok(start) = chain::<N>(problem, included, options, levels, false) {
         let theta = model::params_to_theta::<N>(&start.params);
-        if let Ok(solution) = twostep::iterate(sums, theta, settings) {
-            keep(solution);
+        match twostep::iterate(sums, theta, settings) {
+            Ok(solution) if solution.converged => return Ok(solution),
+            Ok(solution) => keep(solution),
+            Err(_) => {}
         }
     }
     best.ok_or(CalibrationError::NotPositiveDefinite {
