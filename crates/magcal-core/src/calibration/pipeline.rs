@@ -221,25 +221,31 @@ fn twostep_from_best_start<const N: usize>(
 ) -> Result<TwoStepSolution<N>, CalibrationError> {
     let settings = settings(options);
     let mut best: Option<TwoStepSolution<N>> = None;
-    let mut keep = |candidate: TwoStepSolution<N>| {
+    // The outcome with the lowest cost J among those tried; the tries stop at the first that
+    // converges.
+    let mut keep = |candidate: TwoStepSolution<N>| -> bool {
+        let converged = candidate.converged;
         if best.as_ref().is_none_or(|b| candidate.cost < b.cost) {
             best = Some(candidate);
         }
+        converged
     };
+    let mut converged = false;
     for start in twostep::starting_points(sums, &centered.theta) {
-        match twostep::iterate(sums, start, settings) {
-            Ok(solution) if solution.converged => return Ok(solution),
-            Ok(solution) => keep(solution),
-            Err(_) => {}
+        if let Ok(solution) = twostep::iterate(sums, start, settings)
+            && keep(solution)
+        {
+            converged = true;
+            break;
         }
     }
-    let levels = problem.isotropic_s2().map(Levels::known);
-    if let Ok(start) = chain::<N>(problem, included, options, levels, false) {
-        let theta = model::params_to_theta::<N>(&start.params);
-        match twostep::iterate(sums, theta, settings) {
-            Ok(solution) if solution.converged => return Ok(solution),
-            Ok(solution) => keep(solution),
-            Err(_) => {}
+    if !converged {
+        let levels = problem.isotropic_s2().map(Levels::known);
+        if let Ok(start) = chain::<N>(problem, included, options, levels, false) {
+            let theta = model::params_to_theta::<N>(&start.params);
+            if let Ok(solution) = twostep::iterate(sums, theta, settings) {
+                keep(solution);
+            }
         }
     }
     best.ok_or(CalibrationError::NotPositiveDefinite {
