@@ -35,13 +35,7 @@ pub fn attach(
         }
         None => return,
     };
-    if halves.max_abs_z > UNSTABLE_Z {
-        calibration.warnings.push(Warning::unstable_across_window(
-            &halves.parameter,
-            halves.max_abs_z,
-        ));
-    }
-    calibration.diagnostics.halves = Some(halves);
+    record(calibration, halves);
 }
 
 /// A half of the window that refused the fit the whole window supports.
@@ -97,6 +91,17 @@ pub fn check(
         Ok(c) => c,
         Err(e) => return refused("second", e),
     };
+    compare(&first, &second, n_p, [mid, samples.len() - mid], stride).map(Ok)
+}
+
+/// The comparison of two half-window fits of `n_p` parameters, in the halves' own σ.
+pub(crate) fn compare(
+    first: &Calibration,
+    second: &Calibration,
+    n_p: usize,
+    samples: [usize; 2],
+    stride: usize,
+) -> Option<Halves> {
     let (p1, p2) = (first.parameters(), second.parameters());
     let (s1, s2) = (first.sigma(), second.sigma());
     let z: Vec<f64> = (0..n_p)
@@ -110,13 +115,24 @@ pub fn check(
         .map(|v| v.abs())
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(&b.1))?;
-    Some(Ok(Halves {
+    Some(Halves {
         max_abs_z,
         parameter: PARAMETER_NAMES[at].to_string(),
         z,
-        samples: [mid, samples.len() - mid],
+        samples,
         stride,
-    }))
+    })
+}
+
+/// Records the check in `calibration`, with the warning above [`UNSTABLE_Z`].
+pub(crate) fn record(calibration: &mut Calibration, halves: Halves) {
+    if halves.max_abs_z > UNSTABLE_Z {
+        calibration.warnings.push(Warning::unstable_across_window(
+            &halves.parameter,
+            halves.max_abs_z,
+        ));
+    }
+    calibration.diagnostics.halves = Some(halves);
 }
 
 fn fit_half(

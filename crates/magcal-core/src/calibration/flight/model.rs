@@ -728,39 +728,15 @@ fn attach_halves(
             return;
         }
     };
-    let (p1, p2) = (
-        first.calibration.parameters(),
-        second.calibration.parameters(),
-    );
-    let (s1, s2) = (first.calibration.sigma(), second.calibration.sigma());
-    let z: Vec<f64> = (0..n_p)
-        .map(|i| {
-            let s = (s1[i] * s1[i] + s2[i] * s2[i]).sqrt();
-            if s > 0.0 { (p1[i] - p2[i]) / s } else { 0.0 }
-        })
-        .collect();
-    let Some((at, max_abs_z)) = z
-        .iter()
-        .map(|v| v.abs())
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-    else {
-        return;
-    };
-    let parameter = cal::PARAMETER_NAMES[at].to_string();
-    if max_abs_z > cal::halves::UNSTABLE_Z {
-        result
-            .calibration
-            .warnings
-            .push(Warning::unstable_across_window(&parameter, max_abs_z));
-    }
-    result.calibration.diagnostics.halves = Some(cal::Halves {
-        max_abs_z,
-        parameter,
-        z,
-        samples: [mid, data.samples.len() - mid],
+    if let Some(halves) = cal::halves::compare(
+        &first.calibration,
+        &second.calibration,
+        n_p,
+        [mid, data.samples.len() - mid],
         stride,
-    });
+    ) {
+        cal::halves::record(&mut result.calibration, halves);
+    }
 }
 
 /// Extra parameters of the model beyond (b, D), a lower bound for the halves' sizes.
