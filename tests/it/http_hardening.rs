@@ -150,8 +150,8 @@ async fn under_a_one_second_timeout_a_408_never_leaves_data_and_a_200_stores_eve
     let database = dir.path().join("magcal.db");
     let server = Binary::start(&database, &["--request-timeout-s", "1"]);
     server.create_sensor("sat", "mag").await;
-    let path = "/satellites/sat/sensors/mag/telemetry";
-    let (mut ok, mut timed_out) = (0, 0);
+    let url = format!("{}/satellites/sat/sensors/mag/telemetry", server.api);
+    let (mut ok, mut timed_out, mut reset) = (0, 0, 0);
     let (mut t0, mut expected) = (0u64, 0usize);
     // Batches that grow until several straddle the deadline, two at a time so that they
     // compete for the database, each in its own time range.
@@ -162,11 +162,31 @@ async fn under_a_one_second_timeout_a_408_never_leaves_data_and_a_200_stores_eve
         t0 += (n + n / 3 + n) as u64 + 10;
         let sends = batches.iter().map(|&(start, count)| {
             let body = csv(count, start, 100.0);
-            server.post_body(path, "text/csv", body)
+            let request = server.client.post(&url).header("content-type", "text/csv");
+            async move {
+                let r = request.body(body).send().await?;
+                let status = r.status().as_u16();
+                let text = r.text().await?;
+                Ok::<_, reqwest::Error>((status, serde_json::from_str(&text).unwrap_or_default()))
+            }
         });
         let answers = futures_util::future::join_all(sends).await;
-        let mut statuses = Vec::new();
-        for ((_, count), (status, v)) in batches.iter().zip(answers) {
+        let (mut statuses, mut unknown) = (Vec::new(), Vec::new());
+        for ((_, count), answer) in batches.iter().zip(answers) {
+            let (status, v): (u16, serde_json::Value) = match answer {
+                Ok(answer) => answer,
+                // A 408 sent while the body is still uploading closes the connection with
+                // unread data, and the kernel may reset it before the client reads the answer
+                // (HTTP/1.1 has no way round this). The outcome is then unknown to the client:
+                // all or nothing is what can be checked.
+                Err(e) => {
+                    reset += 1;
+                    unknown.push(*count);
+                    statuses.push((*count, 0));
+                    eprintln!("batch of {count}: no answer ({e})");
+                    continue;
+                }
+            };
             match status {
                 200 => {
                     ok += 1;
@@ -179,14 +199,29 @@ async fn under_a_one_second_timeout_a_408_never_leaves_data_and_a_200_stores_eve
                 }
                 other => panic!("batch of {count}: unexpected {other} {v}"),
             }
-            statuses.push((count, status));
+            statuses.push((*count, status));
         }
-        // Every 200 stored all of its batch and every 408 nothing (the batches do not overlap).
+        // Every 200 stored all of its batch and every 408 nothing (the batches do not overlap);
+        // a batch without an answer stored all of itself or nothing.
         let found = stored_rows(&database).await;
-        assert_eq!(found, expected, "stored rows after batches {statuses:?}");
+        let extra = found.checked_sub(expected).unwrap_or_else(|| {
+            panic!("stored rows {found} < {expected} after batches {statuses:?}")
+        });
+        let subsets = [0, 1, 2, 3].map(|mask: usize| {
+            (0..unknown.len())
+                .filter(|k| mask & (1 << k) != 0)
+                .map(|k| unknown[k])
+                .sum::<usize>()
+        });
+        assert!(
+            subsets.contains(&extra),
+            "stored rows {found}, expected {expected} plus whole unanswered batches {unknown:?}, \
+             after batches {statuses:?}"
+        );
+        expected = found;
         n *= 2;
     }
-    eprintln!("{ok} batches answered 200, {timed_out} answered 408");
+    eprintln!("{ok} batches answered 200, {timed_out} answered 408, {reset} got no answer");
     assert!(ok > 0, "no batch completed within 1 s");
     assert!(
         timed_out > 0,
