@@ -35,6 +35,7 @@ pub mod observability;
 pub mod quality;
 pub mod residuals;
 pub mod significance;
+pub mod vector;
 
 mod assemble;
 mod centered;
@@ -59,6 +60,10 @@ pub use model::{PARAMETER_NAMES, Params};
 pub use observability::Observability;
 pub use quality::{ChiSquare, Warning, WarningCode};
 pub use result::{Calibration, NoiseMethod, NoiseReport, ResidualRms, SampleCounts};
+pub use vector::{
+    Misalignment, ScalarCheck, VectorCalibration, VectorData, VectorError, VectorOptions,
+    VectorSample, calibrate_vector,
+};
 
 /// One calibration sample: the raw sensor vector B_k and the reference magnitude |R_k|, in the
 /// same units (nT in the service).
@@ -136,6 +141,10 @@ pub enum Method {
     TwoStep,
     /// TWOSTEP followed by the corrected-score step (consistent; the default).
     Consistent,
+    /// The attitude-aided vector fit ([`vector::calibrate_vector`]): the sensor model of
+    /// `consistent` plus the misalignment to the body frame, fitted on the three components
+    /// of the body-frame reference. [`calibrate`] refuses it (it needs the body reference).
+    Vector,
 }
 
 impl Method {
@@ -145,6 +154,7 @@ impl Method {
             Method::Centered => "centered",
             Method::TwoStep => "twostep",
             Method::Consistent => "consistent",
+            Method::Vector => "vector",
         }
     }
 }
@@ -183,8 +193,9 @@ impl FromStr for Method {
             "centered" => Ok(Method::Centered),
             "twostep" => Ok(Method::TwoStep),
             "consistent" => Ok(Method::Consistent),
+            "vector" => Ok(Method::Vector),
             other => Err(format!(
-                "unknown method {other:?} (expected consistent, twostep or centered)"
+                "unknown method {other:?} (expected consistent, twostep, centered or vector)"
             )),
         }
     }
@@ -339,6 +350,11 @@ pub fn calibrate(
     noise: Noise<'_>,
     options: &Options,
 ) -> Result<Calibration, CalibrationError> {
+    if options.method == Method::Vector {
+        return Err(CalibrationError::InvalidInput(
+            "the vector method needs the body-frame reference: use calibrate_vector".into(),
+        ));
+    }
     let mut calibration = match options.fit {
         Fit::Auto => auto::select(samples, noise, options)?,
         fit => calibrate_fit(samples, noise, options, fit)?,

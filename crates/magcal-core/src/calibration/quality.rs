@@ -165,6 +165,9 @@ pub enum WarningCode {
     RepeatedSamples,
     /// The symmetric fit's off-diagonal terms are not significant.
     Overparameterized,
+    /// The vector fit's bias or D differs from the scalar fit's on the same samples by more
+    /// than 4σ: the attitude, the time tags or the frames are suspect.
+    VectorScalarDisagree,
 }
 
 impl WarningCode {
@@ -189,6 +192,7 @@ impl WarningCode {
             WarningCode::PlanarField => "planar_field",
             WarningCode::RepeatedSamples => "repeated_samples",
             WarningCode::Overparameterized => "overparameterized",
+            WarningCode::VectorScalarDisagree => "vector_scalar_disagree",
         }
     }
 }
@@ -271,6 +275,16 @@ impl Warning {
         Self::new(
             WarningCode::CenteredDegenerate,
             "centered step degenerate: |R| is (nearly) constant, so only TWOSTEP's centre term fixes the overall scale",
+        )
+    }
+
+    /// The vector and scalar fits disagree on `parameter` by `z` σ.
+    pub fn vector_scalar_disagree(parameter: &str, z: f64) -> Self {
+        Self::new(
+            WarningCode::VectorScalarDisagree,
+            format!(
+                "the vector fit and the scalar fit of the same samples differ by {z:.1} sigma in {parameter}: the attitude (its convention or interpolation), the time tags or the frames are suspect"
+            ),
         )
     }
 

@@ -64,6 +64,7 @@ fn method_code(m: Method) -> u8 {
         Method::Centered => 1,
         Method::TwoStep => 2,
         Method::Consistent => 3,
+        Method::Vector => 4,
     }
 }
 
@@ -217,6 +218,7 @@ pub fn from_binary(bytes: &[u8]) -> Result<UplinkTable, UplinkError> {
         1 => Method::Centered,
         2 => Method::TwoStep,
         3 => Method::Consistent,
+        4 => Method::Vector,
         other => return Err(bad(METHOD, "method", format!("unknown code {other}"))),
     };
     let [fit] = take::<1>(bytes, FIT)?;

@@ -323,7 +323,9 @@ impl Report {
         match method {
             Method::Centered => &self.methods.centered,
             Method::TwoStep => &self.methods.twostep,
-            Method::Consistent => &self.methods.consistent,
+            // The scalar Monte Carlo does not run the vector fit; its sensor part is the
+            // consistent estimator's.
+            Method::Consistent | Method::Vector => &self.methods.consistent,
         }
     }
 
