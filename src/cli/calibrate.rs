@@ -6,7 +6,9 @@
 //! or `x_ecef_nt,y_ecef_nt,z_ecef_nt`. So the output of either command is calibration input
 //! as it is. With `consistent` (the default) the flight model reads `time`, a position and
 //! every other column as an auxiliary channel (see `flight`), except the reference field and
-//! position columns ([`NOT_CHANNELS`]); `twostep` and `centered` ignore other columns. Units are whatever
+//! position columns ([`NOT_CHANNELS`]); `twostep` and `centered` ignore other columns; `vector`
+//! reads the body-frame reference `rbx_nt,rby_nt,rbz_nt`, the `--aux` channels and, with
+//! `--time-shift`, `time` (see `vector`). Units are whatever
 //! the file uses, as long as they agree with `--sigma-nt`. Output: a text report, or the JSON of `docs/formats.md#calibration-json` with `--format json`.
 
 use std::fmt::Write as _;
@@ -22,6 +24,7 @@ use super::columns::{self, Selection};
 use super::{CliError, TextOrJson, input_name, read_input};
 
 mod flight;
+mod vector;
 
 /// Arguments of `magcal calibrate`.
 #[derive(Debug, clap::Args)]
@@ -30,7 +33,8 @@ pub struct Args {
     /// total_nt (or the ECEF vector rx_nt,ry_nt,rz_nt or x_ecef_nt,y_ecef_nt,z_ecef_nt).
     #[arg(long)]
     pub input: PathBuf,
-    /// Estimator: consistent (default), twostep or centered.
+    /// Estimator: consistent (default), twostep, centered, or vector (attitude-aided: needs
+    /// the body-frame reference rbx_nt,rby_nt,rbz_nt of `magcal reference --attitude`).
     #[arg(long, default_value = "consistent")]
     pub method: Method,
     /// Parameters to estimate: symmetric (default, 9), diagonal (6), bias (3) or auto (the
@@ -73,11 +77,21 @@ pub struct Args {
     /// Exclude samples where this channel is non-zero.
     #[arg(long)]
     pub mask_channel: Option<String>,
+    /// With --method vector: estimate the time shift of the magnetometer's time tags (needs
+    /// the `time` column).
+    #[arg(long)]
+    pub time_shift: bool,
 }
 
 /// Runs `magcal calibrate`.
 pub fn run(args: &Args) -> Result<(), CliError> {
     let (model, index_file) = model_options(args)?;
+    if args.method == Method::Vector {
+        return vector::run(args, &model);
+    }
+    if args.time_shift {
+        return Err(CliError::BadInput("--time-shift needs --method vector".into()));
+    }
     if args.method == Method::Consistent {
         return flight::run(args, &model, index_file.as_deref());
     }
@@ -191,8 +205,8 @@ pub const VECTOR_COLUMNS: [[&str; 3]; 2] = [
 
 /// The columns that are never auxiliary channels: the time, the measured field, the
 /// reference field in every form `magcal field` and `magcal reference` write it (magnitude,
-/// ECEF vector, NED components) and the position (ECEF, geodetic, velocity).
-pub const NOT_CHANNELS: [&str; 24] = [
+/// ECEF vector, NED components, body-frame vector) and the position (ECEF, geodetic, velocity).
+pub const NOT_CHANNELS: [&str; 27] = [
     "time",
     "bx_nt",
     "by_nt",
@@ -217,6 +231,9 @@ pub const NOT_CHANNELS: [&str; 24] = [
     "vx_km_s",
     "vy_km_s",
     "vz_km_s",
+    "rbx_nt",
+    "rby_nt",
+    "rbz_nt",
 ];
 
 /// Where the reference field is in a header.
@@ -374,7 +391,14 @@ pub fn report(c: &Calibration) -> String {
     for (i, name) in c.estimated.iter().enumerate() {
         let _ = writeln!(s, "{name:<10} {:>18.9} {:>14.3e}", values[i], c.sigma3[i]);
     }
-    let _ = writeln!(s, "\ncorrection I+D (calibrated = (I+D)·B − b):");
+    if c.method == Method::Vector {
+        let _ = writeln!(
+            s,
+            "\ncorrection C = Q(I+D) (body-frame field = C·B − Q·b − Σ Q·c_j·Δx_j):"
+        );
+    } else {
+        let _ = writeln!(s, "\ncorrection I+D (calibrated = (I+D)·B − b):");
+    }
     for row in &c.correction {
         let _ = writeln!(s, "  [{:>14.9} {:>14.9} {:>14.9}]", row[0], row[1], row[2]);
     }

@@ -85,6 +85,18 @@ pub struct Args {
     /// Output format.
     #[arg(long, value_enum, default_value = "csv")]
     pub format: Format,
+    /// Attitude file (CCSDS AEM, or the attitude CSV time,qw,qx,qy,qz with
+    /// --attitude-frame): adds the reference field in the body frame, rbx_nt,rby_nt,rbz_nt;
+    /// instants without attitude (outside its span, or in a gap) are left out and counted on
+    /// stderr.
+    #[arg(long)]
+    pub attitude: Option<PathBuf>,
+    /// Reference frame of an attitude CSV: EME2000, GCRF, ICRF or ITRF (an AEM names its own).
+    #[arg(long, requires = "attitude")]
+    pub attitude_frame: Option<String>,
+    /// Largest distance of an instant from the nearest attitude record, s (default 10).
+    #[arg(long, requires = "attitude", default_value_t = crate::attitude::body::DEFAULT_MAX_GAP_S)]
+    pub max_attitude_gap_s: f64,
 }
 
 /// Runs `magcal reference`.
@@ -98,7 +110,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let bad = |e: CsvError| CliError::BadInput(format!("{times_file}: {e}"));
     let (header, body) = columns::header(&text).map_err(bad)?;
     let time = header.require("time").map_err(bad)?;
-    if let Some(clash) = OUTPUT_COLUMNS.iter().find(|c| header.position(c).is_some()) {
+    if let Some(clash) = OUTPUT_COLUMNS
+        .iter()
+        .chain(&BODY_COLUMNS)
+        .find(|c| header.position(c).is_some())
+    {
         return Err(bad(CsvError::at_cell(
             0,
             clash,
@@ -118,13 +134,26 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         )));
     }
     let model = Igrf14::get();
-    let samples = reference::reference_field(&ephemeris, model, &read.times)
+    let mut samples = reference::reference_field(&ephemeris, model, &read.times)
         .map_err(|e| map_error(&times_file, &read.lines, e))?;
+    let mut rows = read.rows;
+    let body = match &args.attitude {
+        None => None,
+        Some(path) => {
+            let (kept, body) = body_reference(args, path, &ephemeris, &samples)?;
+            samples = keep(samples, &kept);
+            rows = keep(rows, &kept);
+            Some(body)
+        }
+    };
     match args.format {
         Format::Csv => {
             let mut stdout = std::io::stdout().lock();
             let mut head = header.names().join(",");
-            for c in OUTPUT_COLUMNS {
+            for c in OUTPUT_COLUMNS
+                .iter()
+                .chain(body.as_ref().map_or(&[][..], |_| &BODY_COLUMNS[..]))
+            {
                 head.push(',');
                 head.push_str(c);
             }
@@ -137,7 +166,8 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                     .par_iter()
                     .map(|&start| {
                         let end = (start + PIECE_ROWS).min(samples.len());
-                        csv_rows(&read.rows[start..end], &samples[start..end])
+                        let body = body.as_ref().map(|b| &b[start..end]);
+                        csv_rows(&rows[start..end], &samples[start..end], body)
                     })
                     .collect();
                 for piece in pieces {
@@ -147,7 +177,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             stdout.flush().map_err(output_error)
         }
         Format::Json => {
-            let out = json(args, &ephemeris, model, &samples)?;
+            let out = json(args, &ephemeris, model, &samples, body.as_deref())?;
             super::write_stdout(out.as_bytes())
         }
     }
@@ -217,15 +247,79 @@ pub const OUTPUT_COLUMNS: [&str; 10] = [
     "x_km", "y_km", "z_km", "lat_deg", "lon_deg", "alt_km", "rx_nt", "ry_nt", "rz_nt", "r_nt",
 ];
 
+/// The columns `--attitude` adds: the reference field in the body frame, nT.
+pub const BODY_COLUMNS: [&str; 3] = ["rbx_nt", "rby_nt", "rbz_nt"];
+
+/// The elements of `v` whose `kept` flag is set.
+fn keep<T>(v: Vec<T>, kept: &[bool]) -> Vec<T> {
+    v.into_iter()
+        .zip(kept)
+        .filter(|(_, k)| **k)
+        .map(|(x, _)| x)
+        .collect()
+}
+
+/// The body-frame reference of `samples` through the attitude file at `path`: which samples
+/// have attitude, and their body-frame fields in order. Counts of those left out go to stderr.
+fn body_reference(
+    args: &Args,
+    path: &std::path::Path,
+    ephemeris: &Ephemeris,
+    samples: &[ReferenceSample],
+) -> Result<(Vec<bool>, Vec<[f64; 3]>), CliError> {
+    use crate::attitude::body::{BodyOptions, reference_samples_to_body};
+    let file = input_name(path);
+    let text = read_input(path)?;
+    let frame = match &args.attitude_frame {
+        None => None,
+        Some(name) => Some(crate::attitude::supported_frame(name).ok_or_else(|| {
+            CliError::BadInput(format!(
+                "--attitude-frame {name:?}: unknown frame (expected EME2000, GCRF, ICRF or ITRF)"
+            ))
+        })?),
+    };
+    let history = crate::attitude::parse_attitude(&text, frame)
+        .map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
+    let options = BodyOptions {
+        max_gap_s: args.max_attitude_gap_s,
+        ..BodyOptions::default()
+    };
+    let body = reference_samples_to_body(
+        &history,
+        ephemeris.earth_orientation(),
+        samples,
+        &options,
+    )
+    .map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
+    if body.outside_span + body.in_gap > 0 {
+        eprintln!(
+            "magcal: note: {file}: {} instants outside the attitude span and {} farther than {} s from an attitude record are left out",
+            body.outside_span, body.in_gap, options.max_gap_s
+        );
+    }
+    if body.used == 0 {
+        return Err(CliError::BadInput(format!(
+            "{file}: no instant of the times file has attitude"
+        )));
+    }
+    let kept: Vec<bool> = body.field_body_nt.iter().map(Option::is_some).collect();
+    let fields = body.field_body_nt.into_iter().flatten().collect();
+    Ok((kept, fields))
+}
+
 /// The CSV header when the times file has only the `time` column.
 pub const CSV_HEADER: &str = "time,x_km,y_km,z_km,lat_deg,lon_deg,alt_km,rx_nt,ry_nt,rz_nt,r_nt";
 
 /// The CSV lines of `samples`: each the row of the times file, then the output columns (km to
 /// 1 mm, degrees to 1e-8, nT to 0.001).
-fn csv_rows(rows: &[std::borrow::Cow<'_, str>], samples: &[ReferenceSample]) -> String {
+fn csv_rows(
+    rows: &[std::borrow::Cow<'_, str>],
+    samples: &[ReferenceSample],
+    body: Option<&[[f64; 3]]>,
+) -> String {
     let mut out =
-        String::with_capacity(samples.len() * (150 + rows.first().map_or(0, |r| r.len())));
-    for (row, s) in rows.iter().zip(samples) {
+        String::with_capacity(samples.len() * (180 + rows.first().map_or(0, |r| r.len())));
+    for (k, (row, s)) in rows.iter().zip(samples).enumerate() {
         out.push_str(row);
         let g = &s.geodetic;
         for v in s.position_itrf_km {
@@ -238,6 +332,11 @@ fn csv_rows(rows: &[std::borrow::Cow<'_, str>], samples: &[ReferenceSample]) -> 
             push_fixed(&mut out, v, 3);
         }
         push_fixed(&mut out, s.magnitude_nt, 3);
+        if let Some(b) = body.and_then(|b| b.get(k)) {
+            for v in b {
+                push_fixed(&mut out, *v, 3);
+            }
+        }
         out.push('\n');
     }
     out
@@ -313,6 +412,8 @@ struct JsonSample {
     field_ecef_nt: [f64; 3],
     field_ned_nt: [f64; 3],
     r_nt: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    field_body_nt: Option<[f64; 3]>,
 }
 
 fn json(
@@ -320,6 +421,7 @@ fn json(
     ephemeris: &Ephemeris,
     model: &dyn FieldModel,
     samples: &[ReferenceSample],
+    body: Option<&[[f64; 3]]>,
 ) -> Result<String, CliError> {
     let doc = JsonOut {
         model: model.name(),
@@ -337,7 +439,8 @@ fn json(
         },
         samples: samples
             .iter()
-            .map(|s| JsonSample {
+            .enumerate()
+            .map(|(k, s)| JsonSample {
                 time: s.time.to_rfc3339(),
                 position_itrf_km: s.position_itrf_km,
                 lat_deg: s.geodetic.lat_deg,
@@ -346,6 +449,7 @@ fn json(
                 field_ecef_nt: s.field_ecef_nt,
                 field_ned_nt: s.field_ned_nt,
                 r_nt: s.magnitude_nt,
+                field_body_nt: body.and_then(|b| b.get(k).copied()),
             })
             .collect(),
     };

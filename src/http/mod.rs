@@ -361,12 +361,17 @@ pub enum FitName {
 }
 
 /// The estimator and fit kind of a request: the service defaults (`consistent`, `symmetric`)
-/// when absent, 422 for an unknown name.
+/// when absent, 422 for an unknown name and for `vector` (no attitude input in the service yet).
 pub fn method_and_fit(method: Option<&str>, fit: Option<&str>) -> Result<(Method, Fit), ApiError> {
     let method = method
         .unwrap_or(Method::Consistent.as_str())
         .parse()
         .map_err(ApiError::Unprocessable)?;
+    if method == Method::Vector {
+        return Err(ApiError::Unprocessable(
+            "method vector: the service has no attitude input yet; run the vector fit with magcal calibrate --method vector".into(),
+        ));
+    }
     let fit = fit
         .unwrap_or(Fit::Symmetric.as_str())
         .parse()

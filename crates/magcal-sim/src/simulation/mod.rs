@@ -17,6 +17,7 @@
 //! | [`report`] | the report: JSON and markdown with the paper's Tables 2 and 3 beside ours |
 //! | [`plots`] | SVG figures of the estimates run by run |
 //! | [`dataset`] | one simulated pass as service inputs: telemetry CSV, OEM, truth JSON |
+//! | [`vector`] | the vector case: misalignment, magnetorquer coupling, an AEM with star-tracker noise |
 //!
 //! Pure and deterministic for a given seed: no I/O, no clock (the CLI writes the files). Units:
 //! nT for fields and b, km, seconds; angles in degrees at the interface.
@@ -31,6 +32,7 @@ pub mod plots;
 pub mod profiles;
 pub mod report;
 pub mod sensor;
+pub mod vector;
 
 use std::fmt;
 use std::str::FromStr;
