@@ -90,7 +90,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         return vector::run(args, &model);
     }
     if args.time_shift {
-        return Err(CliError::BadInput("--time-shift needs --method vector".into()));
+        return Err(CliError::BadInput(
+            "--time-shift needs --method vector".into(),
+        ));
     }
     if args.method == Method::Consistent {
         return flight::run(args, &model, index_file.as_deref());

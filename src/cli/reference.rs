@@ -284,13 +284,9 @@ fn body_reference(
         max_gap_s: args.max_attitude_gap_s,
         ..BodyOptions::default()
     };
-    let body = reference_samples_to_body(
-        &history,
-        ephemeris.earth_orientation(),
-        samples,
-        &options,
-    )
-    .map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
+    let body =
+        reference_samples_to_body(&history, ephemeris.earth_orientation(), samples, &options)
+            .map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
     if body.outside_span + body.in_gap > 0 {
         eprintln!(
             "magcal: note: {file}: {} instants outside the attitude span and {} farther than {} s from an attitude record are left out",

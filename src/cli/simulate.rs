@@ -98,6 +98,24 @@ pub struct SimulateArgs {
     /// Turn the estimators' outlier rejection on (off by default: the noise is Gaussian).
     #[arg(long)]
     pub robust: bool,
+    /// What --write-dataset simulates: scalar (the sensor alone, default) or vector (the
+    /// sensor misaligned by 1 deg to the body, two magnetorquer currents coupling into it, and
+    /// an attitude AEM with star-tracker noise: telemetry.csv, orbit.oem, attitude.aem,
+    /// truth.json).
+    #[arg(long, value_enum, default_value_t = Case::Scalar)]
+    pub case: Case,
+    /// Star-tracker noise of the vector case, arcsec (1 sigma per axis).
+    #[arg(long, default_value_t = simulation::vector::VectorCase::default().star_tracker_sigma_arcsec)]
+    pub star_tracker_sigma_arcsec: f64,
+}
+
+/// The data set `--write-dataset` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Case {
+    /// The sensor alone (b, D, noise).
+    Scalar,
+    /// The attitude-aided case: misalignment, magnetorquer coupling, attitude file.
+    Vector,
 }
 
 const AFTER_HELP: &str = "\
@@ -138,6 +156,23 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
     let settings = settings(args)?;
     if args.profile == Some(ProfileChoice::Flight) {
         return run_flight(args, flight_settings(args, settings));
+    }
+    if args.case == Case::Vector {
+        let Some(dir) = &args.write_dataset else {
+            return Err(CliError::BadInput(
+                "--case vector writes a data set: give --write-dataset DIR".into(),
+            ));
+        };
+        if args.profile.is_some_and(|p| p != ProfileChoice::Orbit) {
+            return Err(CliError::BadInput(
+                "--case vector writes an orbital pass; it cannot be combined with another --profile".into(),
+            ));
+        }
+        let case = simulation::vector::VectorCase {
+            star_tracker_sigma_arcsec: args.star_tracker_sigma_arcsec,
+            ..simulation::vector::VectorCase::default()
+        };
+        return write_vector_dataset(dir, &settings, &case, args.format);
     }
     if let Some(dir) = &args.write_dataset {
         if args.profile == Some(ProfileChoice::Spherical) {
@@ -395,6 +430,40 @@ fn write_dataset(dir: &Path, settings: &Settings, format: MarkdownOrJson) -> Res
             names.join(", "),
             data.samples,
             data.states,
+            dir.display()
+        ),
+    };
+    super::print_line(&out)
+}
+
+fn write_vector_dataset(
+    dir: &Path,
+    settings: &Settings,
+    case: &simulation::vector::VectorCase,
+    format: MarkdownOrJson,
+) -> Result<(), CliError> {
+    let data = simulation::vector::pass(settings, case).map_err(|e| match e {
+        simulation::SimulationError::Setting { name, reason } => {
+            CliError::BadInput(format!("--{}: {reason}", name.replace('_', "-")))
+        }
+        other => CliError::BadInput(other.to_string()),
+    })?;
+    create_dir(dir)?;
+    for (name, contents) in data.files() {
+        write_file(&dir.join(name), contents)?;
+    }
+    let names: Vec<&str> = data.files().iter().map(|(n, _)| *n).collect();
+    let out = match format {
+        MarkdownOrJson::Json => serde_json::json!({
+            "directory": dir.display().to_string(),
+            "files": names,
+            "samples": data.samples,
+        })
+        .to_string(),
+        MarkdownOrJson::Markdown => format!(
+            "wrote {} ({} samples) to {}",
+            names.join(", "),
+            data.samples,
             dir.display()
         ),
     };

@@ -18,6 +18,7 @@ mod cli_field;
 mod cli_flight;
 mod cli_pipeline;
 mod cli_simulate;
+mod cli_vector;
 mod console;
 mod ephemeris_stitching;
 mod flight_calibration;

@@ -61,7 +61,10 @@ fn read(text: &str, vector: &VectorOptions) -> Result<(VectorData, Vec<usize>), 
         let at = |i: usize| c.numbers[i][k];
         let reference_body = [at(3), at(4), at(5)];
         if reference_body == [0.0; 3] {
-            return Err(CsvError::at_line(c.lines[k], "body-frame reference is zero"));
+            return Err(CsvError::at_line(
+                c.lines[k],
+                "body-frame reference is zero",
+            ));
         }
         samples.push(VectorSample {
             measured: [at(0), at(1), at(2)],
@@ -140,9 +143,10 @@ fn map_vector_error(file: &str, lines: &[usize], e: VectorError) -> CliError {
         VectorError::Calibration(c) | VectorError::Scalar(FlightError::Calibration(c)) => {
             map_error(file, lines, c)
         }
-        VectorError::NonFinite { what, index } => {
-            CliError::BadInput(format!("{file}: line {}: {what} is not finite", line(index)))
-        }
+        VectorError::NonFinite { what, index } => CliError::BadInput(format!(
+            "{file}: line {}: {what} is not finite",
+            line(index)
+        )),
         VectorError::TimeNotIncreasing { index } => CliError::BadInput(format!(
             "{file}: line {}, column \"time\": the time tags must increase for --time-shift",
             line(index)

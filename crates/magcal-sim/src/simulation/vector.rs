@@ -253,7 +253,7 @@ fn truth_json(settings: &Settings, case: &VectorCase, samples: usize) -> String 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use magcal_core::attitude::{aem, reference_to_body, BodyOptions};
+    use magcal_core::attitude::{BodyOptions, aem, reference_to_body};
     use magcal_core::orbit::EarthOrientation;
     use magcal_core::time::Epoch;
 
@@ -284,7 +284,10 @@ mod tests {
         assert_eq!(body.used, 61);
         for (got, want) in body.field_body_nt.iter().zip(&profile.fields_body_nt) {
             let got = got.unwrap();
-            let err = (0..3).map(|i| (got[i] - want[i]).powi(2)).sum::<f64>().sqrt();
+            let err = (0..3)
+                .map(|i| (got[i] - want[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
             // 5 arcsec of noise on a field below 60 µT: well under 10 nT.
             assert!(err < 10.0, "{got:?} vs {want:?}");
         }
