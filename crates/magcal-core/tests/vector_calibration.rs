@@ -6,6 +6,9 @@
 //! symmetric D, a 1° misalignment about an oblique axis, two magnetorquer currents coupling
 //! into it, and (where asked) a 0.2 s error of its time tags.
 
+// Index loops read like the formulas.
+#![allow(clippy::needless_range_loop)]
+
 use magcal_core::calibration::flight::{AuxTerm, Channel};
 use magcal_core::calibration::vector::reference_rate;
 use magcal_core::calibration::vector::rotation;
@@ -84,7 +87,7 @@ fn truth() -> Truth {
 fn reference(t: f64, attitude_error: Option<&M3>) -> V3 {
     let r_e = 6371.2;
     let radius: f64 = 6778.0;
-    let n = (398_600.4418_f64 / radius.powi(3)).sqrt();
+    let n = (398_600.441_8_f64 / radius.powi(3)).sqrt();
     let (inc, u) = (51.6_f64.to_radians(), n * t);
     let r_hat = [u.cos(), u.sin() * inc.cos(), u.sin() * inc.sin()];
     let m_hat = rotation::exp(&[0.17, 0.05, 0.0]);

@@ -14,7 +14,7 @@ use crate::calibration::{Calibration, Method, PARAMETER_NAMES};
 
 use rayon::prelude::*;
 
-use super::fit::{self, Context, Fit, Model, NoiseMode, Prepared, Rows, Sums};
+use super::fit::{self, Context, Fit, Layout, Model, NoiseMode, Prepared, Rows, Sums};
 use super::types::{Misalignment, VectorCalibration};
 
 /// Names of the full parameter vector (the nine of (b, D) first).
@@ -73,7 +73,6 @@ fn serial(prep: &Prepared, included: &[bool], model: &Model, levels: Levels) -> 
         / 3.0;
     let used = included.iter().filter(|i| **i).count();
     let lags = diagnostics::newey_west_lags(used, lag1);
-    let ratio = levels.white / levels.total;
     let s = diagnostics::chunked_newey_west(
         included,
         n,
@@ -81,11 +80,7 @@ fn serial(prep: &Prepared, included: &[bool], model: &Model, levels: Levels) -> 
         || (vec![0.0; nf], vec![0.0; n]),
         |(f, psi), k, push| {
             prep.features(k, f);
-            let r = fit::residual(&model.m, f);
-            for a in 0..n {
-                let j = fit::residual(&model.dm[a], f);
-                psi[a] = linalg::dot(&j, &r) / levels.total - ratio * model.kappa[a];
-            }
+            scores(&prep.layout, model, levels, f, psi);
             push(psi);
         },
     );
@@ -95,6 +90,74 @@ fn serial(prep: &Prepared, included: &[bool], model: &Model, levels: Levels) -> 
         lags,
         s,
     }
+}
+
+/// ψ_k = J̃_kᵀ r̃_k / s_t² − (s_w²/s_t²) κ of the sample with features `f`, written into
+/// `psi`, from the columns of J̃_k in closed form (module `fit`): −r̃ for b; r̃_u E_v + r̃_v E_u
+/// for D_uv; J_lᵀ (R'_k × Q r̃) for θ (R' = R + δt Ṙ); −r̃ Δx_j for c_j; −(Q r̃)·Ṙ for δt.
+#[inline(always)]
+fn scores(layout: &Layout, model: &Model, levels: Levels, f: &[f64], psi: &mut [f64]) {
+    let r = fit::residual(&model.m, f);
+    let e = [f[0], f[1], f[2]];
+    let rc = layout.r_col();
+    let mut rp = [f[rc], f[rc + 1], f[rc + 2]];
+    let rdot = if layout.time_shift {
+        let dc = layout.rdot_col();
+        [f[dc], f[dc + 1], f[dc + 2]]
+    } else {
+        [0.0; 3]
+    };
+    for i in 0..3 {
+        rp[i] += model.dt * rdot[i];
+    }
+    psi[0] = -r[0];
+    psi[1] = -r[1];
+    psi[2] = -r[2];
+    const D_ENTRIES: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+    for (a, &(u, v)) in D_ENTRIES[..layout.base - 3].iter().enumerate() {
+        psi[3 + a] = if u == v {
+            r[u] * e[u]
+        } else {
+            r[u] * e[v] + r[v] * e[u]
+        };
+    }
+    let body = linalg::mat_vec(&model.q, &r);
+    let x = [
+        rp[1] * body[2] - rp[2] * body[1],
+        rp[2] * body[0] - rp[0] * body[2],
+        rp[0] * body[1] - rp[1] * body[0],
+    ];
+    let t = layout.theta_at();
+    for l in 0..3 {
+        psi[t + l] = (0..3).map(|i| model.jl[i][l] * x[i]).sum();
+    }
+    for j in 0..layout.aux {
+        let dx = f[layout.aux_col(j)];
+        let c = layout.c_at(j);
+        for i in 0..3 {
+            psi[c + i] = -r[i] * dx;
+        }
+    }
+    if layout.time_shift {
+        psi[layout.dt_at()] = -linalg::dot(&body, &rdot);
+    }
+    let ratio = levels.white / levels.total;
+    for (p, k) in psi.iter_mut().zip(&model.kappa) {
+        *p = *p / levels.total - ratio * k;
+    }
+}
+
+/// [`scores`] into a new vector (tests).
+#[cfg(test)]
+pub(crate) fn scores_for_tests(
+    layout: &Layout,
+    model: &Model,
+    levels: Levels,
+    f: &[f64],
+) -> Vec<f64> {
+    let mut psi = vec![0.0; layout.dim()];
+    scores(layout, model, levels, f, &mut psi);
+    psi
 }
 
 /// The 9×9 (b, D) block of an n×n matrix in the iteration's order (zeros where not

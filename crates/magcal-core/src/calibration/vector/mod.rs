@@ -23,14 +23,18 @@
 //! which every iteration is computed exactly, without another pass.
 
 mod assemble;
+mod checks;
 mod fit;
+mod model;
 pub mod rotation;
+mod samples;
 mod types;
 
 #[cfg(test)]
 mod tests;
 
-pub use fit::{calibrate_vector, reference_rate};
+pub use fit::calibrate_vector;
+pub use samples::reference_rate;
 pub use types::{
     Misalignment, ScalarCheck, VectorCalibration, VectorData, VectorError, VectorOptions,
     VectorSample,

@@ -56,3 +56,31 @@ fn layouts_place_theta_channels_and_time_shift() {
     );
     assert_eq!(layout.features(), 3 + 1 + 1 + 3 + 3);
 }
+
+/// The closed-form scores of the diagnostics equal J̃_kᵀ r̃_k from the model's derivatives.
+#[test]
+fn closed_form_scores_match_the_model_derivatives() {
+    use crate::calibration::noise::Levels;
+    let layout = Layout {
+        base: 9,
+        aux: 2,
+        time_shift: true,
+    };
+    let t = theta(&layout);
+    let m = fit::model(&layout, &t);
+    let mut f: Vec<f64> = (0..layout.features())
+        .map(|i| 0.3 + (i as f64 * 0.77).cos())
+        .collect();
+    f[3] = 1.0; // the constant feature
+    let levels = Levels {
+        white: 0.5,
+        total: 2.0,
+    };
+    let got = super::assemble::scores_for_tests(&layout, &m, levels, &f);
+    let r = fit::residual(&m.m, &f);
+    for a in 0..layout.dim() {
+        let j = fit::residual(&m.dm[a], &f);
+        let want = (j[0] * r[0] + j[1] * r[1] + j[2] * r[2]) / 2.0 - 0.25 * m.kappa[a];
+        assert!((got[a] - want).abs() < 1e-12, "{a}: {} vs {want}", got[a]);
+    }
+}
