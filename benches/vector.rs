@@ -109,10 +109,6 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("vector");
     group.throughput(Throughput::Elements(N as u64));
     group.sample_size(10);
-    if std::env::var("VECTOR_ONCE").is_ok() {
-        calibrate_vector(&vector, noise, &options, &vector_options).expect("fit");
-        return;
-    }
     group.bench_function("vector-2aux", |b| {
         b.iter(|| {
             calibrate_vector(black_box(&vector), noise, &options, &vector_options).expect("fit")
