@@ -11,7 +11,8 @@
 //!   comparison.
 //!
 //! Run: `cargo bench --bench cli` (a few minutes; `MAGCAL_BENCH_PIPELINE=N` changes the
-//! pipeline's size).
+//! pipeline's size; `MAGCAL_BENCH_INPUTS=DIR` writes the inputs to DIR and stops, for
+//! running the commands by hand).
 
 #[path = "../tests/it/support/mod.rs"]
 mod support;
@@ -156,18 +157,25 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(1_000_000);
     let dir = tempfile::tempdir().unwrap();
-    eprintln!("generating the inputs ...");
+    // `MAGCAL_BENCH_INPUTS=DIR`: the inputs are written to DIR and kept (for profiling the
+    // commands by hand), and nothing is measured.
+    let keep = std::env::var_os("MAGCAL_BENCH_INPUTS").map(PathBuf::from);
+    let base = keep.clone().unwrap_or_else(|| dir.path().to_path_buf());
+    eprintln!("generating the inputs in {} ...", base.display());
     let small = dataset(100_000, 1.0, 3);
-    let samples = write(dir.path(), "samples.csv", &samples_csv(&small));
+    let samples = write(&base, "samples.csv", &samples_csv(&small));
     let points = write(
-        dir.path(),
+        &base,
         "points.csv",
         &points_csv(&dataset(200_000, 0.5, 4)),
     );
     let pass = dataset(pipeline, 0.1, 7);
-    let oem = write(dir.path(), "orbit.oem", &pass.oem);
-    let telemetry = write(dir.path(), "telemetry.csv", &quantized(&pass.telemetry_csv));
+    let oem = write(&base, "orbit.oem", &pass.oem);
+    let telemetry = write(&base, "telemetry.csv", &quantized(&pass.telemetry_csv));
     drop(pass);
+    if keep.is_some() {
+        return;
+    }
     let s = |p: &PathBuf| p.to_str().unwrap().to_string();
     let (samples, points, oem, telemetry) = (s(&samples), s(&points), s(&oem), s(&telemetry));
 
