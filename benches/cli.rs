@@ -164,11 +164,7 @@ fn main() {
     eprintln!("generating the inputs in {} ...", base.display());
     let small = dataset(100_000, 1.0, 3);
     let samples = write(&base, "samples.csv", &samples_csv(&small));
-    let points = write(
-        &base,
-        "points.csv",
-        &points_csv(&dataset(200_000, 0.5, 4)),
-    );
+    let points = write(&base, "points.csv", &points_csv(&dataset(200_000, 0.5, 4)));
     let pass = dataset(pipeline, 0.1, 7);
     let oem = write(&base, "orbit.oem", &pass.oem);
     let telemetry = write(&base, "telemetry.csv", &quantized(&pass.telemetry_csv));

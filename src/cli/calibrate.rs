@@ -19,7 +19,7 @@ use crate::calibration::{
 use crate::tabular::{CsvError, Header};
 
 use super::columns::{self, Selection};
-use super::{CliError, TextOrJson, input_name, read_input};
+use super::{CliError, TextOrJson, input_name, read_text};
 
 mod flight;
 
@@ -87,9 +87,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         ));
     }
     let file = input_name(&args.input);
-    let text = read_input(&args.input)?;
-    let (samples, lines) =
-        read_samples(&text).map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
+    let text = read_text(&args.input)?;
+    let (samples, lines) = read_samples_in(&text.segments())
+        .map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
     check_enough(&file, samples.len(), args.fit)?;
     let options = options(args)?;
     let noise = match args.sigma_nt {
@@ -251,7 +251,12 @@ pub(super) const NO_REFERENCE: &str = "missing the reference field: need r_nt (o
 
 /// Reads the samples and the line number of each.
 pub fn read_samples(text: &str) -> Result<(Vec<Sample>, Vec<usize>), CsvError> {
-    let (header, body) = columns::header(text)?;
+    read_samples_in(&[text])
+}
+
+/// [`read_samples`] of a text in consecutive segments of whole lines (see [`columns::read`]).
+pub fn read_samples_in(segments: &[&str]) -> Result<(Vec<Sample>, Vec<usize>), CsvError> {
+    let (header, body) = columns::header(segments.first().copied().unwrap_or_default())?;
     let b = [
         header.require("bx_nt")?,
         header.require("by_nt")?,
@@ -274,7 +279,7 @@ pub fn read_samples(text: &str) -> Result<(Vec<Sample>, Vec<usize>), CsvError> {
         time: None,
         keep_rows: false,
     };
-    let c = columns::read(text, &header, body, selection)?;
+    let c = columns::read(segments, &header, body, selection)?;
     let n = c.len();
     let mut samples = Vec::with_capacity(n);
     for k in 0..n {

@@ -72,26 +72,35 @@ pub fn header(text: &str) -> Result<(Header, usize), CsvError> {
     Ok((header, start + skip))
 }
 
-/// Reads the selected columns of `text` (whose header is `header`, its body at `body_start`),
-/// by the fast reader when it can and by the general one otherwise.
+/// Reads the selected columns of the text whose consecutive `segments` (runs of whole lines,
+/// the first holding the header `header` with its body at `body_start`; one segment for a
+/// file, several for standard input read in blocks, see [`Text`]), by the fast reader when it
+/// can and by the general one otherwise.
 pub fn read<'a>(
-    text: &'a str,
+    segments: &[&'a str],
     header: &Header,
     body_start: usize,
     selection: Selection<'_>,
 ) -> Result<Columns<'a>, CsvError> {
-    let header_line = content_lines(text).next().map_or(1, |(l, _)| l);
-    let body = text.get(body_start..).unwrap_or_default();
+    let first = segments.first().copied().unwrap_or_default();
+    let header_line = content_lines(first).next().map_or(1, |(l, _)| l);
+    let mut body = Vec::with_capacity(segments.len());
+    body.push(first.get(body_start..).unwrap_or_default());
+    body.extend(segments.iter().skip(1).copied());
     // The first body line's number: the header line plus the line ends between them.
     let first_line = header_line + 1;
-    if let Some(columns) = fast(body, first_line, header.names().len(), selection) {
+    if let Some(columns) = fast(&body, first_line, header.names().len(), selection) {
         return Ok(columns);
     }
-    general(text, selection)
+    match segments {
+        [one] => general(one, selection),
+        _ => general(&segments.concat(), selection),
+    }
 }
 
-/// The general reader: the table's rules and its errors.
-fn general<'a>(text: &'a str, selection: Selection<'_>) -> Result<Columns<'a>, CsvError> {
+/// The general reader: the table's rules and its errors (its rows are owned, so the result
+/// does not borrow `text`).
+fn general<'a>(text: &str, selection: Selection<'_>) -> Result<Columns<'a>, CsvError> {
     let table = Table::parse(text)?;
     let mut out = Columns {
         numbers: vec![Vec::with_capacity(table.len()); selection.numbers.len()],
@@ -127,7 +136,7 @@ struct Slots<'o, 'a> {
 /// size and every piece parses straight into its own rows of them (no per-piece buffers, no
 /// copy to join them).
 fn fast<'a>(
-    body: &'a str,
+    body: &[&'a str],
     first_line: usize,
     fields: usize,
     selection: Selection<'_>,
@@ -148,11 +157,26 @@ fn fast<'a>(
         }
         *role = Role::Time;
     }
-    let pieces = cut(body.as_bytes());
+    // Pieces of about PIECE_BYTES, each a run of whole lines of one segment. Only the last
+    // segment may end without a line end (every other one ends where a block was cut).
+    if body
+        .split_last()
+        .is_some_and(|(_, rest)| rest.iter().any(|s| !s.is_empty() && !s.ends_with('\n')))
+    {
+        return None;
+    }
+    let pieces: Vec<&'a str> = body
+        .iter()
+        .flat_map(|segment| {
+            cut(segment.as_bytes())
+                .into_iter()
+                .filter_map(|(start, end)| segment.get(start..end))
+        })
+        .collect();
     let counts: Vec<usize> = pieces
         .par_iter()
-        .map(|&(start, end)| {
-            let bytes = body.as_bytes().get(start..end).unwrap_or_default();
+        .map(|piece| {
+            let bytes = piece.as_bytes();
             let ends = memchr::memchr_iter(b'\n', bytes).count();
             ends + usize::from(bytes.last().is_some_and(|&b| b != b'\n'))
         })
@@ -203,11 +227,7 @@ fn fast<'a>(
     let parsed = pieces
         .into_par_iter()
         .zip(slots)
-        .all(|((start, end), slots)| {
-            body.get(start..end)
-                .and_then(|text| parse_piece(text, &roles, selection, slots))
-                .is_some()
-        });
+        .all(|(text, slots)| parse_piece(text, &roles, selection, slots).is_some());
     parsed.then_some(out)
 }
 
@@ -312,7 +332,7 @@ mod tests {
             time,
             keep_rows: true,
         };
-        let fast = read(text, &h, start, selection).unwrap();
+        let fast = read(&[text], &h, start, selection).unwrap();
         (fast, general(text, selection).unwrap())
     }
 
@@ -334,6 +354,44 @@ mod tests {
         assert_eq!(fast.lines, general.lines);
         assert_eq!(fast.rows, general.rows);
         assert_eq!(fast.lines[0], 2);
+
+        // The same text in blocks of whole lines (as standard input is read) reads the same.
+        let (h, start) = header(&text).unwrap();
+        let selection = Selection {
+            numbers: &[3, 1],
+            time: Some(0),
+            keep_rows: true,
+        };
+        let mut blocks = Vec::new();
+        let mut begin = 0;
+        for at in [start, 200_003, 1_500_000] {
+            let end = text[at..].find('\n').map_or(text.len(), |p| at + p + 1);
+            blocks.push(&text[begin..end]);
+            begin = end;
+        }
+        blocks.push(&text[begin..]);
+        assert_eq!(blocks.concat(), text);
+        let blocked = read(&blocks, &h, start, selection).unwrap();
+        assert_eq!(blocked.numbers, fast.numbers);
+        assert_eq!(blocked.times, fast.times);
+        assert_eq!(blocked.lines, fast.lines);
+        assert_eq!(blocked.rows, fast.rows);
+    }
+
+    #[test]
+    fn blocks_the_fast_reader_declines_are_read_whole_by_the_general_one() {
+        let blocks = ["a,b\n1,2\n", "3,4\n", "\n5, 6\n", "7,x\n"];
+        let (h, start) = header(blocks[0]).unwrap();
+        let s = Selection {
+            numbers: &[1, 0],
+            time: None,
+            keep_rows: false,
+        };
+        let c = read(&blocks[..3], &h, start, s).unwrap();
+        assert_eq!(c.numbers, vec![vec![2.0, 4.0, 6.0], vec![1.0, 3.0, 5.0]]);
+        assert_eq!(c.lines, vec![2, 3, 5]);
+        let e = read(&blocks, &h, start, s).unwrap_err();
+        assert_eq!(e.to_string(), "line 6, column \"b\": \"x\" is not a number");
     }
 
     #[test]
@@ -345,22 +403,22 @@ mod tests {
             time: None,
             keep_rows: false,
         };
-        let c = read(spaced, &h, start, s).unwrap();
+        let c = read(&[spaced], &h, start, s).unwrap();
         assert_eq!(c.numbers, vec![vec![2.0, 4.0], vec![1.0, 3.0]]);
         assert_eq!(c.lines, vec![3, 5]);
         let bad = "a,b\n1,2\n3,x\n";
         let (h, start) = header(bad).unwrap();
-        let e = read(bad, &h, start, s).unwrap_err();
+        let e = read(&[bad], &h, start, s).unwrap_err();
         assert_eq!(e.to_string(), "line 3, column \"b\": \"x\" is not a number");
         let short = "a,b\n1,2\n3\n";
         let (h, start) = header(short).unwrap();
-        let e = read(short, &h, start, s).unwrap_err();
+        let e = read(&[short], &h, start, s).unwrap_err();
         assert!(
             e.to_string().starts_with("line 3: expected 2 fields"),
             "{e}"
         );
         let inf = "a,b\n1,inf\n";
         let (h, start) = header(inf).unwrap();
-        assert!(read(inf, &h, start, s).is_err());
+        assert!(read(&[inf], &h, start, s).is_err());
     }
 }

@@ -98,7 +98,7 @@ fn field_pieces(input: &str, source: &str, format: CsvOrJson) -> Result<Vec<Stri
         time: Some(columns[0]),
         keep_rows: true,
     };
-    let read = columns::read(input, &header, body, selection).map_err(bad)?;
+    let read = columns::read(&[input], &header, body, selection).map_err(bad)?;
 
     let igrf = Igrf14::get();
     let mut points = Vec::with_capacity(read.len());

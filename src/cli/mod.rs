@@ -162,6 +162,107 @@ pub fn read_input(path: &Path) -> Result<String, CliError> {
     Ok(text)
 }
 
+/// An input's text as consecutive blocks, each a run of whole lines (only the last may end
+/// without a line end): a file is one block; standard input is read in blocks of about
+/// [`BLOCK_BYTES`], so that a large pipe is never copied into one growing string (each
+/// doubling of which would touch fresh memory and copy what was read).
+#[derive(Debug, Default)]
+pub struct Text {
+    blocks: Vec<String>,
+}
+
+/// The size standard input is read in, bytes.
+pub const BLOCK_BYTES: usize = 1 << 20;
+
+impl Text {
+    /// The text of one string.
+    pub fn from_string(text: String) -> Self {
+        Self { blocks: vec![text] }
+    }
+
+    /// The blocks, in order (see [`columns::read`]).
+    pub fn segments(&self) -> Vec<&str> {
+        self.blocks.iter().map(String::as_str).collect()
+    }
+
+    /// The first block (it holds the first line).
+    pub fn first(&self) -> &str {
+        self.blocks.first().map_or("", String::as_str)
+    }
+
+    /// Reads `reader` to its end in blocks of whole lines; `name` names it in errors.
+    fn read_blocks(mut reader: impl std::io::Read, name: &str) -> Result<Self, CliError> {
+        let failed = |e: std::io::Error| CliError::BadInput(format!("{name}: cannot read: {e}"));
+        let mut blocks = Vec::new();
+        let mut buffer = vec![0_u8; BLOCK_BYTES];
+        let mut len = 0;
+        loop {
+            let n = loop {
+                match reader.read(&mut buffer[len..]) {
+                    Ok(n) => break n,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(e) => return Err(failed(e)),
+                }
+            };
+            len += n;
+            let end = n == 0;
+            if !end && len < buffer.len() {
+                continue;
+            }
+            // Cut after the last line end; the rest starts the next block. A full buffer
+            // without a line end (a line longer than a block) grows until one comes.
+            let cut = if end {
+                len
+            } else if let Some(p) = memchr::memrchr(b'\n', &buffer[..len]) {
+                p + 1
+            } else {
+                buffer.resize(buffer.len() + BLOCK_BYTES, 0);
+                continue;
+            };
+            let rest = len - cut;
+            let mut next = vec![0_u8; BLOCK_BYTES.max(2 * rest)];
+            next[..rest].copy_from_slice(&buffer[cut..len]);
+            buffer.truncate(cut);
+            if !buffer.is_empty() {
+                let block = String::from_utf8(buffer)
+                    .map_err(|e| failed(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
+                blocks.push(block);
+            }
+            buffer = next;
+            len = rest;
+            if end {
+                return Ok(Self { blocks });
+            }
+        }
+    }
+}
+
+/// Reads a whole input as [`Text`]: a file in one block, standard input (`-`) in blocks of
+/// whole lines, with the checks of [`read_input`].
+pub fn read_text(path: &Path) -> Result<Text, CliError> {
+    if !is_stdin(path) {
+        return read_input(path).map(Text::from_string);
+    }
+    let mut text = Text::read_blocks(std::io::stdin().lock(), STDIN_NAME)?;
+    // The header is read from the first block: one that holds no line of content (a block of
+    // comments) is joined with the rest.
+    if text.blocks.len() > 1 && crate::tabular::content_lines(text.first()).next().is_none() {
+        text = Text::from_string(text.blocks.concat());
+    }
+    if text.blocks.iter().all(|b| b.trim().is_empty()) {
+        return Err(CliError::BadInput(format!(
+            "{STDIN_NAME}: empty input, expected a CSV header line (did the command before the pipe fail?)"
+        )));
+    }
+    if text.blocks.last().is_some_and(|b| !b.ends_with('\n')) {
+        let line: usize = text.blocks.iter().map(|b| b.lines().count()).sum();
+        return Err(CliError::BadInput(format!(
+            "{STDIN_NAME}: line {line}: the input ends in the middle of a line (no end of line): it was cut off (did the command before the pipe fail?)"
+        )));
+    }
+    Ok(text)
+}
+
 /// Writes `bytes` to standard output and flushes; a closed pipe is [`CliError::OutputClosed`]
 /// (a quiet exit), any other failure [`CliError::Failed`].
 pub fn write_stdout(bytes: &[u8]) -> Result<(), CliError> {
@@ -187,5 +288,50 @@ pub fn output_error(e: std::io::Error) -> CliError {
         CliError::OutputClosed
     } else {
         CliError::Failed(format!("cannot write the output: {e}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A reader that hands over at most `step` bytes per read, as a pipe does.
+    struct Trickle<'a> {
+        data: &'a [u8],
+        step: usize,
+    }
+
+    impl std::io::Read for Trickle<'_> {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            let n = self.step.min(buf.len()).min(self.data.len());
+            buf[..n].copy_from_slice(&self.data[..n]);
+            self.data = &self.data[n..];
+            Ok(n)
+        }
+    }
+
+    #[test]
+    fn standard_input_is_read_in_blocks_of_whole_lines() {
+        let mut text = String::new();
+        for k in 0..200_000 {
+            text.push_str(&format!("{k},{}\n", k * 7));
+        }
+        // A line longer than a block, and a last line without its end.
+        text.push_str(&"x".repeat(3 * BLOCK_BYTES));
+        text.push_str("\nlast");
+        let reader = Trickle {
+            data: text.as_bytes(),
+            step: 65_536,
+        };
+        let read = Text::read_blocks(reader, "t").unwrap();
+        assert!(read.blocks.len() > 3, "{} blocks", read.blocks.len());
+        assert!(read.blocks.concat() == text);
+        let (last, others) = read.blocks.split_last().unwrap();
+        assert!(others.iter().all(|b| b.ends_with('\n')));
+        // The long line grew its block up to its end; the last block holds what followed.
+        assert!(last.ends_with("x\nlast"));
+        assert!(Text::read_blocks(&b""[..], "t").unwrap().blocks.is_empty());
+        let e = Text::read_blocks(&b"a\n\xff\n"[..], "t").unwrap_err();
+        assert!(e.to_string().starts_with("t: cannot read: "), "{e}");
     }
 }

@@ -10,7 +10,11 @@
 //! Output (stdout): CSV, the columns of the times file as they are (so the output of
 //! `--times telemetry.csv` is calibration input), then `x_km,y_km,z_km,lat_deg,lon_deg,alt_km,
 //! rx_nt,ry_nt,rz_nt,r_nt` (ITRF/ECEF position, WGS84 geodetic coordinates, field in ECEF axes
-//! and its magnitude); formatted in parallel and written as it is formatted. Or
+//! and its magnitude); formatted in parallel and written as it is formatted. The field is
+//! computed along the track as a job computes it (`docs/architecture.md#along-the-track`):
+//! for sorted, dense instants (10 Hz telemetry) the ephemeris and IGRF-14 are evaluated
+//! exactly at nodes at most 10 s apart and interpolated between them, within 10⁻⁵ nT and
+//! 10⁻⁸ km of the exact values (below the printed precision); other instants exactly. Or
 //! with `--format json` the same plus the NED components and the inputs' description. Notes
 //! about the ephemeris (e.g. a declared interpolation degree the data cannot support) go to
 //! stderr as `magcal: note: …`.
@@ -28,7 +32,7 @@ use crate::reference::{self, ReferenceError, ReferenceSample};
 use crate::tabular::CsvError;
 
 use super::columns::{self, Selection};
-use super::{CliError, input_name, output_error, read_input};
+use super::{CliError, input_name, output_error, read_input, read_text};
 
 /// The ephemeris forms on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -94,9 +98,10 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         eprintln!("magcal: note: {}: {note}", args.ephemeris.display());
     }
     let times_file = input_name(&args.times);
-    let text = read_input(&args.times)?;
+    let text = read_text(&args.times)?;
+    let segments = text.segments();
     let bad = |e: CsvError| CliError::BadInput(format!("{times_file}: {e}"));
-    let (header, body) = columns::header(&text).map_err(bad)?;
+    let (header, body) = columns::header(text.first()).map_err(bad)?;
     let time = header.require("time").map_err(bad)?;
     if let Some(clash) = OUTPUT_COLUMNS.iter().find(|c| header.position(c).is_some()) {
         return Err(bad(CsvError::at_cell(
@@ -110,7 +115,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         time: Some(time),
         keep_rows: args.format == Format::Csv,
     };
-    let read = columns::read(&text, &header, body, selection).map_err(bad)?;
+    let read = columns::read(&segments, &header, body, selection).map_err(bad)?;
     if read.is_empty() {
         return Err(bad(CsvError::at_line(
             1,
@@ -118,7 +123,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         )));
     }
     let model = Igrf14::get();
-    let samples = reference::reference_field(&ephemeris, model, &read.times)
+    // Along the track, as a job computes it: exact nodes at most 10 s apart, interpolated
+    // between them for dense sorted instants (within 10⁻⁵ nT and 10⁻⁸ km of the exact values).
+    let (samples, _) = reference::track::reference_samples(&ephemeris, model, &read.times)
         .map_err(|e| map_error(&times_file, &read.lines, e))?;
     match args.format {
         Format::Csv => {

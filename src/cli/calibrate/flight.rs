@@ -18,7 +18,7 @@ use crate::tabular::CsvError;
 use crate::time::Epoch;
 
 use super::super::columns::{self, Selection};
-use super::super::{CliError, TextOrJson, input_name, read_input};
+use super::super::{CliError, TextOrJson, input_name, read_input, read_text};
 use super::{
     Args, NO_REFERENCE, NOT_CHANNELS, check_enough, magnitude_column, map_error, options, report,
     vector_columns,
@@ -42,8 +42,10 @@ enum Position {
     Geodetic([usize; 3]),
 }
 
-fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliError>> {
-    let (header, body) = columns::header(text).map_err(Ok)?;
+/// Reads the input, a text in consecutive segments of whole lines (see [`columns::read`]).
+fn read(segments: &[&str], model: &ModelOptions) -> Result<Input, Result<CsvError, CliError>> {
+    let first = segments.first().copied().unwrap_or_default();
+    let (header, body) = columns::header(first).map_err(Ok)?;
     let col = |name: &str| header.position(name);
     let b = [
         header.require("bx_nt").map_err(Ok)?,
@@ -132,7 +134,7 @@ fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliE
         time,
         keep_rows: false,
     };
-    let mut c = columns::read(text, &header, body, selection).map_err(Ok)?;
+    let mut c = columns::read(segments, &header, body, selection).map_err(Ok)?;
     let n = c.len();
     if n == 0 {
         return Err(Ok(CsvError::at_line(0, "no data rows after the header")));
@@ -221,8 +223,8 @@ fn read(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliE
 /// Runs the flight calibration of `magcal calibrate`.
 pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Result<(), CliError> {
     let file = input_name(&args.input);
-    let text = read_input(&args.input)?;
-    let mut input = read(&text, model).map_err(|e| match e {
+    let text = read_text(&args.input)?;
+    let mut input = read(&text.segments(), model).map_err(|e| match e {
         Ok(csv) => CliError::BadInput(format!("{file}: {csv}")),
         Err(cli) => match cli {
             CliError::BadInput(m) => CliError::BadInput(format!("{file}: {m}")),
@@ -329,7 +331,7 @@ mod tests {
         let head: Vec<&str> = ASTROPI.lines().take(301).collect();
         let points = head.join("\n") + "\n";
         let field = field_table(&points, "astropi.csv", CsvOrJson::Csv).unwrap();
-        let input = read(&field, &ModelOptions::default()).unwrap_or_else(|e| panic!("{e:?}"));
+        let input = read(&[&field], &ModelOptions::default()).unwrap_or_else(|e| panic!("{e:?}"));
         let names: Vec<&str> = input
             .data
             .channels
@@ -358,7 +360,7 @@ mod tests {
             }],
             ..ModelOptions::default()
         };
-        match read(text, &model) {
+        match read(&[text], &model) {
             Err(Err(CliError::BadInput(m))) => assert!(m.contains("never"), "{m}"),
             Err(other) => panic!("{other:?}"),
             Ok(_) => panic!("accepted"),

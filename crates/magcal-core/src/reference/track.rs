@@ -15,9 +15,16 @@
 //! Runs too sparse for this to pay (fewer than four instants per node), runs across a leap
 //! second, and runs whose nodes cannot all be evaluated (a hole in the ephemeris between two
 //! instants), are evaluated
-//! exactly at every instant, in chunks of [`EXACT_CHUNK`] instants. Pure: no I/O.
+//! exactly at every instant, in chunks of [`EXACT_CHUNK`] instants.
+//!
+//! [`reference_samples`] gives the same track as full [`ReferenceSample`]s (geodetic
+//! coordinates, NED components), interpolated in parallel chunks: the table `magcal reference`
+//! writes. Pure: no I/O.
 
-use super::{ReferenceError, reference_field};
+use rayon::prelude::*;
+
+use super::{ReferenceError, ReferenceSample, reference_field};
+use crate::geodesy;
 use crate::geomag::FieldModel;
 use crate::orbit::Ephemeris;
 use crate::time::Epoch;
@@ -92,6 +99,82 @@ pub fn along_track(
     Ok(Evaluation::Exact)
 }
 
+/// Instants per parallel chunk of [`reference_samples`].
+const SAMPLE_CHUNK: usize = 16_384;
+
+/// The reference field at every instant of `times` (any order), as [`reference_field`] gives
+/// it, but along the track when `times` are sorted (non-decreasing): the position and the
+/// field of [`along_track`] (exact nodes, interpolated between them when the run is dense),
+/// and from them, at every instant, the geodetic coordinates, the NED components and |R|.
+/// Unsorted instants are evaluated exactly. The instants are interpolated in parallel chunks
+/// (the result does not depend on the chunking); an error names the failing instant (index
+/// into `times`) as [`reference_field`] does.
+pub fn reference_samples(
+    ephemeris: &Ephemeris,
+    model: &dyn FieldModel,
+    times: &[Epoch],
+) -> Result<(Vec<ReferenceSample>, Evaluation), ReferenceError> {
+    let nodes = if times.is_sorted() {
+        Nodes::evaluate(ephemeris, model, times)
+    } else {
+        None
+    };
+    let Some(nodes) = nodes else {
+        return Ok((reference_field(ephemeris, model, times)?, Evaluation::Exact));
+    };
+    let parts: Vec<Result<Vec<ReferenceSample>, ReferenceError>> = times
+        .par_chunks(SAMPLE_CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut out = Vec::with_capacity(chunk.len());
+            let mut failed = None;
+            nodes.interpolate(chunk, &mut |i, point: &TrackPoint| {
+                if failed.is_some() {
+                    return;
+                }
+                match sample(chunk[i], point, c * SAMPLE_CHUNK + i) {
+                    Ok(s) => out.push(s),
+                    Err(e) => failed = Some(e),
+                }
+            });
+            failed.map_or(Ok(out), Err)
+        })
+        .collect();
+    let mut out = Vec::with_capacity(times.len());
+    for part in parts {
+        out.extend(part?);
+    }
+    Ok((
+        out,
+        Evaluation::Interpolated {
+            nodes: nodes.offsets_s.len(),
+        },
+    ))
+}
+
+/// The full sample at `time` (input index `index`) from its track point.
+fn sample(
+    time: Epoch,
+    point: &TrackPoint,
+    index: usize,
+) -> Result<ReferenceSample, ReferenceError> {
+    let geodetic = geodesy::ecef_to_geodetic(point.position_itrf_km).map_err(|source| {
+        ReferenceError::Geodesy {
+            index,
+            instant: time,
+            source,
+        }
+    })?;
+    Ok(ReferenceSample {
+        time,
+        position_itrf_km: point.position_itrf_km,
+        geodetic,
+        field_ecef_nt: point.field_ecef_nt,
+        field_ned_nt: geodetic.ned_basis().ecef_to_ned(point.field_ecef_nt),
+        magnitude_nt: point.magnitude_nt(),
+    })
+}
+
 /// The exact nodes of a run.
 struct Nodes {
     /// The run's first instant, from which offsets are counted.
@@ -140,10 +223,18 @@ impl Nodes {
         })
     }
 
-    /// Gives every instant its interpolated point.
+    /// Gives every instant of `times` (sorted, a run or any piece of it) its interpolated
+    /// point: the interval of the first instant is searched, later ones move forward from it.
     fn interpolate(&self, times: &[Epoch], sink: &mut impl FnMut(usize, &TrackPoint)) {
         let last_start = self.offsets_s.len() - STENCIL;
-        let mut interval = 0;
+        // The interval the forward walk from 0 reaches for the first instant: the last i
+        // (at most len − 2) with every node 1..=i at or before it.
+        let mut interval = times.first().map_or(0, |t| {
+            let s = t.seconds_since(self.first);
+            self.offsets_s[1..]
+                .partition_point(|&o| o <= s)
+                .min(self.offsets_s.len() - 2)
+        });
         for (k, t) in times.iter().enumerate() {
             let s = t.seconds_since(self.first);
             // Instants are sorted: the interval holding s only moves forward.
@@ -274,6 +365,49 @@ mod tests {
         assert!(field < 1e-3, "field error {field} nT");
         assert!(magnitude < 1e-3, "|R| error {magnitude} nT");
         assert!(position < 1e-6, "position error {position} km");
+    }
+
+    #[test]
+    fn reference_samples_are_the_track_in_parallel_chunks_and_exact_when_unsorted() {
+        let start = t("2026-03-01T00:00:00Z");
+        let eph = leo(start, 2);
+        // 1.5 h at 10 Hz from 00:10: several parallel chunks.
+        let times: Vec<Epoch> = (0..54_000)
+            .map(|k| {
+                start
+                    .checked_add_ns(600_000_000_000 + k * 100_000_000)
+                    .unwrap()
+            })
+            .collect();
+        let (samples, how) = reference_samples(&eph, Igrf14::get(), &times).unwrap();
+        assert!(matches!(how, Evaluation::Interpolated { .. }), "{how:?}");
+        assert!(times.len() > 3 * SAMPLE_CHUNK);
+        let mut points = Vec::new();
+        along_track(&eph, Igrf14::get(), &times, |_, p| points.push(*p)).unwrap();
+        let exact = reference_field(&eph, Igrf14::get(), &times).unwrap();
+        assert_eq!(samples.len(), times.len());
+        for ((s, p), e) in samples.iter().zip(&points).zip(&exact) {
+            // The sequential track, bit for bit, whatever the chunking.
+            assert_eq!(s.field_ecef_nt, p.field_ecef_nt);
+            assert_eq!(s.position_itrf_km, p.position_itrf_km);
+            assert_eq!(s.time, e.time);
+            assert!((s.magnitude_nt - e.magnitude_nt).abs() < 1e-3);
+            for i in 0..3 {
+                assert!((s.field_ned_nt[i] - e.field_ned_nt[i]).abs() < 1e-3);
+            }
+            assert!((s.geodetic.lat_deg - e.geodetic.lat_deg).abs() < 1e-9);
+            assert!((s.geodetic.lon_deg - e.geodetic.lon_deg).abs() < 1e-9);
+            assert!((s.geodetic.alt_km - e.geodetic.alt_km).abs() < 1e-6);
+        }
+        // Unsorted instants: exact.
+        let mut shuffled = times[..20_000].to_vec();
+        shuffled.swap(3, 19_000);
+        let (samples, how) = reference_samples(&eph, Igrf14::get(), &shuffled).unwrap();
+        assert_eq!(how, Evaluation::Exact);
+        assert_eq!(
+            samples,
+            reference_field(&eph, Igrf14::get(), &shuffled).unwrap()
+        );
     }
 
     #[test]
