@@ -27,15 +27,21 @@ pub fn attach(
     noise: Noise<'_>,
     options: &Options,
 ) {
-    let halves = match check(samples, noise, options, calibration.fit) {
-        Some(Ok(halves)) => halves,
+    let outcome = check(samples, noise, options, calibration.fit);
+    apply(calibration, outcome);
+}
+
+/// Records the outcome of [`check`] for the calibration's fit in `calibration`: the check (and
+/// the warning above [`UNSTABLE_Z`]), the warning of a half that refused the fit, or nothing.
+pub fn apply(calibration: &mut Calibration, outcome: Option<Result<Halves, HalfRefused>>) {
+    match outcome {
+        Some(Ok(halves)) => record(calibration, halves),
         Some(Err(refused)) => {
-            calibration.warnings.push(refused.warning(calibration.fit));
-            return;
+            let warning = refused.warning(calibration.fit);
+            calibration.warnings.push(warning);
         }
-        None => return,
-    };
-    record(calibration, halves);
+        None => {}
+    }
 }
 
 /// A half of the window that refused the fit the whole window supports.
@@ -83,11 +89,16 @@ pub fn check(
         })),
         _ => None,
     };
-    let first = match fit_half(samples, noise, options, fit, 0..mid, stride) {
+    // The two halves are independent fits: one on each core.
+    let (first, second) = rayon::join(
+        || fit_half(samples, noise, options, fit, 0..mid, stride),
+        || fit_half(samples, noise, options, fit, mid..samples.len(), stride),
+    );
+    let first = match first {
         Ok(c) => c,
         Err(e) => return refused("first", e),
     };
-    let second = match fit_half(samples, noise, options, fit, mid..samples.len(), stride) {
+    let second = match second {
         Ok(c) => c,
         Err(e) => return refused("second", e),
     };

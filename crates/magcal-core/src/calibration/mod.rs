@@ -339,14 +339,26 @@ pub fn calibrate(
     noise: Noise<'_>,
     options: &Options,
 ) -> Result<Calibration, CalibrationError> {
-    let mut calibration = match options.fit {
-        Fit::Auto => auto::select(samples, noise, options)?,
-        fit => calibrate_fit(samples, noise, options, fit)?,
-    };
-    if options.split_window {
-        halves::attach(&mut calibration, samples, noise, options);
+    match options.fit {
+        Fit::Auto => {
+            let mut calibration = auto::select(samples, noise, options)?;
+            if options.split_window {
+                halves::attach(&mut calibration, samples, noise, options);
+            }
+            Ok(calibration)
+        }
+        // The fit is known: the split-window check runs beside the fit of the whole window.
+        fit if options.split_window => {
+            let (whole, outcome) = rayon::join(
+                || calibrate_fit(samples, noise, options, fit),
+                || halves::check(samples, noise, options, fit),
+            );
+            let mut calibration = whole?;
+            halves::apply(&mut calibration, outcome);
+            Ok(calibration)
+        }
+        fit => calibrate_fit(samples, noise, options, fit),
     }
-    Ok(calibration)
 }
 
 /// One fixed fit, without the split-window check.

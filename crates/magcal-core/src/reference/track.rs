@@ -99,16 +99,16 @@ pub fn along_track(
     Ok(Evaluation::Exact)
 }
 
-/// Instants per parallel chunk of [`reference_samples`].
+/// Instants per parallel task of [`reference_samples`] (at least).
 const SAMPLE_CHUNK: usize = 16_384;
 
 /// The reference field at every instant of `times` (any order), as [`reference_field`] gives
 /// it, but along the track when `times` are sorted (non-decreasing): the position and the
 /// field of [`along_track`] (exact nodes, interpolated between them when the run is dense),
 /// and from them, at every instant, the geodetic coordinates, the NED components and |R|.
-/// Unsorted instants are evaluated exactly. The instants are interpolated in parallel chunks
-/// (the result does not depend on the chunking); an error names the failing instant (index
-/// into `times`) as [`reference_field`] does.
+/// Unsorted instants are evaluated exactly. The instants are interpolated in parallel, each
+/// as the sequential walk of [`along_track`] gives it; an error names the first failing
+/// instant (index into `times`) as [`reference_field`] does.
 pub fn reference_samples(
     ephemeris: &Ephemeris,
     model: &dyn FieldModel,
@@ -122,27 +122,39 @@ pub fn reference_samples(
     let Some(nodes) = nodes else {
         return Ok((reference_field(ephemeris, model, times)?, Evaluation::Exact));
     };
-    let parts: Vec<Result<Vec<ReferenceSample>, ReferenceError>> = times
-        .par_chunks(SAMPLE_CHUNK)
-        .enumerate()
-        .map(|(c, chunk)| {
-            let mut out = Vec::with_capacity(chunk.len());
-            let mut failed = None;
-            nodes.interpolate(chunk, &mut |i, point: &TrackPoint| {
-                if failed.is_some() {
-                    return;
-                }
-                match sample(chunk[i], point, c * SAMPLE_CHUNK + i) {
-                    Ok(s) => out.push(s),
-                    Err(e) => failed = Some(e),
-                }
-            });
-            failed.map_or(Ok(out), Err)
-        })
-        .collect();
+    // Every instant in parallel, written in place; within a task the instants come in order,
+    // so each one's interval is walked forward from the previous one's.
+    let first_failure: std::sync::Mutex<Option<ReferenceError>> = std::sync::Mutex::new(None);
     let mut out = Vec::with_capacity(times.len());
-    for part in parts {
-        out.extend(part?);
+    out.par_extend(
+        times
+            .par_iter()
+            .enumerate()
+            .with_min_len(SAMPLE_CHUNK)
+            .map_init(
+                || None,
+                |hint: &mut Option<usize>, (k, &time)| {
+                    let s = time.seconds_since(nodes.first);
+                    let from = match *hint {
+                        Some(h) if nodes.offsets_s[h] <= s => h,
+                        _ => nodes.search(s),
+                    };
+                    let interval = nodes.walk(s, from);
+                    *hint = Some(interval);
+                    let point = nodes.point(s, interval);
+                    sample(time, &point, k).unwrap_or_else(|e| {
+                        if let Ok(mut first) = first_failure.lock() {
+                            if first.as_ref().is_none_or(|f| f.index() > e.index()) {
+                                *first = Some(e);
+                            }
+                        }
+                        placeholder(time)
+                    })
+                },
+            ),
+    );
+    if let Some(e) = first_failure.into_inner().ok().flatten() {
+        return Err(e);
     }
     Ok((
         out,
@@ -150,6 +162,22 @@ pub fn reference_samples(
             nodes: nodes.offsets_s.len(),
         },
     ))
+}
+
+/// The sample standing in for one that failed (the batch then fails).
+fn placeholder(time: Epoch) -> ReferenceSample {
+    ReferenceSample {
+        time,
+        position_itrf_km: [0.0; 3],
+        geodetic: geodesy::Geodetic {
+            lat_deg: 0.0,
+            lon_deg: 0.0,
+            alt_km: 0.0,
+        },
+        field_ecef_nt: [0.0; 3],
+        field_ned_nt: [0.0; 3],
+        magnitude_nt: 0.0,
+    }
 }
 
 /// The full sample at `time` (input index `index`) from its track point.
@@ -223,39 +251,51 @@ impl Nodes {
         })
     }
 
-    /// Gives every instant of `times` (sorted, a run or any piece of it) its interpolated
-    /// point: the interval of the first instant is searched, later ones move forward from it.
+    /// Gives every instant of `times` (sorted) its interpolated point.
     fn interpolate(&self, times: &[Epoch], sink: &mut impl FnMut(usize, &TrackPoint)) {
-        let last_start = self.offsets_s.len() - STENCIL;
-        // The interval the forward walk from 0 reaches for the first instant: the last i
-        // (at most len − 2) with every node 1..=i at or before it.
-        let mut interval = times.first().map_or(0, |t| {
-            let s = t.seconds_since(self.first);
-            self.offsets_s[1..]
-                .partition_point(|&o| o <= s)
-                .min(self.offsets_s.len() - 2)
-        });
+        let mut interval = 0;
         for (k, t) in times.iter().enumerate() {
             let s = t.seconds_since(self.first);
             // Instants are sorted: the interval holding s only moves forward.
-            while interval + 2 < self.offsets_s.len() && self.offsets_s[interval + 1] <= s {
-                interval += 1;
-            }
-            let start = interval.saturating_sub(STENCIL / 2 - 1).min(last_start);
-            let x = &self.offsets_s[start..start + STENCIL];
-            let weights = lagrange_weights(x, s);
-            let mut point = TrackPoint {
-                field_ecef_nt: [0.0; 3],
-                position_itrf_km: [0.0; 3],
-            };
-            for (w, p) in weights.iter().zip(&self.points[start..start + STENCIL]) {
-                for i in 0..3 {
-                    point.field_ecef_nt[i] += w * p.field_ecef_nt[i];
-                    point.position_itrf_km[i] += w * p.position_itrf_km[i];
-                }
-            }
-            sink(k, &point);
+            interval = self.walk(s, interval);
+            sink(k, &self.point(s, interval));
         }
+    }
+
+    /// The interval of `s` walked forward from `from` (at most that interval): the last i
+    /// (at most len − 2) with every node 1..=i at or before `s`.
+    fn walk(&self, s: f64, from: usize) -> usize {
+        let mut interval = from;
+        while interval + 2 < self.offsets_s.len() && self.offsets_s[interval + 1] <= s {
+            interval += 1;
+        }
+        interval
+    }
+
+    /// The interval of `s` by bisection (what [`Self::walk`] from 0 reaches).
+    fn search(&self, s: f64) -> usize {
+        self.offsets_s[1..]
+            .partition_point(|&o| o <= s)
+            .min(self.offsets_s.len() - 2)
+    }
+
+    /// The interpolated point at `s` (seconds after the first instant) in `interval`.
+    fn point(&self, s: f64, interval: usize) -> TrackPoint {
+        let last_start = self.offsets_s.len() - STENCIL;
+        let start = interval.saturating_sub(STENCIL / 2 - 1).min(last_start);
+        let x = &self.offsets_s[start..start + STENCIL];
+        let weights = lagrange_weights(x, s);
+        let mut point = TrackPoint {
+            field_ecef_nt: [0.0; 3],
+            position_itrf_km: [0.0; 3],
+        };
+        for (w, p) in weights.iter().zip(&self.points[start..start + STENCIL]) {
+            for i in 0..3 {
+                point.field_ecef_nt[i] += w * p.field_ecef_nt[i];
+                point.position_itrf_km[i] += w * p.position_itrf_km[i];
+            }
+        }
+        point
     }
 }
 

@@ -644,10 +644,19 @@ pub fn calibrate_flight(
 ) -> Result<FlightCalibration, FlightError> {
     let (options, selection) = resolve_auto(data, noise, options)?;
     let options = &options;
-    let mut result = calibrate_flight_fit(data, noise, options, model)?;
+    // The fit is resolved: the split-window check runs beside the fit of the whole window.
+    let (whole, halves) = rayon::join(
+        || calibrate_flight_fit(data, noise, options, model),
+        || {
+            options
+                .split_window
+                .then(|| halves(data, noise, options, model))
+        },
+    );
+    let mut result = whole?;
     result.calibration.fit_selection = selection;
-    if options.split_window {
-        attach_halves(&mut result, data, noise, options, model);
+    if let Some(outcome) = halves {
+        cal::halves::apply(&mut result.calibration, outcome);
     }
     Ok(result)
 }
@@ -682,18 +691,18 @@ fn resolve_auto(
 }
 
 /// The split-window check of the flight model: the same model on each half of the samples
-/// (thinned like [`cal::halves`]), compared in the halves' σ of (b, D).
-fn attach_halves(
-    result: &mut FlightCalibration,
+/// (thinned like [`cal::halves`]), compared in the halves' σ of (b, D); the outcome
+/// [`cal::halves::apply`] records, as [`cal::halves::check`] gives it.
+fn halves(
     data: &FlightData,
     noise: Noise<'_>,
     options: &Options,
     model: &ModelOptions,
-) {
+) -> Option<Result<cal::Halves, cal::halves::HalfRefused>> {
     let n_p = options.fit.parameter_count();
     let mid = data.samples.len() / 2;
     if mid < 10 * n_p.max(prepare_dim_hint(model)) {
-        return;
+        return None;
     }
     let stride = mid.div_ceil(cal::halves::HALF_SAMPLES).max(1);
     let half_options = Options {
@@ -707,36 +716,26 @@ fn attach_halves(
         FlightError::Calibration(
             e @ (CalibrationError::NotPhysical { .. }
             | CalibrationError::SingularInformation { .. }),
-        ) => Some(cal::halves::HalfRefused {
+        ) => Some(Err(cal::halves::HalfRefused {
             half,
             reason: e.to_string(),
-        }),
+        })),
         _ => None,
     };
-    let (first, second) = match (fit(0..mid), fit(mid..data.samples.len())) {
+    // The two halves are independent fits: one on each core.
+    let (first, second) = match rayon::join(|| fit(0..mid), || fit(mid..data.samples.len())) {
         (Ok(a), Ok(b)) => (a, b),
-        (Err(e), _) => {
-            if let Some(r) = refused("first", e) {
-                result.calibration.warnings.push(r.warning(options.fit));
-            }
-            return;
-        }
-        (_, Err(e)) => {
-            if let Some(r) = refused("second", e) {
-                result.calibration.warnings.push(r.warning(options.fit));
-            }
-            return;
-        }
+        (Err(e), _) => return refused("first", e),
+        (_, Err(e)) => return refused("second", e),
     };
-    if let Some(halves) = cal::halves::compare(
+    cal::halves::compare(
         &first.calibration,
         &second.calibration,
         n_p,
         [mid, data.samples.len() - mid],
         stride,
-    ) {
-        cal::halves::record(&mut result.calibration, halves);
-    }
+    )
+    .map(Ok)
 }
 
 /// Extra parameters of the model beyond (b, D), a lower bound for the halves' sizes.
