@@ -12,14 +12,14 @@ use crate::calibration::{
 use crate::tabular::CsvError;
 
 use super::super::columns::{self, Selection};
-use super::super::{CliError, TextOrJson, input_name, read_input};
+use super::super::{CliError, TextOrJson, input_name, read_text};
 use super::{Args, check_enough, map_error, options, report};
 
 /// The body-frame reference columns.
 pub const BODY_COLUMNS: [&str; 3] = ["rbx_nt", "rby_nt", "rbz_nt"];
 
-fn read(text: &str, vector: &VectorOptions) -> Result<(VectorData, Vec<usize>), CsvError> {
-    let (header, body) = columns::header(text)?;
+fn read(segments: &[&str], vector: &VectorOptions) -> Result<(VectorData, Vec<usize>), CsvError> {
+    let (header, body) = columns::header(segments.first().copied().unwrap_or_default())?;
     let mut numbers = vec![
         header.require("bx_nt")?,
         header.require("by_nt")?,
@@ -51,7 +51,7 @@ fn read(text: &str, vector: &VectorOptions) -> Result<(VectorData, Vec<usize>), 
         time,
         keep_rows: false,
     };
-    let mut c = columns::read(text, &header, body, selection)?;
+    let mut c = columns::read(segments, &header, body, selection)?;
     let n = c.len();
     if n == 0 {
         return Err(CsvError::at_line(0, "no data rows after the header"));
@@ -111,9 +111,9 @@ pub(super) fn run(args: &Args, model: &ModelOptions) -> Result<(), CliError> {
         time_shift: args.time_shift,
     };
     let file = input_name(&args.input);
-    let text = read_input(&args.input)?;
+    let text = read_text(&args.input)?;
     let (data, lines) =
-        read(&text, &vector).map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
+        read(&text.segments(), &vector).map_err(|e| CliError::BadInput(format!("{file}: {e}")))?;
     check_enough(&file, data.samples.len(), args.fit)?;
     let opts = options(args)?;
     let noise = match args.sigma_nt {

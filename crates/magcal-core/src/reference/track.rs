@@ -15,9 +15,16 @@
 //! Runs too sparse for this to pay (fewer than four instants per node), runs across a leap
 //! second, and runs whose nodes cannot all be evaluated (a hole in the ephemeris between two
 //! instants), are evaluated
-//! exactly at every instant, in chunks of [`EXACT_CHUNK`] instants. Pure: no I/O.
+//! exactly at every instant, in chunks of [`EXACT_CHUNK`] instants.
+//!
+//! [`reference_samples`] gives the same track as full [`ReferenceSample`]s (geodetic
+//! coordinates, NED components), interpolated in parallel chunks: the table `magcal reference`
+//! writes. Pure: no I/O.
 
-use super::{ReferenceError, reference_field};
+use rayon::prelude::*;
+
+use super::{ReferenceError, ReferenceSample, reference_field};
+use crate::geodesy;
 use crate::geomag::FieldModel;
 use crate::orbit::Ephemeris;
 use crate::time::Epoch;
@@ -92,6 +99,110 @@ pub fn along_track(
     Ok(Evaluation::Exact)
 }
 
+/// Instants per parallel task of [`reference_samples`] (at least).
+const SAMPLE_CHUNK: usize = 16_384;
+
+/// The reference field at every instant of `times` (any order), as [`reference_field`] gives
+/// it, but along the track when `times` are sorted (non-decreasing): the position and the
+/// field of [`along_track`] (exact nodes, interpolated between them when the run is dense),
+/// and from them, at every instant, the geodetic coordinates, the NED components and |R|.
+/// Unsorted instants are evaluated exactly. The instants are interpolated in parallel, each
+/// as the sequential walk of [`along_track`] gives it; an error names the first failing
+/// instant (index into `times`) as [`reference_field`] does.
+pub fn reference_samples(
+    ephemeris: &Ephemeris,
+    model: &dyn FieldModel,
+    times: &[Epoch],
+) -> Result<(Vec<ReferenceSample>, Evaluation), ReferenceError> {
+    let nodes = if times.is_sorted() {
+        Nodes::evaluate(ephemeris, model, times)
+    } else {
+        None
+    };
+    let Some(nodes) = nodes else {
+        return Ok((reference_field(ephemeris, model, times)?, Evaluation::Exact));
+    };
+    // Every instant in parallel, written in place; within a task the instants come in order,
+    // so each one's interval is walked forward from the previous one's.
+    let first_failure: std::sync::Mutex<Option<ReferenceError>> = std::sync::Mutex::new(None);
+    let mut out = Vec::with_capacity(times.len());
+    out.par_extend(
+        times
+            .par_iter()
+            .enumerate()
+            .with_min_len(SAMPLE_CHUNK)
+            .map_init(
+                || None,
+                |hint: &mut Option<usize>, (k, &time)| {
+                    let s = time.seconds_since(nodes.first);
+                    let from = match *hint {
+                        Some(h) if nodes.offsets_s[h] <= s => h,
+                        _ => nodes.search(s),
+                    };
+                    let interval = nodes.walk(s, from);
+                    *hint = Some(interval);
+                    let point = nodes.point(s, interval);
+                    sample(time, &point, k).unwrap_or_else(|e| {
+                        if let Ok(mut first) = first_failure.lock() {
+                            if first.as_ref().is_none_or(|f| f.index() > e.index()) {
+                                *first = Some(e);
+                            }
+                        }
+                        placeholder(time)
+                    })
+                },
+            ),
+    );
+    if let Some(e) = first_failure.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    Ok((
+        out,
+        Evaluation::Interpolated {
+            nodes: nodes.offsets_s.len(),
+        },
+    ))
+}
+
+/// The sample standing in for one that failed (the batch then fails).
+fn placeholder(time: Epoch) -> ReferenceSample {
+    ReferenceSample {
+        time,
+        position_itrf_km: [0.0; 3],
+        geodetic: geodesy::Geodetic {
+            lat_deg: 0.0,
+            lon_deg: 0.0,
+            alt_km: 0.0,
+        },
+        field_ecef_nt: [0.0; 3],
+        field_ned_nt: [0.0; 3],
+        magnitude_nt: 0.0,
+    }
+}
+
+/// The full sample at `time` (input index `index`) from its track point.
+fn sample(
+    time: Epoch,
+    point: &TrackPoint,
+    index: usize,
+) -> Result<ReferenceSample, ReferenceError> {
+    let geodetic = geodesy::ecef_to_geodetic(point.position_itrf_km).map_err(|source| {
+        ReferenceError::Geodesy {
+            index,
+            instant: time,
+            source,
+        }
+    })?;
+    Ok(ReferenceSample {
+        time,
+        position_itrf_km: point.position_itrf_km,
+        geodetic,
+        field_ecef_nt: point.field_ecef_nt,
+        field_ned_nt: geodetic.ned_basis().ecef_to_ned(point.field_ecef_nt),
+        magnitude_nt: point.magnitude_nt(),
+    })
+}
+
 /// The exact nodes of a run.
 struct Nodes {
     /// The run's first instant, from which offsets are counted.
@@ -140,31 +251,51 @@ impl Nodes {
         })
     }
 
-    /// Gives every instant its interpolated point.
+    /// Gives every instant of `times` (sorted) its interpolated point.
     fn interpolate(&self, times: &[Epoch], sink: &mut impl FnMut(usize, &TrackPoint)) {
-        let last_start = self.offsets_s.len() - STENCIL;
         let mut interval = 0;
         for (k, t) in times.iter().enumerate() {
             let s = t.seconds_since(self.first);
             // Instants are sorted: the interval holding s only moves forward.
-            while interval + 2 < self.offsets_s.len() && self.offsets_s[interval + 1] <= s {
-                interval += 1;
-            }
-            let start = interval.saturating_sub(STENCIL / 2 - 1).min(last_start);
-            let x = &self.offsets_s[start..start + STENCIL];
-            let weights = lagrange_weights(x, s);
-            let mut point = TrackPoint {
-                field_ecef_nt: [0.0; 3],
-                position_itrf_km: [0.0; 3],
-            };
-            for (w, p) in weights.iter().zip(&self.points[start..start + STENCIL]) {
-                for i in 0..3 {
-                    point.field_ecef_nt[i] += w * p.field_ecef_nt[i];
-                    point.position_itrf_km[i] += w * p.position_itrf_km[i];
-                }
-            }
-            sink(k, &point);
+            interval = self.walk(s, interval);
+            sink(k, &self.point(s, interval));
         }
+    }
+
+    /// The interval of `s` walked forward from `from` (at most that interval): the last i
+    /// (at most len − 2) with every node 1..=i at or before `s`.
+    fn walk(&self, s: f64, from: usize) -> usize {
+        let mut interval = from;
+        while interval + 2 < self.offsets_s.len() && self.offsets_s[interval + 1] <= s {
+            interval += 1;
+        }
+        interval
+    }
+
+    /// The interval of `s` by bisection (what [`Self::walk`] from 0 reaches).
+    fn search(&self, s: f64) -> usize {
+        self.offsets_s[1..]
+            .partition_point(|&o| o <= s)
+            .min(self.offsets_s.len() - 2)
+    }
+
+    /// The interpolated point at `s` (seconds after the first instant) in `interval`.
+    fn point(&self, s: f64, interval: usize) -> TrackPoint {
+        let last_start = self.offsets_s.len() - STENCIL;
+        let start = interval.saturating_sub(STENCIL / 2 - 1).min(last_start);
+        let x = &self.offsets_s[start..start + STENCIL];
+        let weights = lagrange_weights(x, s);
+        let mut point = TrackPoint {
+            field_ecef_nt: [0.0; 3],
+            position_itrf_km: [0.0; 3],
+        };
+        for (w, p) in weights.iter().zip(&self.points[start..start + STENCIL]) {
+            for i in 0..3 {
+                point.field_ecef_nt[i] += w * p.field_ecef_nt[i];
+                point.position_itrf_km[i] += w * p.position_itrf_km[i];
+            }
+        }
+        point
     }
 }
 
@@ -274,6 +405,49 @@ mod tests {
         assert!(field < 1e-3, "field error {field} nT");
         assert!(magnitude < 1e-3, "|R| error {magnitude} nT");
         assert!(position < 1e-6, "position error {position} km");
+    }
+
+    #[test]
+    fn reference_samples_are_the_track_in_parallel_chunks_and_exact_when_unsorted() {
+        let start = t("2026-03-01T00:00:00Z");
+        let eph = leo(start, 2);
+        // 1.5 h at 10 Hz from 00:10: several parallel chunks.
+        let times: Vec<Epoch> = (0..54_000)
+            .map(|k| {
+                start
+                    .checked_add_ns(600_000_000_000 + k * 100_000_000)
+                    .unwrap()
+            })
+            .collect();
+        let (samples, how) = reference_samples(&eph, Igrf14::get(), &times).unwrap();
+        assert!(matches!(how, Evaluation::Interpolated { .. }), "{how:?}");
+        assert!(times.len() > 3 * SAMPLE_CHUNK);
+        let mut points = Vec::new();
+        along_track(&eph, Igrf14::get(), &times, |_, p| points.push(*p)).unwrap();
+        let exact = reference_field(&eph, Igrf14::get(), &times).unwrap();
+        assert_eq!(samples.len(), times.len());
+        for ((s, p), e) in samples.iter().zip(&points).zip(&exact) {
+            // The sequential track, bit for bit, whatever the chunking.
+            assert_eq!(s.field_ecef_nt, p.field_ecef_nt);
+            assert_eq!(s.position_itrf_km, p.position_itrf_km);
+            assert_eq!(s.time, e.time);
+            assert!((s.magnitude_nt - e.magnitude_nt).abs() < 1e-3);
+            for i in 0..3 {
+                assert!((s.field_ned_nt[i] - e.field_ned_nt[i]).abs() < 1e-3);
+            }
+            assert!((s.geodetic.lat_deg - e.geodetic.lat_deg).abs() < 1e-9);
+            assert!((s.geodetic.lon_deg - e.geodetic.lon_deg).abs() < 1e-9);
+            assert!((s.geodetic.alt_km - e.geodetic.alt_km).abs() < 1e-6);
+        }
+        // Unsorted instants: exact.
+        let mut shuffled = times[..20_000].to_vec();
+        shuffled.swap(3, 19_000);
+        let (samples, how) = reference_samples(&eph, Igrf14::get(), &shuffled).unwrap();
+        assert_eq!(how, Evaluation::Exact);
+        assert_eq!(
+            samples,
+            reference_field(&eph, Igrf14::get(), &shuffled).unwrap()
+        );
     }
 
     #[test]
