@@ -143,10 +143,10 @@ pub fn reference_samples(
                     *hint = Some(interval);
                     let point = nodes.point(s, interval);
                     sample(time, &point, k).unwrap_or_else(|e| {
-                        if let Ok(mut first) = first_failure.lock() {
-                            if first.as_ref().is_none_or(|f| f.index() > e.index()) {
-                                *first = Some(e);
-                            }
+                        if let Ok(mut first) = first_failure.lock()
+                            && first.as_ref().is_none_or(|f| f.index() > e.index())
+                        {
+                            *first = Some(e);
                         }
                         placeholder(time)
                     })
