@@ -101,7 +101,8 @@ pub async fn run(
         retention: config.retention,
     };
     let address = listener.local_addr()?;
-    tracing::info!(%address, database = %config.database.display(), "serving");
+    let database = crate::store::redacted(&config.database.to_string_lossy());
+    tracing::info!(%address, %database, "serving");
     on_ready(address);
     // Time kept after the cut for closing the database (and, in `magcal serve`, the runtime).
     let reserve = (config.shutdown_timeout / 5).min(Duration::from_secs(1));

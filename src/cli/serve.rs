@@ -144,7 +144,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
             .map_err(|e| CliError::BadInput(format!("--listen {}: {e}", args.listen)))?;
-        let database = args.database.display().to_string();
+        let database = crate::store::redacted(&args.database.to_string_lossy());
         let ready =
             move |address| eprintln!("magcal: listening on http://{address} (database {database})");
         server::run(config, listener, server::shutdown_signal(), ready)

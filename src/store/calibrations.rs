@@ -320,7 +320,7 @@ pub(crate) async fn insert_version(
     actor: &str,
 ) -> Result<i64, StoreError> {
     // Numbering and lifecycle of one sensor's versions take turns across instances.
-    lock_named(&mut **tx, &versions_lock(c.sensor_key)).await?;
+    lock_named(tx, &versions_lock(c.sensor_key)).await?;
     let version: i64 =
         query_scalar("SELECT COALESCE(MAX(version), 0) + 1 FROM calibrations WHERE sensor_key = ?")
             .bind(c.sensor_key)

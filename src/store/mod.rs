@@ -1,11 +1,13 @@
-//! The SQLite store: satellites, sensors, telemetry, ephemerides, index series, uploaded
+//! The store, on one SQLite file or one PostgreSQL database ([`Backend`]): satellites, sensors, telemetry, ephemerides, index series, uploaded
 //! Earth-orientation tables, jobs (with
 //! their flight-model options), calibration versions
 //! with their audit trail and residual series, recalibration schedules with their runs, and API tokens.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
-//! macros, so no database is needed to build). Migrations under `migrations/` are embedded with
-//! `include_str!` and applied by [`Store::open`]. The connection runs in WAL mode with `synchronous = FULL` (a
+//! macros, so no database is needed to build), run through sqlx's `Any` driver so one SQL text
+//! and one row decoding serve both backends (the differences are in `sql.rs`). Migrations
+//! under `migrations/sqlite/` and `migrations/postgres/` are embedded with `include_str!` and
+//! applied by [`Store::open`] and [`Store::open_postgres`]. On SQLite the connection runs in WAL mode with `synchronous = FULL` (a
 //! committed ingest survives a power cut), a busy timeout, and foreign keys on. Writers that
 //! read before they write open their transaction with `BEGIN IMMEDIATE`, so they queue on the
 //! busy timeout instead of failing on a stale snapshot.
@@ -575,6 +577,20 @@ fn migrator(migrations: &'static [(i64, &'static str, &'static str)]) -> Migrato
             })
             .collect(),
     )
+}
+
+/// `database` (a path or URL) with the password of a URL replaced by `***`, for logs.
+pub fn redacted(database: &str) -> String {
+    let Some((scheme, rest)) = database.split_once("://") else {
+        return database.to_string();
+    };
+    let Some((userinfo, host)) = rest.split_once('@') else {
+        return database.to_string();
+    };
+    match userinfo.split_once(':') {
+        Some((user, _)) => format!("{scheme}://{user}:***@{host}"),
+        None => database.to_string(),
+    }
 }
 
 /// The current instant (UTC, from the system clock).

@@ -198,7 +198,7 @@ impl Store {
         mut f: impl FnMut(TelemetryBatch) -> Result<(), E>,
     ) -> Result<(), E> {
         let max = max_samples_per_chunk.max(1);
-        let mut tx = self.begin_read().await.map_err(StoreError::from)?;
+        let mut tx = self.begin_read().await?;
         let dictionary = Dictionary::load(&mut tx, sensor_key).await?;
         let mut builder = BatchBuilder::default();
         let mut failure: Option<E> = None;
