@@ -31,8 +31,7 @@ use crate::store::{RetentionConfig, Role, Store, StoreError};
 /// Everything the service needs to start.
 #[derive(Debug, Clone)]
 pub struct ServiceConfig {
-    /// The database: a SQLite file (created when missing), or a `postgres://` URL (see
-    /// [`Store::connect`]).
+    /// The SQLite file (created when missing).
     pub database: PathBuf,
     /// HTTP settings.
     pub http: HttpConfig,
@@ -67,7 +66,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send + 'static,
     on_ready: impl FnOnce(SocketAddr) + Send,
 ) -> Result<(), ServiceError> {
-    let store = Store::connect(&config.database.to_string_lossy()).await?;
+    let store = Store::open(&config.database).await?;
     bootstrap_admin_token(&store).await?;
     let queue = JobQueue::new();
     let metrics = Arc::new(Metrics::new());
@@ -101,8 +100,7 @@ pub async fn run(
         retention: config.retention,
     };
     let address = listener.local_addr()?;
-    let database = crate::store::redacted(&config.database.to_string_lossy());
-    tracing::info!(%address, %database, "serving");
+    tracing::info!(%address, database = %config.database.display(), "serving");
     on_ready(address);
     // Time kept after the cut for closing the database (and, in `magcal serve`, the runtime).
     let reserve = (config.shutdown_timeout / 5).min(Duration::from_secs(1));
