@@ -251,9 +251,11 @@ const POW10_F64: [f64; 23] = [
 /// digits in all, no exponent, as ASCII bytes without surrounding whitespace.
 ///
 /// The digits form an integer mantissa `m` and the fraction a power of ten `10^k`. When
-/// `m <= 2^53` and `k <= 22` both are exact in `f64`, so `m / 10^k`, one correctly rounded
-/// division, is the correctly rounded value: bit for bit what `str::parse` gives (Clinger's
-/// fast path). `None` for any other text (then `str::parse` decides).
+/// `m <= 2^53` both are exact in `f64`, so `m / 10^k`, one correctly rounded division, is the
+/// correctly rounded value (Clinger's fast path). A longer mantissa (full-precision `f64`
+/// output has 17 digits) is divided exactly in integers instead ([`divide_rounded`]). Either
+/// way the result is bit for bit what `str::parse` gives. `None` for any other text (then
+/// `str::parse` decides).
 pub fn parse_short_decimal(text: &[u8]) -> Option<f64> {
     let (negative, digits) = match text {
         [b'-', rest @ ..] => (true, rest),
@@ -282,11 +284,53 @@ pub fn parse_short_decimal(text: &[u8]) -> Option<f64> {
         Some(before) if count > before => count - before,
         _ => return None,
     };
-    if mantissa > 1 << 53 {
+    let value = if mantissa <= 1 << 53 {
+        mantissa as f64 / *POW10_F64.get(scale)?
+    } else {
+        divide_rounded(mantissa, scale)?
+    };
+    Some(if negative { -value } else { value })
+}
+
+/// `m / 10^scale` correctly rounded to `f64` (ties to even), for `2^53 < m < 2^64` and
+/// `scale <= 19`, by integer division: with a shift `s` chosen so that the quotient
+/// `q = floor(m·2^s / 10^scale)` has exactly 54 bits, the top 53 bits of `q` are the
+/// significand, its last bit and the remainder decide the rounding, and the value is the
+/// significand times `2^(1−s)` (exact). `None` outside that domain.
+fn divide_rounded(m: u64, scale: usize) -> Option<f64> {
+    if m <= 1 << 53 || scale > 19 {
         return None;
     }
-    let value = mantissa as f64 / *POW10_F64.get(scale)?;
-    Some(if negative { -value } else { value })
+    let m = u128::from(m);
+    let divisor = 10_u128.pow(u32::try_from(scale).ok()?);
+    let log2 = |x: u128| 127 - i32::try_from(x.leading_zeros()).unwrap_or(127);
+    // m / divisor lies in [2^(e−1), 2^(e+1)) for e = log2(m) − log2(divisor).
+    let mut shift = 53 - (log2(m) - log2(divisor));
+    let quotient = |shift: i32| -> Option<(u128, bool)> {
+        let (numerator, denominator) = if shift >= 0 {
+            (m.checked_shl(shift.unsigned_abs())?, divisor)
+        } else {
+            (m, divisor.checked_shl(shift.unsigned_abs())?)
+        };
+        Some((numerator / denominator, numerator % denominator != 0))
+    };
+    let (mut q, mut inexact) = quotient(shift)?;
+    if q < 1 << 53 {
+        shift += 1;
+        (q, inexact) = quotient(shift)?;
+    }
+    if !(1 << 53..1 << 54).contains(&q) {
+        return None;
+    }
+    let mut significand = q >> 1;
+    if q & 1 == 1 && (inexact || significand & 1 == 1) {
+        significand += 1;
+    }
+    // 2^(1−s) is a normal power of two here: m/10^scale lies in (9·10^−4, 2^64).
+    let exponent = u64::try_from(1023 + 1 - shift).ok()?;
+    let scale_factor = f64::from_bits(exponent << 52);
+    // `significand` <= 2^53 is exact in f64, and the product by a power of two is exact.
+    Some(significand as f64 * scale_factor)
 }
 
 /// Whether `b` is an ASCII character that `str::trim` removes (Unicode `White_Space`).
@@ -382,9 +426,45 @@ mod tests {
         }
     }
 
+    #[test]
+    fn long_mantissas_are_divided_exactly_as_str_parse_rounds() {
+        // Ties to even at 2^53 + 1 and 2^53 + 3, a 19-digit mantissa, values below 1 (a leading
+        // zero counts as a digit).
+        for text in [
+            "9007199254740993",
+            "9007199254740995",
+            "-9007199254740993.0",
+            "9999999999999999999",
+            "0.09007199254740993",
+            "0.999999999999999999",
+            "25552.678146994378",
+            "-15256.638663940797",
+        ] {
+            let fast = parse_short_decimal(text.as_bytes()).unwrap();
+            let std: f64 = text.parse().unwrap();
+            assert_eq!(fast.to_bits(), std.to_bits(), "{text}");
+        }
+        // Shortest round-trip output (up to 17 digits) of many values over many magnitudes.
+        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+        for _ in 0..200_000 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let unit = (state >> 11) as f64 / (1_u64 << 53) as f64;
+            let value = (unit - 0.5) * 10_f64.powi(i32::try_from(state % 12).unwrap() - 3);
+            let text = format!("{value}");
+            if text.contains('e') {
+                continue;
+            }
+            if let Some(fast) = parse_short_decimal(text.as_bytes()) {
+                assert_eq!(fast.to_bits(), value.to_bits(), "{text}");
+            }
+        }
+    }
+
     proptest::proptest! {
         /// Bit for bit `str::parse` wherever the fast path answers; and it answers for every
-        /// decimal of at most 15 significant digits and 22 fractional digits.
+        /// plain decimal of at most 19 digits.
         #[test]
         fn the_short_decimal_fast_path_is_str_parse(
             sign in proptest::sample::select(vec!["", "-", "+"]),
@@ -401,7 +481,7 @@ mod tests {
                 proptest::prop_assert_eq!(v.to_bits(), std.to_bits(), "{}", text);
             }
             let digits = int.len() + frac.as_ref().map_or(0, String::len);
-            proptest::prop_assert!(digits > 15 || fast.is_some(), "{} declined", text);
+            proptest::prop_assert!(digits > 19 || fast.is_some(), "{} declined", text);
         }
 
         /// Any short ASCII text: the fast path answers only what `str::parse` answers.
