@@ -163,9 +163,10 @@ pub fn read_input(path: &Path) -> Result<String, CliError> {
 }
 
 /// An input's text as consecutive blocks, each a run of whole lines (only the last may end
-/// without a line end): a file is one block; standard input is read in blocks of about
-/// [`BLOCK_BYTES`], so that a large pipe is never copied into one growing string (each
-/// doubling of which would touch fresh memory and copy what was read).
+/// without a line end): files and standard input are read in blocks of about
+/// [`BLOCK_BYTES`], so that a large input is never copied into one string (fresh memory the
+/// size of the input, zeroed and then copied into; for a pipe, a growing one, each doubling
+/// of which copies what was read).
 #[derive(Debug, Default)]
 pub struct Text {
     blocks: Vec<String>,
@@ -190,10 +191,22 @@ impl Text {
         self.blocks.first().map_or("", String::as_str)
     }
 
+    /// The header is read from the first block: one that holds no line of content (a block of
+    /// comments) is joined with the rest.
+    fn with_header_in_first_block(self) -> Self {
+        if self.blocks.len() > 1 && crate::tabular::content_lines(self.first()).next().is_none() {
+            Self::from_string(self.blocks.concat())
+        } else {
+            self
+        }
+    }
+
     /// Reads `reader` to its end in blocks of whole lines; `name` names it in errors.
     fn read_blocks(mut reader: impl std::io::Read, name: &str) -> Result<Self, CliError> {
         let failed = |e: std::io::Error| CliError::BadInput(format!("{name}: cannot read: {e}"));
         let mut blocks = Vec::new();
+        // Line ends in the blocks so far (for the line of a UTF-8 error).
+        let mut lines_before = 0;
         let mut buffer = vec![0_u8; BLOCK_BYTES];
         let mut len = 0;
         loop {
@@ -224,8 +237,13 @@ impl Text {
             next[..rest].copy_from_slice(&buffer[cut..len]);
             buffer.truncate(cut);
             if !buffer.is_empty() {
-                let block = String::from_utf8(buffer)
-                    .map_err(|e| failed(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
+                let block = String::from_utf8(buffer).map_err(|e| {
+                    let at = e.utf8_error().valid_up_to();
+                    let line =
+                        lines_before + memchr::memchr_iter(b'\n', &e.as_bytes()[..at]).count() + 1;
+                    CliError::BadInput(format!("{name}: line {line}: not valid UTF-8"))
+                })?;
+                lines_before += memchr::memchr_iter(b'\n', block.as_bytes()).count();
                 blocks.push(block);
             }
             buffer = next;
@@ -237,18 +255,22 @@ impl Text {
     }
 }
 
-/// Reads a whole input as [`Text`]: a file in one block, standard input (`-`) in blocks of
-/// whole lines, with the checks of [`read_input`].
+/// Reads a whole input as [`Text`]: a file or standard input (`-`) in blocks of whole lines,
+/// with the checks of [`read_input`] for standard input.
 pub fn read_text(path: &Path) -> Result<Text, CliError> {
     if !is_stdin(path) {
-        return read_input(path).map(Text::from_string);
+        // A file is read in blocks too: one string of the whole file would be fresh memory
+        // the size of the file, zeroed and then copied into.
+        let name = path.display().to_string();
+        let file = std::fs::File::open(path)
+            .map_err(|e| CliError::BadInput(format!("{name}: cannot read: {e}")))?;
+        let mut text = Text::read_blocks(file, &name)?.with_header_in_first_block();
+        if text.blocks.is_empty() {
+            text.blocks.push(String::new());
+        }
+        return Ok(text);
     }
-    let mut text = Text::read_blocks(std::io::stdin().lock(), STDIN_NAME)?;
-    // The header is read from the first block: one that holds no line of content (a block of
-    // comments) is joined with the rest.
-    if text.blocks.len() > 1 && crate::tabular::content_lines(text.first()).next().is_none() {
-        text = Text::from_string(text.blocks.concat());
-    }
+    let text = Text::read_blocks(std::io::stdin().lock(), STDIN_NAME)?.with_header_in_first_block();
     if text.blocks.iter().all(|b| b.trim().is_empty()) {
         return Err(CliError::BadInput(format!(
             "{STDIN_NAME}: empty input, expected a CSV header line (did the command before the pipe fail?)"
@@ -332,6 +354,11 @@ mod tests {
         assert!(last.ends_with("x\nlast"));
         assert!(Text::read_blocks(&b""[..], "t").unwrap().blocks.is_empty());
         let e = Text::read_blocks(&b"a\n\xff\n"[..], "t").unwrap_err();
-        assert!(e.to_string().starts_with("t: cannot read: "), "{e}");
+        assert_eq!(e.to_string(), "t: line 2: not valid UTF-8");
+        // The line counts the line ends of the blocks before.
+        let mut late = text.into_bytes();
+        late.extend_from_slice(b"\n\xff\n");
+        let e = Text::read_blocks(&late[..], "t").unwrap_err();
+        assert_eq!(e.to_string(), "t: line 200003: not valid UTF-8");
     }
 }

@@ -122,10 +122,11 @@ fn long_lines_and_binary_files_are_bad_input() {
     assert_bad_input(&out, "long line", &[&long]);
 
     let binary = write(dir.path(), "binary.csv", b"time\n\xff\xfe\x00\n");
-    for sub in [["field", "--input"], ["calibrate", "--input"]] {
-        let out = magcal(&[sub[0], sub[1], &binary]);
-        assert_bad_input(&out, sub[0], &[&binary]);
-    }
+    let out = magcal(&["field", "--input", &binary]);
+    assert_bad_input(&out, "field", &[&binary, "UTF-8"]);
+    // calibrate reads in blocks of lines, and names the line.
+    let out = magcal(&["calibrate", "--input", &binary]);
+    assert_bad_input(&out, "calibrate", &[&binary, "line 2", "UTF-8"]);
     let tle = write(
         dir.path(),
         "bad.tle",
