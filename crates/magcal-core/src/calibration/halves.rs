@@ -113,19 +113,7 @@ pub(crate) fn compare(
     samples: [usize; 2],
     stride: usize,
 ) -> Option<Halves> {
-    let (p1, p2) = (first.parameters(), second.parameters());
-    let (s1, s2) = (first.sigma(), second.sigma());
-    let z: Vec<f64> = (0..n_p)
-        .map(|i| {
-            let s = (s1[i] * s1[i] + s2[i] * s2[i]).sqrt();
-            if s > 0.0 { (p1[i] - p2[i]) / s } else { 0.0 }
-        })
-        .collect();
-    let (at, max_abs_z) = z
-        .iter()
-        .map(|v| v.abs())
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let (z, at, max_abs_z) = z_between(first, second, n_p)?;
     Some(Halves {
         max_abs_z,
         parameter: PARAMETER_NAMES[at].to_string(),
@@ -133,6 +121,30 @@ pub(crate) fn compare(
         samples,
         stride,
     })
+}
+
+/// z of each of the first `n_p` parameters between two fits (their difference over the root
+/// sum of their variances; 0 where both σ are 0), with the index and |z| of the largest.
+/// `None` when `n_p` is 0.
+pub(crate) fn z_between(
+    a: &Calibration,
+    b: &Calibration,
+    n_p: usize,
+) -> Option<(Vec<f64>, usize, f64)> {
+    let (pa, pb) = (a.parameters(), b.parameters());
+    let (sa, sb) = (a.sigma(), b.sigma());
+    let z: Vec<f64> = (0..n_p)
+        .map(|i| {
+            let s = (sa[i] * sa[i] + sb[i] * sb[i]).sqrt();
+            if s > 0.0 { (pa[i] - pb[i]) / s } else { 0.0 }
+        })
+        .collect();
+    let (at, max_abs_z) = z
+        .iter()
+        .map(|v| v.abs())
+        .enumerate()
+        .max_by(|x, y| x.1.total_cmp(&y.1))?;
+    Some((z, at, max_abs_z))
 }
 
 /// Records the check in `calibration`, with the warning above [`UNSTABLE_Z`].

@@ -164,7 +164,9 @@ fn estimate_levels<const N: usize>(
     noise::estimate(&sums, N)
 }
 
-fn settings(options: &Options) -> Settings {
+/// The solver's settings from the options (tolerance, iteration cap): every iterative
+/// estimator's.
+pub(crate) fn settings(options: &Options) -> Settings {
     Settings {
         tolerance: options.tolerance,
         max_iterations: options.max_iterations,

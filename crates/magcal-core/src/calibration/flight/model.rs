@@ -29,8 +29,9 @@ use rayon::prelude::*;
 use crate::calibration::gram::RowGram;
 use crate::calibration::linalg::{self, Mat3, Vec3};
 use crate::calibration::noise::{self, Levels, ResidualSums};
+use crate::calibration::pipeline;
 use crate::calibration::quality::Warning;
-use crate::calibration::solver::{self, Evaluation, Settings};
+use crate::calibration::solver::{self, Evaluation};
 use crate::calibration::{self as cal, CalibrationError, Method, Noise, Options};
 
 use super::dense::{Cholesky, Matrix};
@@ -501,11 +502,7 @@ pub(crate) fn iterate(
         levels,
         estimate_noise,
     };
-    let settings = Settings {
-        tolerance: options.tolerance,
-        max_iterations: options.max_iterations,
-    };
-    let out = solver::run(&mut objective, start, settings, |t| {
+    let out = solver::run(&mut objective, start, pipeline::settings(options), |t| {
         unpack_params(prep, t).is_admissible()
     })?;
     let chol = Cholesky::factor(&out.last.information).ok_or_else(|| {

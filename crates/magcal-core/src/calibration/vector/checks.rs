@@ -30,19 +30,7 @@ pub(crate) fn scalar_check(
     scalar: &Calibration,
     n_p: usize,
 ) -> Option<ScalarCheck> {
-    let (pv, ps) = (vector.calibration.parameters(), scalar.parameters());
-    let (sv, ss) = (vector.calibration.sigma(), scalar.sigma());
-    let z: Vec<f64> = (0..n_p)
-        .map(|i| {
-            let s = (sv[i] * sv[i] + ss[i] * ss[i]).sqrt();
-            if s > 0.0 { (pv[i] - ps[i]) / s } else { 0.0 }
-        })
-        .collect();
-    let (at, max_abs_z) = z
-        .iter()
-        .map(|v| v.abs())
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let (z, at, max_abs_z) = halves::z_between(&vector.calibration, scalar, n_p)?;
     Some(ScalarCheck {
         max_abs_z,
         parameter: PARAMETER_NAMES[at].to_string(),

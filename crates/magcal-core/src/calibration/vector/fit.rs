@@ -13,7 +13,8 @@ use crate::calibration::flight::{
 };
 use crate::calibration::linalg;
 use crate::calibration::noise::{Levels, MIN_S2};
-use crate::calibration::solver::{self, Evaluation, Settings};
+use crate::calibration::pipeline;
+use crate::calibration::solver::{self, Evaluation};
 use crate::calibration::{Calibration, CalibrationError, Method, Noise, Options, Sample, halves};
 
 use rayon::prelude::*;
@@ -141,11 +142,7 @@ fn iterate(
         levels,
         estimate_noise,
     };
-    let settings = Settings {
-        tolerance: options.tolerance,
-        max_iterations: options.max_iterations,
-    };
-    let out = solver::run(&mut objective, start, settings, |t| {
+    let out = solver::run(&mut objective, start, pipeline::settings(options), |t| {
         params_of(&layout, t).is_admissible()
     })?;
     if estimate_noise {
