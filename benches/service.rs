@@ -4,6 +4,9 @@
 //! quantities are one-shot wall-clock figures of a whole server, not micro-benchmarks.
 //!
 //! Run: `cargo bench --bench service` (about a minute; set MAGCAL_BENCH_SAMPLES to change N).
+//! On PostgreSQL: `MAGCAL_BENCH_BACKEND=postgres MAGCAL_TEST_POSTGRES=postgres://…` (a fresh
+//! database of that server per round, as the tests make them; see
+//! `scripts/pg-test-cluster.sh`).
 
 #[path = "../tests/it/support/mod.rs"]
 mod support;
@@ -51,7 +54,14 @@ fn main() {
             }
         }
         for round in 0..rounds {
-            let server = TestServer::start(2, 1024 * 1024 * 1024).await;
+            let server = if std::env::var("MAGCAL_BENCH_BACKEND").as_deref() == Ok("postgres") {
+                let db = support::db::TestDb::postgres()
+                    .await
+                    .expect("MAGCAL_TEST_POSTGRES names the server");
+                TestServer::start_on(db, 2, 1024 * 1024 * 1024).await
+            } else {
+                TestServer::start(2, 1024 * 1024 * 1024).await
+            };
             server
                 .create_sensor("sat", "mag", Some(data.sigma_nt))
                 .await;

@@ -31,7 +31,8 @@ use crate::store::{RetentionConfig, Role, Store, StoreError};
 /// Everything the service needs to start.
 #[derive(Debug, Clone)]
 pub struct ServiceConfig {
-    /// The SQLite file (created when missing).
+    /// The database: a SQLite file (created when missing), or a `postgres://` URL (see
+    /// [`Store::connect`]).
     pub database: PathBuf,
     /// HTTP settings.
     pub http: HttpConfig,
@@ -66,7 +67,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send + 'static,
     on_ready: impl FnOnce(SocketAddr) + Send,
 ) -> Result<(), ServiceError> {
-    let store = Store::open(&config.database).await?;
+    let store = Store::connect(&config.database.to_string_lossy()).await?;
     bootstrap_admin_token(&store).await?;
     let queue = JobQueue::new();
     let metrics = Arc::new(Metrics::new());
@@ -100,7 +101,8 @@ pub async fn run(
         retention: config.retention,
     };
     let address = listener.local_addr()?;
-    tracing::info!(%address, database = %config.database.display(), "serving");
+    let database = crate::store::redacted(&config.database.to_string_lossy());
+    tracing::info!(%address, %database, "serving");
     on_ready(address);
     // Time kept after the cut for closing the database (and, in `magcal serve`, the runtime).
     let reserve = (config.shutdown_timeout / 5).min(Duration::from_secs(1));

@@ -58,7 +58,7 @@ pub struct McapArgs {
     /// The sensor id the samples go to (unless a --topic names another).
     #[arg(long)]
     pub sensor: String,
-    /// The SQLite database file (created if missing).
+    /// The database: a SQLite file (created if missing) or a `postgres://` URL.
     #[arg(long, default_value = "magcal.db")]
     pub database: PathBuf,
     /// Import only this topic, into SENSOR (or into --sensor); repeat for several topics.
@@ -129,7 +129,7 @@ fn run_mcap(args: &McapArgs) -> Result<(), CliError> {
         .build()
         .map_err(|e| CliError::Failed(format!("cannot start the runtime: {e}")))?;
     let store = runtime.block_on(async {
-        let store = Store::open(&args.database)
+        let store = Store::connect(&args.database.to_string_lossy())
             .await
             .map_err(|e| CliError::Failed(format!("{}: {e}", args.database.display())))?;
         // Check the sensors before reading a possibly large file.

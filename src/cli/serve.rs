@@ -17,7 +17,8 @@ pub struct Args {
     /// Address to listen on (`127.0.0.1:0` picks a free port and prints it).
     #[arg(long, env = "MAGCAL_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: String,
-    /// The SQLite database file (created when missing).
+    /// The database: a SQLite file (a path or `sqlite://PATH`, created when missing) or a
+    /// PostgreSQL database (`postgres://user@host:port/db`, which must exist).
     #[arg(long, env = "MAGCAL_DATABASE", default_value = "magcal.db")]
     pub database: PathBuf,
     /// Calibration workers (default: the number of cores).
@@ -143,7 +144,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
             .map_err(|e| CliError::BadInput(format!("--listen {}: {e}", args.listen)))?;
-        let database = args.database.display().to_string();
+        let database = crate::store::redacted(&args.database.to_string_lossy());
         let ready =
             move |address| eprintln!("magcal: listening on http://{address} (database {database})");
         server::run(config, listener, server::shutdown_signal(), ready)

@@ -12,7 +12,7 @@ pub struct Args {
     /// What to do.
     #[command(subcommand)]
     pub action: Action,
-    /// The SQLite database file of the service.
+    /// The database of the service: a SQLite file or a `postgres://` URL.
     #[arg(
         long,
         env = "MAGCAL_DATABASE",
@@ -74,7 +74,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         .build()
         .map_err(|e| CliError::Failed(format!("cannot start the runtime: {e}")))?;
     runtime.block_on(async {
-        let store = Store::open(&args.database)
+        let store = Store::connect(&args.database.to_string_lossy())
             .await
             .map_err(|e| CliError::Failed(format!("{}: {e}", args.database.display())))?;
         let result = match &args.action {

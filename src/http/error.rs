@@ -178,6 +178,12 @@ impl From<StoreError> for ApiError {
             StoreError::Database(sqlx::Error::PoolTimedOut) => {
                 ApiError::Unavailable("database busy, retry".into())
             }
+            e if e.is_connection_lost() => {
+                tracing::warn!(error = %e, "the database is unreachable");
+                ApiError::Unavailable(format!(
+                    "the database is unreachable ({e}); nothing was stored, retry"
+                ))
+            }
             other => ApiError::Internal(other.to_string()),
         }
     }

@@ -45,6 +45,11 @@ pub struct Health {
     pub status: &'static str,
     /// The service version (Cargo package version).
     pub version: &'static str,
+    /// The database backend: `sqlite` or `postgres`.
+    #[schema(example = "sqlite")]
+    pub backend: &'static str,
+    /// Whether the database took the check's write (always true in a 200 answer).
+    pub writable: bool,
 }
 
 /// The metrics in the Prometheus text exposition format 0.0.4: counters
@@ -59,9 +64,11 @@ pub struct MetricsText(pub String);
 
 /// Health check: the service runs and its database can be written.
 ///
-/// The check rewrites one row of the database and looks at the free space of its file system
-/// (at least 1 MiB), so a full disk, a read-only file or a database locked for too long is
-/// reported here (503, with the reason) before an ingest fails with 507.
+/// The check rewrites one row of the database and, on SQLite, looks at the free space of its
+/// file system (at least 1 MiB), so a full disk, a read-only file, a database locked for too
+/// long or a lost connection to PostgreSQL is reported here (503, with the backend and the
+/// reason) before an ingest fails. The store reconnects by itself once the database answers
+/// again.
 #[utoipa::path(
     get,
     path = "/healthz",
@@ -72,11 +79,12 @@ pub struct MetricsText(pub String);
     )
 )]
 async fn healthz(State(state): State<AppState>) -> Result<Json<Health>, ApiError> {
+    let backend = state.store.backend().as_str();
     state.store.check_writable().await.map_err(|e| {
         let reason = if e.is_storage_full() {
-            format!("the database cannot be written: storage full ({e})")
+            format!("the {backend} database cannot be written: storage full ({e})")
         } else {
-            format!("the database cannot be written: {e}")
+            format!("the {backend} database cannot be written: {e}")
         };
         tracing::warn!(%reason, "health check failed");
         ApiError::Unavailable(reason)
@@ -84,6 +92,8 @@ async fn healthz(State(state): State<AppState>) -> Result<Json<Health>, ApiError
     Ok(Json(Health {
         status: "ok",
         version: env!("CARGO_PKG_VERSION"),
+        backend,
+        writable: true,
     }))
 }
 

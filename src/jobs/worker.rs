@@ -48,11 +48,19 @@ pub(crate) fn is_transient(e: &StoreError) -> bool {
     const IOERR: i64 = 10;
     const FULL: i64 = 13;
     const CANTOPEN: i64 = 14;
+    if e.is_connection_lost() || e.is_retryable_conflict() {
+        return true;
+    }
     match e {
-        StoreError::Database(sqlx::Error::Database(db)) => db
-            .code()
-            .and_then(|c| c.parse::<i64>().ok())
-            .is_some_and(|code| matches!(code & 0xff, BUSY | LOCKED | IOERR | FULL | CANTOPEN)),
+        StoreError::Database(sqlx::Error::Database(db))
+            if db
+                .try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+                .is_none() =>
+        {
+            db.code()
+                .and_then(|c| c.parse::<i64>().ok())
+                .is_some_and(|code| matches!(code & 0xff, BUSY | LOCKED | IOERR | FULL | CANTOPEN))
+        }
         StoreError::Database(sqlx::Error::Io(_) | sqlx::Error::PoolTimedOut) => true,
         _ => false,
     }

@@ -5,8 +5,9 @@
 use std::fmt;
 use std::str::FromStr;
 
-use sqlx::{Sqlite, Transaction};
+use sqlx::{Any, Transaction};
 
+use super::{Lock, lock_named, query, query_as, query_scalar};
 use super::{Store, StoreError, StoredVersion, VersionDigest, decode, now};
 use crate::time::Epoch;
 use crate::uplink::{UplinkAux, UplinkError, UplinkFields, UplinkTable};
@@ -15,18 +16,9 @@ use crate::uplink::{UplinkAux, UplinkError, UplinkFields, UplinkTable};
 /// `approved` (for uplink), `rejected`, `uplinked` (loaded on board) or `superseded` (replaced
 /// by a newer approved or uplinked version).
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    serde::Serialize,
-    serde::Deserialize,
-    utoipa::ToSchema,
-    sqlx::Type,
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
 )]
 #[serde(rename_all = "lowercase")]
-#[sqlx(type_name = "TEXT", rename_all = "lowercase")]
 pub enum CalibrationStatus {
     /// Computed, awaiting review.
     Candidate,
@@ -68,6 +60,33 @@ impl CalibrationStatus {
 impl fmt::Display for CalibrationStatus {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.as_str())
+    }
+}
+
+/// Stored as its name ([`CalibrationStatus::as_str`]) in a text column.
+impl sqlx::Type<sqlx::Any> for CalibrationStatus {
+    fn type_info() -> sqlx::any::AnyTypeInfo {
+        <String as sqlx::Type<sqlx::Any>>::type_info()
+    }
+
+    fn compatible(ty: &sqlx::any::AnyTypeInfo) -> bool {
+        <String as sqlx::Type<sqlx::Any>>::compatible(ty)
+    }
+}
+
+impl<'q> sqlx::Encode<'q, sqlx::Any> for CalibrationStatus {
+    fn encode_by_ref(
+        &self,
+        buf: &mut <sqlx::Any as sqlx::Database>::ArgumentBuffer,
+    ) -> Result<sqlx::encode::IsNull, sqlx::error::BoxDynError> {
+        <&str as sqlx::Encode<'q, sqlx::Any>>::encode_by_ref(&self.as_str(), buf)
+    }
+}
+
+impl<'r> sqlx::Decode<'r, sqlx::Any> for CalibrationStatus {
+    fn decode(value: sqlx::any::AnyValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
+        let text = <String as sqlx::Decode<'r, sqlx::Any>>::decode(value)?;
+        Ok(text.parse::<CalibrationStatus>()?)
     }
 }
 
@@ -185,9 +204,9 @@ impl Page {
         self.before.unwrap_or(i64::MAX)
     }
 
-    /// SQLite's `LIMIT -1` is no limit.
+    /// `i64::MAX` for no limit (valid on both backends).
     fn limit_or_all(self) -> i64 {
-        self.limit.map_or(-1, i64::from)
+        self.limit.map_or(i64::MAX, i64::from)
     }
 }
 
@@ -247,8 +266,8 @@ impl TryFrom<EventRow> for CalibrationEvent {
 }
 
 const COLUMNS: &str = "sensor_key, version, status, job_id, start_ns, end_ns, body, created_ns, \
-    EXISTS (SELECT 1 FROM calibration_residuals r WHERE r.sensor_key = calibrations.sensor_key \
-    AND r.version = calibrations.version) AS has_residuals";
+    CASE WHEN EXISTS (SELECT 1 FROM calibration_residuals r WHERE r.sensor_key = calibrations.sensor_key \
+    AND r.version = calibrations.version) THEN 1 ELSE 0 END AS has_residuals";
 
 /// A `calibrations` row as stored.
 #[derive(sqlx::FromRow)]
@@ -261,7 +280,8 @@ struct CalibrationRow {
     end_ns: i64,
     body: String,
     created_ns: i64,
-    has_residuals: bool,
+    /// 1 or 0.
+    has_residuals: i64,
 }
 
 impl TryFrom<CalibrationRow> for CalibrationRecord {
@@ -282,30 +302,36 @@ impl TryFrom<CalibrationRow> for CalibrationRecord {
             end: Epoch::from_unix_ns(row.end_ns),
             body,
             created: Epoch::from_unix_ns(row.created_ns),
-            has_residuals: row.has_residuals,
+            has_residuals: row.has_residuals != 0,
         })
     }
 }
 
+/// The PostgreSQL advisory lock that serialises the versions of one sensor.
+fn versions_lock(sensor_key: i64) -> String {
+    format!("versions:{sensor_key}")
+}
+
 /// Inserts a version with the next number of its sensor, inside `tx`; returns the number.
 pub(crate) async fn insert_version(
-    tx: &mut Transaction<'static, Sqlite>,
+    tx: &mut Transaction<'static, Any>,
     c: &NewCalibration,
     job_id: Option<&str>,
     actor: &str,
 ) -> Result<i64, StoreError> {
-    let version: i64 = sqlx::query_scalar(
-        "SELECT COALESCE(MAX(version), 0) + 1 FROM calibrations WHERE sensor_key = ?",
-    )
-    .bind(c.sensor_key)
-    .fetch_one(&mut **tx)
-    .await?;
+    // Numbering and lifecycle of one sensor's versions take turns across instances.
+    lock_named(tx, &versions_lock(c.sensor_key)).await?;
+    let version: i64 =
+        query_scalar("SELECT COALESCE(MAX(version), 0) + 1 FROM calibrations WHERE sensor_key = ?")
+            .bind(c.sensor_key)
+            .fetch_one(&mut **tx)
+            .await?;
     let body = c
         .body
         .to_json()
         .map_err(|e| StoreError::Corrupt(format!("calibration body: {e}")))?;
     let at = now().unix_ns();
-    sqlx::query(
+    query(
         "INSERT INTO calibrations (sensor_key, version, status, job_id, method, fit, start_ns, end_ns, input_sha256, body, created_ns) \
          VALUES (?, ?, 'candidate', ?, ?, ?, ?, ?, ?, ?, ?)",
     )
@@ -340,7 +366,7 @@ pub(crate) async fn insert_version(
 
 #[allow(clippy::too_many_arguments)]
 async fn record_event(
-    tx: &mut Transaction<'static, Sqlite>,
+    tx: &mut Transaction<'static, Any>,
     sensor_key: i64,
     version: i64,
     from: Option<CalibrationStatus>,
@@ -349,7 +375,7 @@ async fn record_event(
     note: Option<&str>,
     at_ns: i64,
 ) -> Result<(), StoreError> {
-    sqlx::query(
+    query(
         "INSERT INTO calibration_events (sensor_key, version, from_status, to_status, actor, note, at_ns) VALUES (?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(sensor_key)
@@ -371,9 +397,9 @@ impl Store {
         sensor_key: i64,
         page: Page,
     ) -> Result<Vec<CalibrationRow>, StoreError> {
-        Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        Ok(query_as(format!(
             "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? AND version < ? ORDER BY version DESC LIMIT ?"
-        )))
+        ))
         .bind(sensor_key)
         .bind(page.before_or_all())
         .bind(page.limit_or_all())
@@ -423,9 +449,9 @@ impl Store {
         sensor_key: i64,
         version: i64,
     ) -> Result<CalibrationRecord, StoreError> {
-        let row: CalibrationRow = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        let row: CalibrationRow = query_as(format!(
             "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? AND version = ?"
-        )))
+        ))
         .bind(sensor_key)
         .bind(version)
         .fetch_optional(self.pool())
@@ -439,9 +465,9 @@ impl Store {
         &self,
         sensor_key: i64,
     ) -> Result<Option<CalibrationRecord>, StoreError> {
-        let row: Option<CalibrationRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        let row: Option<CalibrationRow> = query_as(format!(
             "SELECT {COLUMNS} FROM calibrations WHERE sensor_key = ? AND status IN ('approved', 'uplinked') ORDER BY version DESC LIMIT 1"
-        )))
+        ))
         .bind(sensor_key)
         .fetch_optional(self.pool())
         .await?;
@@ -451,7 +477,7 @@ impl Store {
     /// The number of the version in force (the newest approved or uplinked one), without
     /// reading its document.
     pub async fn in_force_version(&self, sensor_key: i64) -> Result<Option<i64>, StoreError> {
-        Ok(sqlx::query_scalar(
+        Ok(query_scalar(
             "SELECT MAX(version) FROM calibrations WHERE sensor_key = ? AND status IN ('approved', 'uplinked')",
         )
         .bind(sensor_key)
@@ -470,14 +496,15 @@ impl Store {
         actor: &str,
         note: Option<&str>,
     ) -> Result<CalibrationRecord, StoreError> {
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let status: Option<String> = sqlx::query_scalar(
-            "SELECT status FROM calibrations WHERE sensor_key = ? AND version = ?",
-        )
-        .bind(sensor_key)
-        .bind(version)
-        .fetch_optional(&mut *tx)
-        .await?;
+        let mut tx = self
+            .begin_write(Lock::Named(&versions_lock(sensor_key)))
+            .await?;
+        let status: Option<String> =
+            query_scalar("SELECT status FROM calibrations WHERE sensor_key = ? AND version = ?")
+                .bind(sensor_key)
+                .bind(version)
+                .fetch_optional(&mut *tx)
+                .await?;
         let from: CalibrationStatus = decode(
             &status
                 .ok_or_else(|| StoreError::NotFound(format!("calibration version {version}")))?,
@@ -493,14 +520,14 @@ impl Store {
             to,
             CalibrationStatus::Approved | CalibrationStatus::Uplinked
         ) {
-            let others: Vec<i64> = sqlx::query_scalar("SELECT version FROM calibrations WHERE sensor_key = ? AND status = ? AND version <> ?")
+            let others: Vec<i64> = query_scalar("SELECT version FROM calibrations WHERE sensor_key = ? AND status = ? AND version <> ?")
                 .bind(sensor_key)
                 .bind(to.as_str())
                 .bind(version)
                 .fetch_all(&mut *tx)
                 .await?;
             for other in others {
-                sqlx::query("UPDATE calibrations SET status = 'superseded' WHERE sensor_key = ? AND version = ?")
+                query("UPDATE calibrations SET status = 'superseded' WHERE sensor_key = ? AND version = ?")
                     .bind(sensor_key)
                     .bind(other)
                     .execute(&mut *tx)
@@ -519,7 +546,7 @@ impl Store {
                 .await?;
             }
         }
-        sqlx::query("UPDATE calibrations SET status = ? WHERE sensor_key = ? AND version = ?")
+        query("UPDATE calibrations SET status = ? WHERE sensor_key = ? AND version = ?")
             .bind(to.as_str())
             .bind(sensor_key)
             .bind(version)
@@ -546,7 +573,7 @@ impl Store {
         sensor_key: i64,
         version: i64,
     ) -> Result<Vec<CalibrationEvent>, StoreError> {
-        let rows: Vec<EventRow> = sqlx::query_as(
+        let rows: Vec<EventRow> = query_as(
             "SELECT from_status, to_status, actor, note, at_ns FROM calibration_events WHERE sensor_key = ? AND version = ? ORDER BY id",
         )
         .bind(sensor_key)

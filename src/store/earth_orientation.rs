@@ -7,9 +7,10 @@
 //! [`parse_iers`](crate::orbit::eop::parse_iers), which the upload already did once.
 
 use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
+use sqlx::any::AnyRow;
 
 use super::ephemerides::sha256_hex;
+use super::{Lock, query, query_scalar};
 use super::{Store, StoreError, decode, now};
 use crate::orbit::EarthOrientation;
 use crate::orbit::eop::EopFormat;
@@ -53,7 +54,7 @@ pub struct StoredEarthOrientation {
 const COLUMNS: &str = "id, format, sha256, first_mjd, last_mjd, first_ns, last_ns, row_count, \
                        uploaded_by, created_ns";
 
-fn record_from(row: &SqliteRow) -> Result<EarthOrientationRecord, StoreError> {
+fn record_from(row: &AnyRow) -> Result<EarthOrientationRecord, StoreError> {
     let rows: i64 = row.try_get("row_count")?;
     let format: String = row.try_get("format")?;
     Ok(EarthOrientationRecord {
@@ -93,8 +94,8 @@ impl Store {
         let rows = table.row_count();
         let sha256 = sha256_hex(text.as_bytes());
         let created = now();
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let id: i64 = sqlx::query_scalar(
+        let mut tx = self.begin_write(Lock::Rows).await?;
+        let id: i64 = query_scalar(
             "INSERT INTO earth_orientation (format, sha256, first_mjd, last_mjd, first_ns, \
              last_ns, row_count, text, uploaded_by, created_ns) \
              VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
@@ -130,9 +131,9 @@ impl Store {
     /// The Earth-orientation upload in force (the newest) with its text; `None` when none was
     /// uploaded.
     pub async fn earth_orientation(&self) -> Result<Option<StoredEarthOrientation>, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let row = query(format!(
             "SELECT {COLUMNS}, text FROM earth_orientation ORDER BY id DESC LIMIT 1"
-        )))
+        ))
         .fetch_optional(self.pool())
         .await?;
         row.map(|row| {
@@ -148,9 +149,9 @@ impl Store {
     pub async fn earth_orientation_history(
         &self,
     ) -> Result<Vec<EarthOrientationRecord>, StoreError> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let rows = query(format!(
             "SELECT {COLUMNS} FROM earth_orientation ORDER BY id DESC"
-        )))
+        ))
         .fetch_all(self.pool())
         .await?;
         rows.iter().map(record_from).collect()
@@ -162,9 +163,9 @@ impl Store {
         &self,
         sha256: &str,
     ) -> Result<StoredEarthOrientation, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let row = query(format!(
             "SELECT {COLUMNS}, text FROM earth_orientation WHERE sha256 = ? ORDER BY id DESC LIMIT 1"
-        )))
+        ))
         .bind(sha256)
         .fetch_optional(self.pool())
         .await?

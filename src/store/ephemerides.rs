@@ -3,6 +3,7 @@
 use sha2::{Digest, Sha256};
 
 use super::{Store, StoreError, now};
+use super::{query_as, query_scalar};
 use crate::time::Epoch;
 
 /// An ephemeris to store.
@@ -97,7 +98,7 @@ impl Store {
         self.satellite(e.satellite_id).await?;
         let created = now();
         let sha256 = sha256_hex(e.text.as_bytes());
-        let id: i64 = sqlx::query_scalar(
+        let id: i64 = query_scalar(
             "INSERT INTO ephemerides (satellite_id, kind, frame, object_name, start_ns, end_ns, sha256, text, created_ns) \
              VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
         )
@@ -131,9 +132,9 @@ impl Store {
         satellite_id: &str,
     ) -> Result<Vec<EphemerisRecord>, StoreError> {
         self.satellite(satellite_id).await?;
-        let rows: Vec<EphemerisRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<EphemerisRow> = query_as(format!(
             "SELECT {COLUMNS} FROM ephemerides WHERE satellite_id = ? ORDER BY created_ns DESC, id DESC"
-        )))
+        ))
         .bind(satellite_id)
         .fetch_all(self.pool())
         .await?;
@@ -147,10 +148,10 @@ impl Store {
         start: Epoch,
         end: Epoch,
     ) -> Result<Vec<EphemerisRecord>, StoreError> {
-        let rows: Vec<EphemerisRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<EphemerisRow> = query_as(format!(
             "SELECT {COLUMNS} FROM ephemerides WHERE satellite_id = ? AND start_ns <= ? AND end_ns >= ? \
              ORDER BY created_ns DESC, id DESC"
-        )))
+        ))
         .bind(satellite_id)
         .bind(start.unix_ns())
         .bind(end.unix_ns())
@@ -161,7 +162,7 @@ impl Store {
 
     /// The text of a stored ephemeris.
     pub async fn ephemeris_text(&self, id: i64) -> Result<String, StoreError> {
-        sqlx::query_scalar("SELECT text FROM ephemerides WHERE id = ?")
+        query_scalar("SELECT text FROM ephemerides WHERE id = ?")
             .bind(id)
             .fetch_optional(self.pool())
             .await?

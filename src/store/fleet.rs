@@ -6,6 +6,7 @@
 use std::collections::HashMap;
 
 use super::calibrations::CalibrationStatus;
+use super::query_as;
 use super::{Store, StoreError, decode};
 use crate::time::Epoch;
 
@@ -72,7 +73,7 @@ impl Store {
     /// Every satellite (by id) with its sensors (by id), each with its version in force and
     /// its newest candidate.
     pub async fn fleet(&self) -> Result<Vec<FleetSatellite>, StoreError> {
-        let sensors: Vec<SensorRow> = sqlx::query_as(
+        let sensors: Vec<SensorRow> = query_as(
             "SELECT sa.id AS satellite_id, sa.name AS satellite_name, se.key, se.id, se.noise_sigma_nt, \
              (SELECT COUNT(*) FROM calibrations c WHERE c.sensor_key = se.key) AS versions \
              FROM satellites sa LEFT JOIN sensors se ON se.satellite_id = sa.id ORDER BY sa.id, se.id",
@@ -81,10 +82,10 @@ impl Store {
         .await?;
         // Per sensor, the newest version of each of two groups: in force (approved or
         // uplinked) and candidate.
-        let versions: Vec<VersionRow> = sqlx::query_as(
+        let versions: Vec<VersionRow> = query_as(
             "SELECT sensor_key, version, status, created_ns FROM (SELECT sensor_key, version, status, created_ns, \
              ROW_NUMBER() OVER (PARTITION BY sensor_key, status = 'candidate' ORDER BY version DESC) AS n \
-             FROM calibrations WHERE status IN ('approved', 'uplinked', 'candidate')) WHERE n = 1",
+             FROM calibrations WHERE status IN ('approved', 'uplinked', 'candidate')) AS ranked WHERE n = 1",
         )
         .fetch_all(self.pool())
         .await?;

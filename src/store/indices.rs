@@ -6,9 +6,10 @@
 //! kept); a calibration version records the SHA-256 and span it was computed with.
 
 use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
+use sqlx::any::AnyRow;
 
 use super::ephemerides::sha256_hex;
+use super::{Lock, query, query_scalar};
 use super::{Store, StoreError, now};
 use crate::calibration::flight::IndexSeries;
 use crate::time::Epoch;
@@ -37,7 +38,7 @@ pub struct IndexRecord {
 const COLUMNS: &str =
     "name, value_column, start_ns, end_ns, points, sha256, created_ns, updated_ns";
 
-fn record_from(row: &SqliteRow) -> Result<IndexRecord, StoreError> {
+fn record_from(row: &AnyRow) -> Result<IndexRecord, StoreError> {
     let points: i64 = row.try_get("points")?;
     Ok(IndexRecord {
         name: row.try_get("name")?,
@@ -70,17 +71,18 @@ impl Store {
         let at = now();
         let sha256 = sha256_hex(text.as_bytes());
         let points = i64::try_from(series.points.len()).unwrap_or(i64::MAX);
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let created: Option<i64> =
-            sqlx::query_scalar("SELECT created_ns FROM indices WHERE name = ?")
-                .bind(name)
-                .fetch_optional(&mut *tx)
-                .await?;
-        sqlx::query("DELETE FROM index_values WHERE name = ?")
+        let mut tx = self
+            .begin_write(Lock::Named(&format!("index:{name}")))
+            .await?;
+        let created: Option<i64> = query_scalar("SELECT created_ns FROM indices WHERE name = ?")
+            .bind(name)
+            .fetch_optional(&mut *tx)
+            .await?;
+        query("DELETE FROM index_values WHERE name = ?")
             .bind(name)
             .execute(&mut *tx)
             .await?;
-        sqlx::query(
+        query(
             "INSERT INTO indices (name, value_column, start_ns, end_ns, points, sha256, created_ns, updated_ns) \
              VALUES (?, ?, ?, ?, ?, ?, ?, ?) \
              ON CONFLICT (name) DO UPDATE SET value_column = excluded.value_column, \
@@ -98,7 +100,7 @@ impl Store {
         .execute(&mut *tx)
         .await?;
         for (t, v) in &series.points {
-            sqlx::query("INSERT INTO index_values (name, t_ns, value_nt) VALUES (?, ?, ?)")
+            query("INSERT INTO index_values (name, t_ns, value_nt) VALUES (?, ?, ?)")
                 .bind(name)
                 .bind(t.unix_ns())
                 .bind(*v)
@@ -122,23 +124,19 @@ impl Store {
 
     /// The stored index series, by name.
     pub async fn indices(&self) -> Result<Vec<IndexRecord>, StoreError> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM indices ORDER BY name"
-        )))
-        .fetch_all(self.pool())
-        .await?;
+        let rows = query(format!("SELECT {COLUMNS} FROM indices ORDER BY name"))
+            .fetch_all(self.pool())
+            .await?;
         rows.iter().map(record_from).collect()
     }
 
     /// One index series' record (`NotFound` when no series has that name).
     pub async fn index_record(&self, name: &str) -> Result<IndexRecord, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM indices WHERE name = ?"
-        )))
-        .bind(name)
-        .fetch_optional(self.pool())
-        .await?
-        .ok_or_else(|| StoreError::NotFound(format!("index {name:?}")))?;
+        let row = query(format!("SELECT {COLUMNS} FROM indices WHERE name = ?"))
+            .bind(name)
+            .fetch_optional(self.pool())
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("index {name:?}")))?;
         record_from(&row)
     }
 
@@ -147,20 +145,17 @@ impl Store {
     ///
     /// [`parse_index_csv`]: crate::calibration::flight::parse_index_csv
     pub async fn index_series(&self, name: &str) -> Result<(IndexRecord, IndexSeries), StoreError> {
-        let mut tx = self.pool().begin().await?;
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM indices WHERE name = ?"
-        )))
-        .bind(name)
-        .fetch_optional(&mut *tx)
-        .await?
-        .ok_or_else(|| StoreError::NotFound(format!("index {name:?}")))?;
+        let mut tx = self.begin_read().await?;
+        let row = query(format!("SELECT {COLUMNS} FROM indices WHERE name = ?"))
+            .bind(name)
+            .fetch_optional(&mut *tx)
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("index {name:?}")))?;
         let record = record_from(&row)?;
-        let rows =
-            sqlx::query("SELECT t_ns, value_nt FROM index_values WHERE name = ? ORDER BY t_ns")
-                .bind(name)
-                .fetch_all(&mut *tx)
-                .await?;
+        let rows = query("SELECT t_ns, value_nt FROM index_values WHERE name = ? ORDER BY t_ns")
+            .bind(name)
+            .fetch_all(&mut *tx)
+            .await?;
         tx.commit().await?;
         let points = rows
             .iter()

@@ -12,6 +12,7 @@ use std::time::Duration;
 
 use super::calibrations::{NewCalibration, insert_version};
 use super::{Job, Store, StoreError, now};
+use super::{Lock, query, query_as, query_scalar};
 use crate::time::Epoch;
 
 /// A running job whose lease expired, as [`Store::expire_leases`] selects it.
@@ -67,14 +68,17 @@ impl Store {
     ) -> Result<Option<(Job, Claim)>, StoreError> {
         let turn = self.queued_write().await;
         let at = now();
-        let row: Option<(String, i64)> = sqlx::query_as(
+        // On PostgreSQL instances claiming at once skip each other's candidate row instead of
+        // queueing on its lock and finding it taken.
+        let row: Option<(String, i64)> = query_as(format!(
             "UPDATE jobs SET status = 'running', started_ns = ?1, attempts = attempts + 1, claims = claims + 1, \
              claimed_by = ?2, lease_until_ns = ?3, not_before_ns = NULL, progress = 0, stage = 'claimed' \
              WHERE id = (SELECT id FROM jobs WHERE status = 'queued' AND (not_before_ns IS NULL OR not_before_ns <= ?1) \
-                         ORDER BY created_ns, id LIMIT 1) \
+                         ORDER BY created_ns, id LIMIT 1{}) \
                AND status = 'queued' \
              RETURNING id, claims",
-        )
+            self.backend().skip_locked()
+        ))
         .bind(at.unix_ns())
         .bind(instance)
         .bind(after(at, lease))
@@ -97,15 +101,13 @@ impl Store {
     /// held (cancelled or taken over).
     pub async fn renew_lease(&self, claim: &Claim, lease: Duration) -> Result<bool, StoreError> {
         let _turn = self.queued_write().await;
-        let done = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "UPDATE jobs SET lease_until_ns = ? WHERE {HELD}"
-        )))
-        .bind(after(now(), lease))
-        .bind(&claim.job_id)
-        .bind(&claim.instance)
-        .bind(claim.seq)
-        .execute(self.pool())
-        .await?;
+        let done = query(format!("UPDATE jobs SET lease_until_ns = ? WHERE {HELD}"))
+            .bind(after(now(), lease))
+            .bind(&claim.job_id)
+            .bind(&claim.instance)
+            .bind(claim.seq)
+            .execute(self.pool())
+            .await?;
         Ok(done.rows_affected() == 1)
     }
 
@@ -118,9 +120,9 @@ impl Store {
         stage: &str,
     ) -> Result<bool, StoreError> {
         let _turn = self.queued_write().await;
-        let done = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let done = query(format!(
             "UPDATE jobs SET progress = ?, stage = ? WHERE {HELD}"
-        )))
+        ))
         .bind(progress)
         .bind(stage)
         .bind(&claim.job_id)
@@ -135,9 +137,9 @@ impl Store {
     /// no longer held.
     pub async fn fail_job(&self, claim: &Claim, error: &str) -> Result<bool, StoreError> {
         let _turn = self.queued_write().await;
-        let done = sqlx::query(sqlx::AssertSqlSafe(format!(
+        let done = query(format!(
             "UPDATE jobs SET status = 'failed', error = ?, finished_ns = ?, stage = 'failed', lease_until_ns = NULL WHERE {HELD}"
-        )))
+        ))
         .bind(error)
         .bind(now().unix_ns())
         .bind(&claim.job_id)
@@ -152,10 +154,10 @@ impl Store {
     /// does not count. `false` when the claim is no longer held.
     pub async fn release_job(&self, claim: &Claim) -> Result<bool, StoreError> {
         let _turn = self.queued_write().await;
-        let done = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "UPDATE jobs SET status = 'queued', attempts = MAX(attempts - 1, 0), progress = 0, \
+        let done = query(format!(
+            "UPDATE jobs SET status = 'queued', attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END, progress = 0, \
              stage = 'released at shutdown', claimed_by = NULL, lease_until_ns = NULL WHERE {HELD}"
-        )))
+        ))
         .bind(&claim.job_id)
         .bind(&claim.instance)
         .bind(claim.seq)
@@ -175,10 +177,11 @@ impl Store {
         max: Duration,
     ) -> Result<Option<Duration>, StoreError> {
         let _turn = self.queued_write().await;
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let retries: Option<i64> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-            "SELECT retries FROM jobs WHERE {HELD}"
-        )))
+        let mut tx = self.begin_write(Lock::Rows).await?;
+        let retries: Option<i64> = query_scalar(format!(
+            "SELECT retries FROM jobs WHERE {HELD}{}",
+            self.backend().for_update()
+        ))
         .bind(&claim.job_id)
         .bind(&claim.instance)
         .bind(claim.seq)
@@ -189,10 +192,10 @@ impl Store {
         };
         let shift = u32::try_from(retries.clamp(0, 20)).unwrap_or(20);
         let backoff = base.saturating_mul(1 << shift).min(max);
-        sqlx::query(sqlx::AssertSqlSafe(format!(
-            "UPDATE jobs SET status = 'queued', attempts = MAX(attempts - 1, 0), retries = retries + 1, \
+        query(format!(
+            "UPDATE jobs SET status = 'queued', attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END, retries = retries + 1, \
              not_before_ns = ?, progress = 0, stage = ?, claimed_by = NULL, lease_until_ns = NULL WHERE {HELD}"
-        )))
+        ))
         .bind(after(now(), backoff))
         .bind(format!(
             "waiting {:.1} s to retry after a database error: {reason}",
@@ -217,12 +220,14 @@ impl Store {
         calibration: &NewCalibration,
     ) -> Result<i64, StoreError> {
         let _turn = self.queued_write().await;
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let row: Option<(String, Option<String>, i64)> =
-            sqlx::query_as("SELECT status, claimed_by, claims FROM jobs WHERE id = ?")
-                .bind(&claim.job_id)
-                .fetch_optional(&mut *tx)
-                .await?;
+        let mut tx = self.begin_write(Lock::Rows).await?;
+        let row: Option<(String, Option<String>, i64)> = query_as(format!(
+            "SELECT status, claimed_by, claims FROM jobs WHERE id = ?{}",
+            self.backend().for_update()
+        ))
+        .bind(&claim.job_id)
+        .fetch_optional(&mut *tx)
+        .await?;
         let Some((status, holder, claims)) = row else {
             return Err(StoreError::NotFound(format!("job {:?}", claim.job_id)));
         };
@@ -241,7 +246,7 @@ impl Store {
         let job_id = claim.job_id.as_str();
         let version =
             insert_version(&mut tx, calibration, Some(job_id), &format!("job {job_id}")).await?;
-        sqlx::query(
+        query(
             "UPDATE jobs SET status = 'succeeded', progress = 1, stage = 'done', finished_ns = ?, lease_until_ns = NULL WHERE id = ?",
         )
         .bind(now().unix_ns())
@@ -263,10 +268,10 @@ impl Store {
     ) -> Result<LeaseSweep, StoreError> {
         let _turn = self.queued_write().await;
         const EXPIRED: &str = "SELECT id, claimed_by, claims, attempts, lease_until_ns, stage FROM jobs \
-             WHERE status = 'running' AND (lease_until_ns IS NULL OR lease_until_ns < ?) AND claimed_by IS NOT ?";
+             WHERE status = 'running' AND (lease_until_ns IS NULL OR lease_until_ns < ?) AND claimed_by IS DISTINCT FROM ?";
         let at = now();
         // A read first, so that a sweep with nothing to do takes no write lock.
-        let any: Option<ExpiredRow> = sqlx::query_as(EXPIRED)
+        let any: Option<ExpiredRow> = query_as(EXPIRED)
             .bind(at.unix_ns())
             .bind(instance)
             .fetch_optional(self.pool())
@@ -274,8 +279,9 @@ impl Store {
         if any.is_none() {
             return Ok(LeaseSweep::default());
         }
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let rows: Vec<ExpiredRow> = sqlx::query_as(EXPIRED)
+        let mut tx = self.begin_write(Lock::Rows).await?;
+        // Sweeping instances on PostgreSQL each take the rows the others have not locked.
+        let rows: Vec<ExpiredRow> = query_as(format!("{EXPIRED}{}", self.backend().skip_locked()))
             .bind(at.unix_ns())
             .bind(instance)
             .fetch_all(&mut *tx)
@@ -299,12 +305,12 @@ impl Store {
                 _ => format!("left running by a service without leases during stage {stage:?}"),
             };
             let exhausted = attempts >= i64::from(max_attempts);
-            let guard = "id = ? AND status = 'running' AND claimed_by IS ? AND claims = ?";
+            let guard = "id = ? AND status = 'running' AND claimed_by IS NOT DISTINCT FROM ? AND claims = ?";
             if exhausted {
                 let reason = format!("the job stopped its worker {attempts} times (last: {cause})");
-                sqlx::query(sqlx::AssertSqlSafe(format!(
+                let done = query(format!(
                     "UPDATE jobs SET status = 'failed', error = ?, finished_ns = ?, stage = 'failed', lease_until_ns = NULL WHERE {guard}"
-                )))
+                ))
                 .bind(&reason)
                 .bind(at.unix_ns())
                 .bind(&id)
@@ -312,19 +318,23 @@ impl Store {
                 .bind(claims)
                 .execute(&mut *tx)
                 .await?;
-                sweep.failed.push((id, reason));
+                if done.rows_affected() == 1 {
+                    sweep.failed.push((id, reason));
+                }
             } else {
                 let reason = format!("requeued: {cause}");
-                sqlx::query(sqlx::AssertSqlSafe(format!(
+                let done = query(format!(
                     "UPDATE jobs SET status = 'queued', progress = 0, stage = ?, claimed_by = NULL, lease_until_ns = NULL WHERE {guard}"
-                )))
+                ))
                 .bind(&reason)
                 .bind(&id)
                 .bind(&holder)
                 .bind(claims)
                 .execute(&mut *tx)
                 .await?;
-                sweep.requeued.push((id, reason));
+                if done.rows_affected() == 1 {
+                    sweep.requeued.push((id, reason));
+                }
             }
         }
         tx.commit().await?;

@@ -6,6 +6,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use super::{JobModel, Store, StoreError, decode, now};
+use super::{query, query_as};
 use crate::time::Epoch;
 
 /// Lifecycle of a job: `queued` (waiting for a worker), `running`, `succeeded` (with a
@@ -198,12 +199,12 @@ impl TryFrom<JobRow> for Job {
 /// Inserts a queued job created at `created` (on a pool or inside a transaction); returns its
 /// new id.
 pub(super) async fn insert_job_row<'e>(
-    executor: impl sqlx::SqliteExecutor<'e>,
+    executor: impl sqlx::Executor<'e, Database = sqlx::Any>,
     job: &NewJob,
     created: Epoch,
 ) -> Result<String, StoreError> {
     let id = uuid::Uuid::new_v4().to_string();
-    sqlx::query(
+    query(
         "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, model, tle_max_age_days, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
     )
     .bind(&id)
@@ -230,7 +231,7 @@ impl Store {
 
     /// One job.
     pub async fn job(&self, id: &str) -> Result<Job, StoreError> {
-        let row: JobRow = sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} WHERE j.id = ?")))
+        let row: JobRow = query_as(format!("{SELECT} WHERE j.id = ?"))
             .bind(id)
             .fetch_optional(self.pool())
             .await?
@@ -244,9 +245,9 @@ impl Store {
         status: Option<JobStatus>,
         limit: i64,
     ) -> Result<Vec<Job>, StoreError> {
-        let rows: Vec<JobRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<JobRow> = query_as(format!(
             "{SELECT} WHERE (?1 IS NULL OR j.status = ?1) ORDER BY j.created_ns DESC, j.id DESC LIMIT ?2"
-        )))
+        ))
         .bind(status.map(JobStatus::as_str))
         .bind(limit)
         .fetch_all(self.pool())
@@ -256,10 +257,10 @@ impl Store {
 
     /// The newest job of every sensor that has one (newest by creation, as in [`Store::jobs`]).
     pub async fn latest_job_per_sensor(&self) -> Result<Vec<Job>, StoreError> {
-        let rows: Vec<JobRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        let rows: Vec<JobRow> = query_as(format!(
             "{SELECT} WHERE j.id IN (SELECT id FROM (SELECT id, ROW_NUMBER() OVER \
-             (PARTITION BY sensor_key ORDER BY created_ns DESC, id DESC) AS n FROM jobs) WHERE n = 1)"
-        )))
+             (PARTITION BY sensor_key ORDER BY created_ns DESC, id DESC) AS n FROM jobs) AS ranked WHERE n = 1)"
+        ))
         .fetch_all(self.pool())
         .await?;
         rows.into_iter().map(Job::try_from).collect()
@@ -269,7 +270,7 @@ impl Store {
     /// stage).
     pub async fn cancel_job(&self, id: &str) -> Result<Job, StoreError> {
         let _turn = self.queued_write().await;
-        let done = sqlx::query(
+        let done = query(
             "UPDATE jobs SET status = 'cancelled', finished_ns = ?, stage = 'cancelled', lease_until_ns = NULL WHERE id = ? AND status IN ('queued', 'running')",
         )
         .bind(now().unix_ns())
@@ -291,7 +292,7 @@ impl Store {
     /// The number of jobs in each status (statuses without jobs are absent).
     pub async fn job_counts(&self) -> Result<Vec<(String, i64)>, StoreError> {
         Ok(
-            sqlx::query_as("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
+            query_as("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
                 .fetch_all(self.pool())
                 .await?,
         )

@@ -1,11 +1,13 @@
-//! The SQLite store: satellites, sensors, telemetry, ephemerides, index series, uploaded
+//! The store, on one SQLite file or one PostgreSQL database ([`Backend`]): satellites, sensors, telemetry, ephemerides, index series, uploaded
 //! Earth-orientation tables, jobs (with
 //! their flight-model options), calibration versions
 //! with their audit trail and residual series, recalibration schedules with their runs, and API tokens.
 //!
 //! One file per table family; plain SQL through sqlx's query functions (no compile-time
-//! macros, so no database is needed to build). Migrations under `migrations/` are embedded with
-//! `include_str!` and applied by [`Store::open`]. The connection runs in WAL mode with `synchronous = FULL` (a
+//! macros, so no database is needed to build), run through sqlx's `Any` driver so one SQL text
+//! and one row decoding serve both backends (the differences are in `sql.rs`). Migrations
+//! under `migrations/sqlite/` and `migrations/postgres/` are embedded with `include_str!` and
+//! applied by [`Store::open`] and [`Store::open_postgres`]. On SQLite the connection runs in WAL mode with `synchronous = FULL` (a
 //! committed ingest survives a power cut), a busy timeout, and foreign keys on. Writers that
 //! read before they write open their transaction with `BEGIN IMMEDIATE`, so they queue on the
 //! busy timeout instead of failing on a stale snapshot.
@@ -23,6 +25,7 @@ mod residuals;
 mod retention;
 mod satellites;
 mod schedules;
+mod sql;
 mod telemetry;
 mod telemetry_aux;
 mod telemetry_blocks;
@@ -37,11 +40,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use sqlx::any::AnyPoolOptions;
 use sqlx::migrate::{Migration, MigrationType, Migrator};
-use sqlx::sqlite::{
-    SqliteAutoVacuum, SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous,
-};
-use sqlx::{SqlSafeStr, SqlitePool};
+use sqlx::{AnyPool, SqlSafeStr};
+
+pub use sql::Backend;
+pub(crate) use sql::{Lock, lock_named, query, query_as, query_scalar};
 
 pub use calibrations::{
     CalibrationEvent, CalibrationRecord, CalibrationStatus, DigestRecord, NewCalibration, Page,
@@ -104,11 +108,14 @@ impl StoreError {
         if let sqlx::Error::Io(io) = e {
             return io.kind() == std::io::ErrorKind::StorageFull;
         }
-        let Some(code) = e
-            .as_database_error()
-            .and_then(|d| d.code())
-            .and_then(|c| c.parse::<i32>().ok())
-        else {
+        let Some(db) = e.as_database_error() else {
+            return false;
+        };
+        if let Some(pg) = db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>() {
+            // SQLSTATE 53100 disk_full.
+            return pg.code() == "53100";
+        }
+        let Some(code) = db.code().and_then(|c| c.parse::<i32>().ok()) else {
             return false;
         };
         // Primary codes: SQLITE_FULL 13, SQLITE_IOERR 10; extended IOERR_READ 266,
@@ -118,6 +125,49 @@ impl StoreError {
             10 => !matches!(code, 266 | 522),
             _ => false,
         }
+    }
+
+    /// Whether the database server could not be reached or dropped the connection (a
+    /// PostgreSQL server stopped, restarting or unreachable: SQLSTATE class 08, 57P01 to
+    /// 57P03, a refused or reset connection, no connection in time). Nothing of the failed
+    /// operation is stored; the pool opens new connections once the server answers again.
+    pub fn is_connection_lost(&self) -> bool {
+        let StoreError::Database(e) = self else {
+            return false;
+        };
+        match e {
+            sqlx::Error::Io(io) => {
+                use std::io::ErrorKind::*;
+                matches!(
+                    io.kind(),
+                    ConnectionRefused
+                        | ConnectionReset
+                        | ConnectionAborted
+                        | BrokenPipe
+                        | UnexpectedEof
+                        | NotConnected
+                        | TimedOut
+                )
+            }
+            sqlx::Error::PoolTimedOut => true,
+            sqlx::Error::Database(db) => db
+                .try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+                .is_some_and(|pg| {
+                    let code = pg.code();
+                    code.starts_with("08") || matches!(code, "57P01" | "57P02" | "57P03")
+                }),
+            _ => false,
+        }
+    }
+
+    /// Whether PostgreSQL aborted the transaction to break a deadlock or a serialization
+    /// conflict (SQLSTATE 40P01, 40001): retrying it is safe.
+    pub fn is_retryable_conflict(&self) -> bool {
+        let StoreError::Database(sqlx::Error::Database(db)) = self else {
+            return false;
+        };
+        db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+            .is_some_and(|pg| matches!(pg.code(), "40001" | "40P01"))
     }
 }
 
@@ -166,11 +216,13 @@ impl WriteGate {
     }
 }
 
-/// The store: a pool of connections to one SQLite file.
+/// The store: a pool of connections to one SQLite file or one PostgreSQL database.
 #[derive(Debug, Clone)]
 pub struct Store {
-    pool: SqlitePool,
-    path: Arc<PathBuf>,
+    pool: AnyPool,
+    backend: Backend,
+    /// The SQLite file (`None` on PostgreSQL).
+    path: Option<Arc<PathBuf>>,
     gate: Option<WriteGate>,
     /// The queue of this process's frequent writers (see [`Store::queued_write`]).
     writes: Arc<tokio::sync::Mutex<()>>,
@@ -181,42 +233,98 @@ pub struct Store {
 /// The turn of a bulk writer: the write turn, released first (fields drop in order), then the
 /// place at the head of the bulk queue.
 pub(crate) struct BulkTurn {
-    _write: tokio::sync::OwnedMutexGuard<()>,
-    _bulk: tokio::sync::OwnedMutexGuard<()>,
+    _write: Option<tokio::sync::OwnedMutexGuard<()>>,
+    _bulk: Option<tokio::sync::OwnedMutexGuard<()>>,
 }
 
 /// Below this many free bytes on the database's file system, [`Store::check_writable`]
 /// reports the database as not writable (1 MiB).
 pub const MIN_FREE_BYTES: u64 = 1024 * 1024;
 
-/// How long a connection waits for another writer before failing.
-const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
-
 impl Store {
-    /// Opens (creating if needed) the database file and applies pending migrations.
+    /// Opens (creating if needed) the SQLite database file and applies pending migrations.
     pub async fn open(path: &Path) -> Result<Self, StoreError> {
-        let options = SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(true)
-            .auto_vacuum(SqliteAutoVacuum::Incremental)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Full)
-            .busy_timeout(BUSY_TIMEOUT)
-            .foreign_keys(true);
-        let pool = SqlitePoolOptions::new()
+        install_drivers();
+        let url = sqlite_url(path);
+        let pool = AnyPoolOptions::new()
             .max_connections(8)
-            .connect_with(options)
+            .after_connect(|conn, _| {
+                Box::pin(async move {
+                    // What `SqliteConnectOptions` would set: a new file takes incremental
+                    // vacuum before its first table, WAL, `synchronous = FULL` (a committed
+                    // ingest survives a power cut), the busy timeout, foreign keys.
+                    sqlx::raw_sql(SQLITE_PRAGMAS).execute(&mut *conn).await?;
+                    Ok(())
+                })
+            })
+            .connect(&url)
             .await?;
         enable_incremental_vacuum(&pool).await?;
-        migrator().run(&pool).await?;
+        migrator(SQLITE_MIGRATIONS).run(&pool).await?;
         telemetry_blocks::convert_legacy(&pool).await?;
-        Ok(Self {
+        Ok(Self::with_pool(
             pool,
-            path: Arc::new(path.to_path_buf()),
+            Backend::Sqlite,
+            Some(Arc::new(path.to_path_buf())),
+        ))
+    }
+
+    /// Connects to `database`: a `postgres://` or `postgresql://` URL opens that PostgreSQL
+    /// database (which must exist), `sqlite://PATH` or a plain path the SQLite file; then
+    /// applies the backend's pending migrations.
+    pub async fn connect(database: &str) -> Result<Self, StoreError> {
+        if database.starts_with("postgres://") || database.starts_with("postgresql://") {
+            return Self::open_postgres(database).await;
+        }
+        let path = database.strip_prefix("sqlite://").unwrap_or(database);
+        let path = path.split('?').next().unwrap_or(path);
+        Self::open(Path::new(path)).await
+    }
+
+    /// Connects to the PostgreSQL database at `url` and applies pending migrations. Several
+    /// service instances may share the database.
+    pub async fn open_postgres(url: &str) -> Result<Self, StoreError> {
+        install_drivers();
+        let pool = AnyPoolOptions::new()
+            .max_connections(16)
+            .acquire_timeout(Duration::from_secs(10))
+            .connect(url)
+            .await?;
+        // Instances starting together take turns at the migrations (sqlx's own lock).
+        migrator(POSTGRES_MIGRATIONS).run(&pool).await?;
+        Ok(Self::with_pool(pool, Backend::Postgres, None))
+    }
+
+    fn with_pool(pool: AnyPool, backend: Backend, path: Option<Arc<PathBuf>>) -> Self {
+        Self {
+            pool,
+            backend,
+            path,
             gate: None,
             writes: Arc::new(tokio::sync::Mutex::new(())),
             bulk_writes: Arc::new(tokio::sync::Mutex::new(())),
-        })
+        }
+    }
+
+    /// Which database this store runs on.
+    pub fn backend(&self) -> Backend {
+        self.backend
+    }
+
+    /// Opens a write transaction (`BEGIN IMMEDIATE` on SQLite; on PostgreSQL `BEGIN` and the
+    /// advisory lock `lock` names).
+    pub(crate) async fn begin_write(
+        &self,
+        lock: Lock<'_>,
+    ) -> Result<sqlx::Transaction<'static, sqlx::Any>, StoreError> {
+        sql::begin_write(&self.pool, self.backend, lock).await
+    }
+
+    /// Opens a read transaction that sees one snapshot.
+    pub(crate) async fn begin_read(
+        &self,
+    ) -> Result<sqlx::Transaction<'static, sqlx::Any>, StoreError> {
+        sql::begin_read(&self.pool, self.backend).await
     }
 
     /// Waits for this process's turn to write: short writes first come first served, ahead of
@@ -226,15 +334,23 @@ impl Store {
     /// seconds. The frequent writers hold this turn around their write, so they take turns in
     /// arrival order and meet SQLite's lock only against other processes. Hold it only around
     /// the write itself, never across another call that takes it.
-    pub(crate) async fn queued_write(&self) -> tokio::sync::OwnedMutexGuard<()> {
-        self.writes.clone().lock_owned().await
+    ///
+    /// On PostgreSQL writers of different rows run in parallel, so there is no turn (`None`).
+    pub(crate) async fn queued_write(&self) -> Option<tokio::sync::OwnedMutexGuard<()>> {
+        match self.backend {
+            Backend::Sqlite => Some(self.writes.clone().lock_owned().await),
+            Backend::Postgres => None,
+        }
     }
 
     /// The turn of a bulk write (a telemetry ingest): bulk writes queue among themselves
     /// first, then for the write turn of [`Store::queued_write`], so a short write waits for
     /// at most the one bulk write in progress, never for the whole queue of ingests.
     pub(crate) async fn queued_bulk_write(&self) -> BulkTurn {
-        let bulk = self.bulk_writes.clone().lock_owned().await;
+        let bulk = match self.backend {
+            Backend::Sqlite => Some(self.bulk_writes.clone().lock_owned().await),
+            Backend::Postgres => None,
+        };
         let write = self.queued_write().await;
         BulkTurn {
             _write: write,
@@ -265,7 +381,7 @@ impl Store {
     /// [`MIN_FREE_BYTES`] free on the file system of the database (a full disk fails it even
     /// when SQLite could still reuse space it already holds). The error says which.
     pub async fn check_writable(&self) -> Result<(), StoreError> {
-        sqlx::query(
+        query(
             "INSERT INTO health_probe (id, checked_ns) VALUES (1, ?) \
              ON CONFLICT (id) DO UPDATE SET checked_ns = excluded.checked_ns",
         )
@@ -279,7 +395,9 @@ impl Store {
                 std::io::ErrorKind::StorageFull,
                 format!(
                     "the file system of {} has {free} bytes free (fewer than {MIN_FREE_BYTES})",
-                    self.path.display()
+                    self.path
+                        .as_deref()
+                        .map_or_else(String::new, |p| p.display().to_string())
                 ),
             ))));
         }
@@ -288,8 +406,10 @@ impl Store {
 
     /// Free bytes (for unprivileged users) on the file system that holds the database, when
     /// the system says.
+    /// `None` on PostgreSQL (the server watches its own disk).
     pub fn free_bytes(&self) -> Option<u64> {
-        let dir = match self.path.parent() {
+        let path = self.path.as_ref()?;
+        let dir = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
@@ -299,7 +419,7 @@ impl Store {
 
     /// Checks that the database answers.
     pub async fn ping(&self) -> Result<(), StoreError> {
-        sqlx::query_scalar::<_, i64>("SELECT 1")
+        query_scalar::<i64>("SELECT 1")
             .fetch_one(&self.pool)
             .await?;
         Ok(())
@@ -310,7 +430,7 @@ impl Store {
         self.pool.close().await;
     }
 
-    pub(crate) fn pool(&self) -> &SqlitePool {
+    pub(crate) fn pool(&self) -> &AnyPool {
         &self.pool
     }
 }
@@ -320,100 +440,131 @@ impl Store {
 /// the connection options before its first table; a file created before (mode `NONE`) is
 /// rewritten once by a `VACUUM` (it needs as much free space as the file, and time in
 /// proportion to its size).
-async fn enable_incremental_vacuum(pool: &SqlitePool) -> Result<(), StoreError> {
+async fn enable_incremental_vacuum(pool: &AnyPool) -> Result<(), StoreError> {
     const INCREMENTAL: i64 = 2;
-    let mode: i64 = sqlx::query_scalar("PRAGMA auto_vacuum")
-        .fetch_one(pool)
-        .await?;
+    let mode: i64 = query_scalar("PRAGMA auto_vacuum").fetch_one(pool).await?;
     if mode == INCREMENTAL {
         return Ok(());
     }
     let mut conn = pool.acquire().await?;
-    sqlx::query("PRAGMA auto_vacuum = INCREMENTAL")
+    query("PRAGMA auto_vacuum = INCREMENTAL")
         .execute(&mut *conn)
         .await?;
     tracing::info!("converting the database to incremental vacuum (a one-time VACUUM)");
-    sqlx::query("VACUUM").execute(&mut *conn).await?;
+    query("VACUUM").execute(&mut *conn).await?;
     Ok(())
 }
 
-/// The schema migrations, embedded from `migrations/` (numbered, applied in order, each once).
-const MIGRATIONS: &[(i64, &str, &str)] = &[
+/// Installs sqlx's `Any` drivers (SQLite and PostgreSQL) once per process.
+fn install_drivers() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(sqlx::any::install_default_drivers);
+}
+
+/// The URL of the SQLite file at `path`, created if missing (`mode=rwc`); the path is
+/// percent-encoded, so any file name works.
+fn sqlite_url(path: &Path) -> String {
+    let mut encoded = String::new();
+    for b in path.as_os_str().as_encoded_bytes() {
+        match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => {
+                encoded.push(char::from(*b))
+            }
+            _ => encoded.push_str(&format!("%{b:02X}")),
+        }
+    }
+    format!("sqlite://{encoded}?mode=rwc")
+}
+
+/// The settings of every SQLite connection.
+const SQLITE_PRAGMAS: &str = "PRAGMA auto_vacuum = INCREMENTAL; PRAGMA journal_mode = WAL; \
+     PRAGMA synchronous = FULL; PRAGMA busy_timeout = 30000; PRAGMA foreign_keys = ON;";
+
+/// The PostgreSQL schema, embedded from `migrations/postgres/`.
+const POSTGRES_MIGRATIONS: &[(i64, &str, &str)] = &[(
+    1,
+    "initial",
+    include_str!("../../migrations/postgres/0001_initial.sql"),
+)];
+
+/// The SQLite schema migrations, embedded from `migrations/sqlite/` (numbered, applied in
+/// order, each once).
+const SQLITE_MIGRATIONS: &[(i64, &str, &str)] = &[
     (
         1,
         "initial",
-        include_str!("../../migrations/0001_initial.sql"),
+        include_str!("../../migrations/sqlite/0001_initial.sql"),
     ),
     (
         2,
         "schedules",
-        include_str!("../../migrations/0002_schedules.sql"),
+        include_str!("../../migrations/sqlite/0002_schedules.sql"),
     ),
     (
         3,
         "tokens",
-        include_str!("../../migrations/0003_tokens.sql"),
+        include_str!("../../migrations/sqlite/0003_tokens.sql"),
     ),
     (
         4,
         "job leases",
-        include_str!("../../migrations/0004_job_leases.sql"),
+        include_str!("../../migrations/sqlite/0004_job_leases.sql"),
     ),
     (
         5,
         "health probe",
-        include_str!("../../migrations/0005_health_probe.sql"),
+        include_str!("../../migrations/sqlite/0005_health_probe.sql"),
     ),
     (
         9,
         "typed versions",
-        include_str!("../../migrations/0009_typed_versions.sql"),
+        include_str!("../../migrations/sqlite/0009_typed_versions.sql"),
     ),
     (
         10,
         "telemetry aux",
-        include_str!("../../migrations/0010_telemetry_aux.sql"),
+        include_str!("../../migrations/sqlite/0010_telemetry_aux.sql"),
     ),
     (
         11,
         "indices and models",
-        include_str!("../../migrations/0011_indices_and_models.sql"),
+        include_str!("../../migrations/sqlite/0011_indices_and_models.sql"),
     ),
     (
         12,
         "tle max age",
-        include_str!("../../migrations/0012_tle_max_age.sql"),
+        include_str!("../../migrations/sqlite/0012_tle_max_age.sql"),
     ),
     (
         13,
         "earth orientation",
-        include_str!("../../migrations/0013_earth_orientation.sql"),
+        include_str!("../../migrations/sqlite/0013_earth_orientation.sql"),
     ),
     (
         14,
         "telemetry blocks",
-        include_str!("../../migrations/0014_telemetry_blocks.sql"),
+        include_str!("../../migrations/sqlite/0014_telemetry_blocks.sql"),
     ),
     (
         15,
         "calibration residuals",
-        include_str!("../../migrations/0015_calibration_residuals.sql"),
+        include_str!("../../migrations/sqlite/0015_calibration_residuals.sql"),
     ),
     (
         16,
         "token expiry",
-        include_str!("../../migrations/0016_token_expiry.sql"),
+        include_str!("../../migrations/sqlite/0016_token_expiry.sql"),
     ),
     (
         17,
         "telemetry retention",
-        include_str!("../../migrations/0017_telemetry_retention.sql"),
+        include_str!("../../migrations/sqlite/0017_telemetry_retention.sql"),
     ),
 ];
 
-fn migrator() -> Migrator {
+fn migrator(migrations: &'static [(i64, &'static str, &'static str)]) -> Migrator {
     Migrator::with_migrations(
-        MIGRATIONS
+        migrations
             .iter()
             .map(|&(version, description, sql)| {
                 Migration::new(
@@ -426,6 +577,20 @@ fn migrator() -> Migrator {
             })
             .collect(),
     )
+}
+
+/// `database` (a path or URL) with the password of a URL replaced by `***`, for logs.
+pub fn redacted(database: &str) -> String {
+    let Some((scheme, rest)) = database.split_once("://") else {
+        return database.to_string();
+    };
+    let Some((userinfo, host)) = rest.split_once('@') else {
+        return database.to_string();
+    };
+    match userinfo.split_once(':') {
+        Some((user, _)) => format!("{scheme}://{user}:***@{host}"),
+        None => database.to_string(),
+    }
 }
 
 /// The current instant (UTC, from the system clock).

@@ -1,22 +1,23 @@
-//! The residual series of calibration versions (`migrations/0015_calibration_residuals.sql`):
+//! The residual series of calibration versions (`migrations/sqlite/0015_calibration_residuals.sql`):
 //! the stored form of [`crate::calibration::residuals::ResidualSeries`], one row per version
 //! that has one, written with the version.
 
-use sqlx::{Sqlite, Transaction};
+use sqlx::{Any, Transaction};
 
 use super::{Store, StoreError};
+use super::{query, query_as};
 
 /// The `format` column of the series this version writes.
 const FORMAT: i64 = 1;
 
 /// Stores the series of a version being inserted, in its transaction.
 pub(crate) async fn insert(
-    tx: &mut Transaction<'static, Sqlite>,
+    tx: &mut Transaction<'static, Any>,
     sensor_key: i64,
     version: i64,
     series: &[u8],
 ) -> Result<(), StoreError> {
-    sqlx::query(
+    query(
         "INSERT INTO calibration_residuals (sensor_key, version, format, series) VALUES (?, ?, ?, ?)",
     )
     .bind(sensor_key)
@@ -37,7 +38,7 @@ impl Store {
         sensor_key: i64,
         version: i64,
     ) -> Result<Option<Vec<u8>>, StoreError> {
-        let row: Option<(i64, Vec<u8>)> = sqlx::query_as(
+        let row: Option<(i64, Vec<u8>)> = query_as(
             "SELECT format, series FROM calibration_residuals WHERE sensor_key = ? AND version = ?",
         )
         .bind(sensor_key)

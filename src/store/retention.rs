@@ -8,6 +8,8 @@ use std::time::Duration;
 
 use sqlx::Row;
 
+use super::telemetry::lock_sensors;
+use super::{Lock, query, query_as, query_scalar};
 use super::{Store, StoreError, now};
 use crate::time::Epoch;
 
@@ -81,7 +83,7 @@ pub struct StoredTelemetry {
 }
 
 /// A `telemetry_removed` row read as `first_ns, last_ns, before_ns, days, samples, removed_ns`.
-fn removed_span(r: &sqlx::sqlite::SqliteRow) -> Result<RemovedSpan, StoreError> {
+fn removed_span(r: &sqlx::any::AnyRow) -> Result<RemovedSpan, StoreError> {
     Ok(RemovedSpan {
         first: Epoch::from_unix_ns(r.try_get(0)?),
         last: Epoch::from_unix_ns(r.try_get(1)?),
@@ -106,7 +108,7 @@ impl Store {
     ) -> Result<(), StoreError> {
         let _turn = self.queued_write().await;
         self.begin_commit()?;
-        let changed = sqlx::query("UPDATE sensors SET retain_telemetry_days = ? WHERE key = ?")
+        let changed = query("UPDATE sensors SET retain_telemetry_days = ? WHERE key = ?")
             .bind(days.map(i64::from))
             .bind(sensor_key)
             .execute(self.pool())
@@ -121,7 +123,7 @@ impl Store {
     /// A sensor's own retention in days (`None`: it follows the service's default).
     pub async fn sensor_retention(&self, sensor_key: i64) -> Result<Option<u32>, StoreError> {
         let days: Option<Option<i64>> =
-            sqlx::query_scalar("SELECT retain_telemetry_days FROM sensors WHERE key = ?")
+            query_scalar("SELECT retain_telemetry_days FROM sensors WHERE key = ?")
                 .bind(sensor_key)
                 .fetch_optional(self.pool())
                 .await?;
@@ -137,7 +139,7 @@ impl Store {
         start: Epoch,
         end: Epoch,
     ) -> Result<Option<RemovedSpan>, StoreError> {
-        let row = sqlx::query(
+        let row = query(
             "SELECT first_ns, last_ns, before_ns, days, samples, removed_ns FROM telemetry_removed \
              WHERE sensor_key = ? AND first_ns < ? AND last_ns >= ? \
              ORDER BY before_ns DESC LIMIT 1",
@@ -152,7 +154,7 @@ impl Store {
 
     /// Every removed span of a sensor, oldest first.
     pub async fn removed_spans(&self, sensor_key: i64) -> Result<Vec<RemovedSpan>, StoreError> {
-        let rows = sqlx::query(
+        let rows = query(
             "SELECT first_ns, last_ns, before_ns, days, samples, removed_ns FROM telemetry_removed \
              WHERE sensor_key = ? ORDER BY first_ns",
         )
@@ -173,7 +175,7 @@ impl Store {
         at: Epoch,
     ) -> Result<SweepReport, StoreError> {
         let sensors: Vec<(i64, Option<i64>)> =
-            sqlx::query_as("SELECT key, retain_telemetry_days FROM sensors ORDER BY key")
+            query_as("SELECT key, retain_telemetry_days FROM sensors ORDER BY key")
                 .fetch_all(self.pool())
                 .await?;
         let mut report = SweepReport::default();
@@ -209,10 +211,11 @@ impl Store {
         before_ns: i64,
     ) -> Result<Option<(i64, i64, i64)>, StoreError> {
         let _turn = self.queued_bulk_write().await;
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let row = sqlx::query(
-            "SELECT COUNT(*), MIN(first_ns), MAX(last_ns), COALESCE(SUM(samples), 0), \
-             COALESCE(SUM(LENGTH(data)), 0) FROM telemetry_blocks \
+        let mut tx = self.begin_write(Lock::Rows).await?;
+        lock_sensors(&mut tx, &[sensor_key]).await?;
+        let row = query(
+            "SELECT COUNT(*), MIN(first_ns), MAX(last_ns), CAST(COALESCE(SUM(samples), 0) AS BIGINT), \
+             CAST(COALESCE(SUM(LENGTH(data)), 0) AS BIGINT) FROM telemetry_blocks \
              WHERE sensor_key = ? AND last_ns < ?",
         )
         .bind(sensor_key)
@@ -227,12 +230,12 @@ impl Store {
         let last_ns: i64 = row.try_get(2)?;
         let samples: i64 = row.try_get(3)?;
         let bytes: i64 = row.try_get(4)?;
-        sqlx::query("DELETE FROM telemetry_blocks WHERE sensor_key = ? AND last_ns < ?")
+        query("DELETE FROM telemetry_blocks WHERE sensor_key = ? AND last_ns < ?")
             .bind(sensor_key)
             .bind(before_ns)
             .execute(&mut *tx)
             .await?;
-        sqlx::query(
+        query(
             "INSERT INTO telemetry_removed (sensor_key, first_ns, last_ns, before_ns, days, \
              blocks, samples, bytes, removed_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
@@ -254,20 +257,26 @@ impl Store {
     /// Gives the database's free pages back to the file system: an incremental vacuum (the
     /// file is in `auto_vacuum = INCREMENTAL` mode, see [`Store::open`]) and a truncating WAL
     /// checkpoint, so the file itself shrinks. Returns the pages freed.
+    ///
+    /// On PostgreSQL nothing: autovacuum makes the dead rows' space reusable for new blocks
+    /// (the files do not shrink; `VACUUM FULL` would, under an exclusive lock), so 0.
     pub async fn reclaim_space(&self) -> Result<i64, StoreError> {
+        if self.backend() == super::Backend::Postgres {
+            return Ok(0);
+        }
         let _turn = self.queued_bulk_write().await;
         let mut conn = self.pool().acquire().await?;
-        let free: i64 = sqlx::query_scalar("PRAGMA freelist_count")
+        let free: i64 = query_scalar("PRAGMA freelist_count")
             .fetch_one(&mut *conn)
             .await?;
-        sqlx::query("PRAGMA incremental_vacuum")
+        query("PRAGMA incremental_vacuum")
             .execute(&mut *conn)
             .await?;
         // Busy readers may keep the checkpoint from truncating now; the next one will.
-        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+        query("PRAGMA wal_checkpoint(TRUNCATE)")
             .execute(&mut *conn)
             .await?;
-        let left: i64 = sqlx::query_scalar("PRAGMA freelist_count")
+        let left: i64 = query_scalar("PRAGMA freelist_count")
             .fetch_one(&mut *conn)
             .await?;
         Ok(free - left)
@@ -276,9 +285,9 @@ impl Store {
     /// The telemetry stored per sensor (every sensor, zero when it has none), by satellite
     /// and sensor id.
     pub async fn stored_telemetry(&self) -> Result<Vec<StoredTelemetry>, StoreError> {
-        let rows = sqlx::query(
-            "SELECT s.satellite_id, s.id, COALESCE(SUM(b.samples), 0), \
-             COALESCE(SUM(LENGTH(b.data)), 0) FROM sensors s \
+        let rows = query(
+            "SELECT s.satellite_id, s.id, CAST(COALESCE(SUM(b.samples), 0) AS BIGINT), \
+             CAST(COALESCE(SUM(LENGTH(b.data)), 0) AS BIGINT) FROM sensors s \
              LEFT JOIN telemetry_blocks b ON b.sensor_key = s.key \
              GROUP BY s.key ORDER BY s.satellite_id, s.id",
         )

@@ -1,6 +1,7 @@
 //! Satellites and their magnetometers (sensors).
 
 use super::{Store, StoreError, is_unique_violation, now};
+use super::{query, query_as, query_scalar};
 use crate::time::Epoch;
 
 /// A satellite.
@@ -73,7 +74,7 @@ impl Store {
     /// Creates a satellite; `Conflict` if the id exists.
     pub async fn insert_satellite(&self, id: &str, name: &str) -> Result<Satellite, StoreError> {
         let created = now();
-        sqlx::query("INSERT INTO satellites (id, name, created_ns) VALUES (?, ?, ?)")
+        query("INSERT INTO satellites (id, name, created_ns) VALUES (?, ?, ?)")
             .bind(id)
             .bind(name)
             .bind(created.unix_ns())
@@ -95,7 +96,7 @@ impl Store {
 
     /// All satellites, newest first.
     pub async fn satellites(&self) -> Result<Vec<Satellite>, StoreError> {
-        let rows: Vec<SatelliteRow> = sqlx::query_as(
+        let rows: Vec<SatelliteRow> = query_as(
             "SELECT id, name, created_ns FROM satellites ORDER BY created_ns DESC, id DESC",
         )
         .fetch_all(self.pool())
@@ -106,7 +107,7 @@ impl Store {
     /// One satellite; `NotFound` if it does not exist.
     pub async fn satellite(&self, id: &str) -> Result<Satellite, StoreError> {
         let row: SatelliteRow =
-            sqlx::query_as("SELECT id, name, created_ns FROM satellites WHERE id = ?")
+            query_as("SELECT id, name, created_ns FROM satellites WHERE id = ?")
                 .bind(id)
                 .fetch_optional(self.pool())
                 .await?
@@ -123,7 +124,7 @@ impl Store {
     ) -> Result<Sensor, StoreError> {
         self.satellite(satellite_id).await?;
         let created = now();
-        let key: i64 = sqlx::query_scalar(
+        let key: i64 = query_scalar(
             "INSERT INTO sensors (satellite_id, id, noise_sigma_nt, created_ns) VALUES (?, ?, ?, ?) RETURNING key",
         )
         .bind(satellite_id)
@@ -151,7 +152,7 @@ impl Store {
     /// The sensors of a satellite, newest first; `NotFound` for an unknown satellite.
     pub async fn sensors(&self, satellite_id: &str) -> Result<Vec<Sensor>, StoreError> {
         self.satellite(satellite_id).await?;
-        let rows: Vec<SensorRow> = sqlx::query_as(
+        let rows: Vec<SensorRow> = query_as(
             "SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE satellite_id = ? ORDER BY created_ns DESC, key DESC",
         )
         .bind(satellite_id)
@@ -162,7 +163,7 @@ impl Store {
 
     /// One sensor; `NotFound` names the satellite or the sensor that is missing.
     pub async fn sensor(&self, satellite_id: &str, id: &str) -> Result<Sensor, StoreError> {
-        let row: Option<SensorRow> = sqlx::query_as("SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE satellite_id = ? AND id = ?")
+        let row: Option<SensorRow> = query_as("SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE satellite_id = ? AND id = ?")
             .bind(satellite_id)
             .bind(id)
             .fetch_optional(self.pool())
@@ -180,7 +181,7 @@ impl Store {
 
     /// The sensor with internal handle `key`.
     pub async fn sensor_by_key(&self, key: i64) -> Result<Sensor, StoreError> {
-        let row: SensorRow = sqlx::query_as(
+        let row: SensorRow = query_as(
             "SELECT key, satellite_id, id, noise_sigma_nt, created_ns FROM sensors WHERE key = ?",
         )
         .bind(key)

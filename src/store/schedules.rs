@@ -12,6 +12,7 @@ use std::str::FromStr;
 
 use super::jobs::insert_job_row;
 use super::{JobModel, JobStatus, NewJob, Store, StoreError, decode};
+use super::{Lock, query, query_as, query_scalar};
 use crate::time::{Epoch, NANOS_PER_SECOND};
 
 /// A schedule to create.
@@ -238,7 +239,7 @@ impl TryFrom<RunRow> for ScheduleRun {
 
 /// Inserts a run unless its due time already has one; `true` when inserted.
 async fn insert_run<'e>(
-    executor: impl sqlx::SqliteExecutor<'e>,
+    executor: impl sqlx::Executor<'e, Database = sqlx::Any>,
     schedule_id: &str,
     due: Epoch,
     job_id: Option<&str>,
@@ -250,8 +251,9 @@ async fn insert_run<'e>(
     } else {
         RunStatus::Skipped
     };
-    let done = sqlx::query(
-        "INSERT OR IGNORE INTO schedule_runs (schedule_id, due_ns, status, job_id, reason, at_ns) VALUES (?, ?, ?, ?, ?, ?)",
+    let done = query(
+        "INSERT INTO schedule_runs (schedule_id, due_ns, status, job_id, reason, at_ns) VALUES (?, ?, ?, ?, ?, ?) \
+         ON CONFLICT (schedule_id, due_ns) DO NOTHING",
     )
     .bind(schedule_id)
     .bind(due.unix_ns())
@@ -272,7 +274,7 @@ impl Store {
         created: Epoch,
     ) -> Result<Schedule, StoreError> {
         let id = uuid::Uuid::new_v4().to_string();
-        sqlx::query(
+        query(
             "INSERT INTO schedules (id, sensor_key, cron, window_s, method, fit, min_samples, model, tle_max_age_days, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
@@ -292,34 +294,31 @@ impl Store {
 
     /// The schedules that are not deleted, newest first.
     pub async fn schedules(&self) -> Result<Vec<Schedule>, StoreError> {
-        let rows: Vec<ScheduleRow> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "{SELECT} ORDER BY sc.created_ns DESC, sc.id DESC"
-        )))
-        .fetch_all(self.pool())
-        .await?;
+        let rows: Vec<ScheduleRow> =
+            query_as(format!("{SELECT} ORDER BY sc.created_ns DESC, sc.id DESC"))
+                .fetch_all(self.pool())
+                .await?;
         rows.into_iter().map(Schedule::try_from).collect()
     }
 
     /// One schedule (`NotFound` when unknown or deleted).
     pub async fn schedule(&self, id: &str) -> Result<Schedule, StoreError> {
-        let row: ScheduleRow =
-            sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} AND sc.id = ?")))
-                .bind(id)
-                .fetch_optional(self.pool())
-                .await?
-                .ok_or_else(|| StoreError::NotFound(format!("schedule {id:?}")))?;
+        let row: ScheduleRow = query_as(format!("{SELECT} AND sc.id = ?"))
+            .bind(id)
+            .fetch_optional(self.pool())
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("schedule {id:?}")))?;
         row.try_into()
     }
 
     /// Deletes a schedule as of `at`: it gets no further runs; its runs and jobs stay.
     /// `NotFound` when unknown or already deleted.
     pub async fn delete_schedule(&self, id: &str, at: Epoch) -> Result<(), StoreError> {
-        let done =
-            sqlx::query("UPDATE schedules SET deleted_ns = ? WHERE id = ? AND deleted_ns IS NULL")
-                .bind(at.unix_ns())
-                .bind(id)
-                .execute(self.pool())
-                .await?;
+        let done = query("UPDATE schedules SET deleted_ns = ? WHERE id = ? AND deleted_ns IS NULL")
+            .bind(at.unix_ns())
+            .bind(id)
+            .execute(self.pool())
+            .await?;
         if done.rows_affected() == 0 {
             return Err(StoreError::NotFound(format!("schedule {id:?}")));
         }
@@ -332,7 +331,7 @@ impl Store {
         schedule_id: &str,
         limit: i64,
     ) -> Result<Vec<ScheduleRun>, StoreError> {
-        let rows: Vec<RunRow> = sqlx::query_as(
+        let rows: Vec<RunRow> = query_as(
             "SELECT r.schedule_id, r.due_ns, r.status, r.job_id, j.status AS job_status, r.reason, r.at_ns \
              FROM schedule_runs r LEFT JOIN jobs j ON j.id = r.job_id \
              WHERE r.schedule_id = ? ORDER BY r.due_ns DESC LIMIT ?",
@@ -378,7 +377,9 @@ impl Store {
                 .record_skipped_run(&schedule.id, due, &reason, now)
                 .await;
         }
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self
+            .begin_write(Lock::Named(&schedule_lock(&schedule.id)))
+            .await?;
         if !active(&mut tx, &schedule.id).await? {
             return Ok(RunOutcome::Deleted);
         }
@@ -409,7 +410,9 @@ impl Store {
         reason: &str,
         now: Epoch,
     ) -> Result<RunOutcome, StoreError> {
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self
+            .begin_write(Lock::Named(&schedule_lock(schedule_id)))
+            .await?;
         if !active(&mut tx, schedule_id).await? {
             return Ok(RunOutcome::Deleted);
         }
@@ -424,7 +427,7 @@ impl Store {
 
     async fn has_run(&self, schedule_id: &str, due: Epoch) -> Result<bool, StoreError> {
         let found: Option<i64> =
-            sqlx::query_scalar("SELECT 1 FROM schedule_runs WHERE schedule_id = ? AND due_ns = ?")
+            query_scalar("SELECT 1 FROM schedule_runs WHERE schedule_id = ? AND due_ns = ?")
                 .bind(schedule_id)
                 .bind(due.unix_ns())
                 .fetch_optional(self.pool())
@@ -433,10 +436,17 @@ impl Store {
     }
 }
 
+/// The PostgreSQL advisory lock under which the runs of one schedule are recorded (the
+/// primary key `(schedule_id, due_ns)` makes a due time run once whatever the lock; the lock
+/// keeps a losing instance from inserting and rolling back a job).
+fn schedule_lock(schedule_id: &str) -> String {
+    format!("schedule:{schedule_id}")
+}
+
 /// Whether a schedule exists and is not deleted (`NotFound` when it never existed).
-async fn active(conn: &mut sqlx::SqliteConnection, schedule_id: &str) -> Result<bool, StoreError> {
+async fn active(conn: &mut sqlx::AnyConnection, schedule_id: &str) -> Result<bool, StoreError> {
     let deleted: Option<Option<i64>> =
-        sqlx::query_scalar("SELECT deleted_ns FROM schedules WHERE id = ?")
+        query_scalar("SELECT deleted_ns FROM schedules WHERE id = ?")
             .bind(schedule_id)
             .fetch_optional(&mut *conn)
             .await?;

@@ -10,14 +10,14 @@
 
 use std::collections::HashMap;
 
-use sqlx::SqliteConnection;
+use sqlx::AnyConnection;
 
 use super::telemetry_aux::Dictionary;
 use super::telemetry_blocks::{
     BlockRow, Fingerprint, MAX_BLOCK_SAMPLES, Rows, block_spans, delete_block, insert_blocks,
     load_block,
 };
-use super::{Store, StoreError};
+use super::{Backend, Lock, Store, StoreError, query};
 use crate::telemetry::{AuxColumns, TelemetryBatch, TelemetrySample};
 
 /// What an ingest did.
@@ -156,10 +156,7 @@ fn id_at(ids: &[u16], c: u16) -> u16 {
 }
 
 /// Stores a prepared request inside the caller's write transaction.
-async fn store_prepared(
-    tx: &mut SqliteConnection,
-    p: &Prepared,
-) -> Result<IngestCounts, StoreError> {
+async fn store_prepared(tx: &mut AnyConnection, p: &Prepared) -> Result<IngestCounts, StoreError> {
     let key = p.sensor_key;
     let ids = if p.names.is_empty() {
         Vec::new()
@@ -378,7 +375,11 @@ impl Store {
     /// Writes prepared requests in one transaction, in turn with the other bulk writes.
     async fn write_prepared(&self, prepared: &[Prepared]) -> Result<Vec<IngestCounts>, StoreError> {
         let _turn = self.queued_bulk_write().await;
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write(Lock::Rows).await?;
+        let mut keys: Vec<i64> = prepared.iter().map(|p| p.sensor_key).collect();
+        keys.sort_unstable();
+        keys.dedup();
+        lock_sensors(&mut tx, &keys).await?;
         let mut counts = Vec::with_capacity(prepared.len());
         for p in prepared {
             counts.push(store_prepared(&mut tx, p).await?);
@@ -387,4 +388,24 @@ impl Store {
         tx.commit().await?;
         Ok(counts)
     }
+}
+
+/// On PostgreSQL, locks the rows of `sensor_keys` (sorted, so two writers never wait for each
+/// other in a cycle) until the transaction ends: writes of one sensor's telemetry take
+/// turns across every instance, writes of other sensors run in parallel. Nothing on SQLite
+/// (the write transaction holds the file).
+pub(super) async fn lock_sensors(
+    conn: &mut AnyConnection,
+    sensor_keys: &[i64],
+) -> Result<(), StoreError> {
+    if Backend::of(conn) != Backend::Postgres {
+        return Ok(());
+    }
+    for key in sensor_keys {
+        query("SELECT key FROM sensors WHERE key = ? FOR UPDATE")
+            .bind(*key)
+            .execute(&mut *conn)
+            .await?;
+    }
+    Ok(())
 }

@@ -4,9 +4,10 @@
 //! the old per-sample form (`telemetry.aux`, schema 10 to 13: (u16 id, f64 value) pairs,
 //! little-endian, 10 bytes each), used once by the conversion to blocks.
 
-use sqlx::{Row, SqliteConnection};
+use sqlx::{AnyConnection, Row};
 
 use super::StoreError;
+use super::query;
 use crate::calibration::flight::Channel;
 use crate::telemetry::AuxColumns;
 
@@ -23,11 +24,11 @@ pub(super) struct Dictionary {
 impl Dictionary {
     /// Reads the dictionary of a sensor.
     pub(super) async fn load(
-        conn: &mut SqliteConnection,
+        conn: &mut AnyConnection,
         sensor_key: i64,
     ) -> Result<Self, StoreError> {
         let rows =
-            sqlx::query("SELECT id, name FROM telemetry_channels WHERE sensor_key = ? ORDER BY id")
+            query("SELECT id, name FROM telemetry_channels WHERE sensor_key = ? ORDER BY id")
                 .bind(sensor_key)
                 .fetch_all(conn)
                 .await?;
@@ -75,7 +76,7 @@ impl Dictionary {
     /// sensor has not had before.
     pub(super) async fn ids_for(
         &mut self,
-        conn: &mut SqliteConnection,
+        conn: &mut AnyConnection,
         sensor_key: i64,
         names: impl Iterator<Item = &str>,
     ) -> Result<Vec<u16>, StoreError> {
@@ -95,7 +96,7 @@ impl Dictionary {
                     u16::MAX
                 )));
             };
-            sqlx::query("INSERT INTO telemetry_channels (sensor_key, id, name) VALUES (?, ?, ?)")
+            query("INSERT INTO telemetry_channels (sensor_key, id, name) VALUES (?, ?, ?)")
                 .bind(sensor_key)
                 .bind(i64::from(id))
                 .bind(name)

@@ -4,10 +4,11 @@
 //! holds the in-memory rows of a block ([`Rows`]), the block reads and writes shared by
 //! ingest and read-back, and the one-time conversion of the old one-row-per-sample table.
 
-use sqlx::{Row, SqliteConnection, SqlitePool};
+use sqlx::{AnyConnection, AnyPool, Row};
 
 use super::StoreError;
 use super::telemetry_aux::legacy_pairs;
+use super::{query, query_as, query_scalar};
 use crate::telemetry::TelemetrySample;
 use crate::telemetry::block::{self, Block};
 use crate::time::Epoch;
@@ -178,12 +179,12 @@ pub(super) fn decode_row(sensor_key: i64, first_ns: i64, data: &[u8]) -> Result<
 /// `lo..=hi`: those overlapping it and the block before `lo` (the last block starting at or
 /// before `lo`, overlapping or not), in time order.
 pub(super) async fn block_spans(
-    conn: &mut SqliteConnection,
+    conn: &mut AnyConnection,
     sensor_key: i64,
     lo: i64,
     hi: i64,
 ) -> Result<Vec<(i64, i64, i64)>, StoreError> {
-    Ok(sqlx::query_as(
+    Ok(query_as(
         "SELECT first_ns, last_ns, samples FROM telemetry_blocks WHERE sensor_key = ? \
          AND first_ns >= COALESCE((SELECT MAX(first_ns) FROM telemetry_blocks \
          WHERE sensor_key = ? AND first_ns <= ?), ?) AND first_ns <= ? ORDER BY first_ns",
@@ -199,27 +200,26 @@ pub(super) async fn block_spans(
 
 /// The decoded block of a sensor starting at `first_ns`.
 pub(super) async fn load_block(
-    conn: &mut SqliteConnection,
+    conn: &mut AnyConnection,
     sensor_key: i64,
     first_ns: i64,
 ) -> Result<Block, StoreError> {
-    let data: Vec<u8> = sqlx::query_scalar(
-        "SELECT data FROM telemetry_blocks WHERE sensor_key = ? AND first_ns = ?",
-    )
-    .bind(sensor_key)
-    .bind(first_ns)
-    .fetch_one(&mut *conn)
-    .await?;
+    let data: Vec<u8> =
+        query_scalar("SELECT data FROM telemetry_blocks WHERE sensor_key = ? AND first_ns = ?")
+            .bind(sensor_key)
+            .bind(first_ns)
+            .fetch_one(&mut *conn)
+            .await?;
     decode_row(sensor_key, first_ns, &data)
 }
 
 /// Deletes the block of a sensor starting at `first_ns`.
 pub(super) async fn delete_block(
-    conn: &mut SqliteConnection,
+    conn: &mut AnyConnection,
     sensor_key: i64,
     first_ns: i64,
 ) -> Result<(), StoreError> {
-    sqlx::query("DELETE FROM telemetry_blocks WHERE sensor_key = ? AND first_ns = ?")
+    query("DELETE FROM telemetry_blocks WHERE sensor_key = ? AND first_ns = ?")
         .bind(sensor_key)
         .bind(first_ns)
         .execute(conn)
@@ -229,12 +229,12 @@ pub(super) async fn delete_block(
 
 /// Inserts blocks of a sensor.
 pub(super) async fn insert_blocks(
-    conn: &mut SqliteConnection,
+    conn: &mut AnyConnection,
     sensor_key: i64,
     blocks: &[BlockRow],
 ) -> Result<(), StoreError> {
     for b in blocks {
-        sqlx::query(
+        query(
             "INSERT INTO telemetry_blocks (sensor_key, first_ns, last_ns, samples, data) \
              VALUES (?, ?, ?, ?, ?)",
         )
@@ -252,22 +252,22 @@ pub(super) async fn insert_blocks(
 /// Converts the rows of the old one-row-per-sample `telemetry` table (schema 1 to 13) into
 /// blocks and drops it, in one transaction; a no-op once the table is gone (so it is safe to
 /// run at every start, and a conversion interrupted by a crash is redone whole).
-pub(super) async fn convert_legacy(pool: &SqlitePool) -> Result<(), StoreError> {
+pub(super) async fn convert_legacy(pool: &AnyPool) -> Result<(), StoreError> {
     const EXISTS: &str =
         "SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = 'telemetry'";
-    let found: i64 = sqlx::query_scalar(EXISTS).fetch_one(pool).await?;
+    let found: i64 = query_scalar(EXISTS).fetch_one(pool).await?;
     if found == 0 {
         return Ok(());
     }
     let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
-    let found: i64 = sqlx::query_scalar(EXISTS).fetch_one(&mut *tx).await?;
+    let found: i64 = query_scalar(EXISTS).fetch_one(&mut *tx).await?;
     if found == 0 {
         return Ok(());
     }
     let mut after: (i64, i64) = (i64::MIN, i64::MIN);
     let mut current: Option<(i64, Rows)> = None;
     loop {
-        let page = sqlx::query(
+        let page = query(
             "SELECT sensor_key, t_ns, bx_nt, by_nt, bz_nt, aux FROM telemetry \
              WHERE (sensor_key, t_ns) > (?, ?) ORDER BY sensor_key, t_ns LIMIT ?",
         )
@@ -301,9 +301,7 @@ pub(super) async fn convert_legacy(pool: &SqlitePool) -> Result<(), StoreError> 
     if let Some((key, rows)) = current.take() {
         insert_blocks(&mut tx, key, &rows.encode(|id| id)?).await?;
     }
-    sqlx::query("DROP TABLE telemetry")
-        .execute(&mut *tx)
-        .await?;
+    query("DROP TABLE telemetry").execute(&mut *tx).await?;
     tx.commit().await?;
     Ok(())
 }

@@ -93,7 +93,7 @@ impl Store {
         if end_ns <= start_ns {
             return Ok(page);
         }
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.begin_read().await?;
         let mut channel_ids: Vec<u16> = Vec::new();
         let mut last: Option<Epoch> = None;
         for_each_block(&mut tx, sensor_key, start, end, |block, range, data| {

@@ -3,11 +3,12 @@
 //! A window is `start <= time < end`; it may start and end inside blocks.
 
 use futures_util::TryStreamExt;
-use sqlx::{Row, SqliteConnection};
+use sqlx::{AnyConnection, Row};
 
 use super::telemetry_aux::{Dictionary, name_columns};
 use super::telemetry_blocks::decode_row;
 use super::{Store, StoreError};
+use super::{query, query_scalar};
 use crate::calibration::flight::Channel;
 use crate::telemetry::block::Block;
 use crate::telemetry::{TelemetryBatch, TelemetrySample};
@@ -74,7 +75,7 @@ fn window_range(block: &Block, start_ns: i64, end_ns: i64) -> std::ops::Range<us
 /// Calls `f` with every block of the window (decoded), the range of its samples inside it
 /// and its stored bytes, in time order, until `f` returns false.
 pub(super) async fn for_each_block(
-    conn: &mut SqliteConnection,
+    conn: &mut AnyConnection,
     sensor_key: i64,
     start: Epoch,
     end: Epoch,
@@ -84,7 +85,7 @@ pub(super) async fn for_each_block(
     if end_ns <= start_ns {
         return Ok(());
     }
-    let mut rows = sqlx::query(WINDOW_SQL)
+    let mut rows = query(WINDOW_SQL)
         .bind(sensor_key)
         .bind(end_ns)
         .bind(start_ns)
@@ -151,7 +152,7 @@ impl Store {
     ) -> Result<TelemetryBatch, StoreError> {
         let limit = limit.map_or(usize::MAX, |l| usize::try_from(l).unwrap_or(usize::MAX));
         // One read transaction: the blocks and the dictionary from the same snapshot.
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.begin_read().await?;
         let mut builder = BatchBuilder::default();
         for_each_block(&mut tx, sensor_key, start, end, |block, range, _| {
             let room = limit.saturating_sub(builder.samples.len());
@@ -197,7 +198,7 @@ impl Store {
         mut f: impl FnMut(TelemetryBatch) -> Result<(), E>,
     ) -> Result<(), E> {
         let max = max_samples_per_chunk.max(1);
-        let mut tx = self.pool().begin().await.map_err(StoreError::from)?;
+        let mut tx = self.begin_read().await?;
         let dictionary = Dictionary::load(&mut tx, sensor_key).await?;
         let mut builder = BatchBuilder::default();
         let mut failure: Option<E> = None;
@@ -277,9 +278,9 @@ impl Store {
         if end_ns <= start_ns {
             return Ok(0);
         }
-        let mut tx = self.pool().begin().await?;
-        let inside: i64 = sqlx::query_scalar(
-            "SELECT COALESCE(SUM(samples), 0) FROM telemetry_blocks \
+        let mut tx = self.begin_read().await?;
+        let inside: i64 = query_scalar(
+            "SELECT CAST(COALESCE(SUM(samples), 0) AS BIGINT) FROM telemetry_blocks \
              WHERE sensor_key = ? AND first_ns >= ? AND last_ns < ?",
         )
         .bind(sensor_key)
@@ -287,7 +288,7 @@ impl Store {
         .bind(end_ns)
         .fetch_one(&mut *tx)
         .await?;
-        let edges = sqlx::query(
+        let edges = query(
             "SELECT first_ns, data FROM telemetry_blocks WHERE sensor_key = ? \
              AND first_ns < ? AND last_ns >= ? AND (first_ns < ? OR last_ns >= ?) \
              AND first_ns >= COALESCE((SELECT MAX(first_ns) FROM telemetry_blocks \

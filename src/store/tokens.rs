@@ -6,6 +6,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use super::ephemerides::sha256_hex;
+use super::{Lock, query, query_as, query_scalar};
 use super::{Store, StoreError, decode, is_unique_violation, now};
 use crate::time::Epoch;
 
@@ -160,7 +161,7 @@ impl Store {
     ) -> Result<(Token, String), StoreError> {
         let secret = new_secret();
         let created = now();
-        sqlx::query(
+        query(
             "INSERT INTO tokens (name, role, sha256, created_ns, expires_ns) VALUES (?, ?, ?, ?, ?)",
         )
         .bind(name)
@@ -191,7 +192,7 @@ impl Store {
 
     /// What the token with this secret is now: unknown, revoked, expired or live.
     pub async fn authenticate(&self, secret: &str) -> Result<Presented, StoreError> {
-        let row: Option<TokenRow> = sqlx::query_as(
+        let row: Option<TokenRow> = query_as(
             "SELECT name, role, created_ns, revoked_ns, expires_ns FROM tokens WHERE sha256 = ?",
         )
         .bind(sha256_hex(secret.as_bytes()))
@@ -209,7 +210,7 @@ impl Store {
 
     /// All tokens, oldest first.
     pub async fn tokens(&self) -> Result<Vec<Token>, StoreError> {
-        let rows: Vec<TokenRow> = sqlx::query_as(
+        let rows: Vec<TokenRow> = query_as(
             "SELECT name, role, created_ns, revoked_ns, expires_ns FROM tokens ORDER BY created_ns, id",
         )
         .fetch_all(self.pool())
@@ -219,7 +220,7 @@ impl Store {
 
     /// Number of live tokens (neither revoked nor expired).
     pub async fn live_token_count(&self) -> Result<i64, StoreError> {
-        Ok(sqlx::query_scalar(
+        Ok(query_scalar(
             "SELECT COUNT(*) FROM tokens WHERE revoked_ns IS NULL \
              AND (expires_ns IS NULL OR expires_ns > ?)",
         )
@@ -232,8 +233,8 @@ impl Store {
     /// if no other live admin token that never expires would remain (nobody could manage
     /// tokens any more, now or once the expiring ones expire).
     pub async fn revoke_token(&self, name: &str) -> Result<Token, StoreError> {
-        let mut tx = self.pool().begin_with("BEGIN IMMEDIATE").await?;
-        let row: TokenRow = sqlx::query_as(
+        let mut tx = self.begin_write(Lock::Named("tokens")).await?;
+        let row: TokenRow = query_as(
             "SELECT name, role, created_ns, revoked_ns, expires_ns FROM tokens WHERE name = ?",
         )
         .bind(name)
@@ -247,7 +248,7 @@ impl Store {
             )));
         }
         if token.role == Role::Admin {
-            let lasting: i64 = sqlx::query_scalar(
+            let lasting: i64 = query_scalar(
                 "SELECT COUNT(*) FROM tokens WHERE role = 'admin' AND revoked_ns IS NULL \
                  AND expires_ns IS NULL AND name <> ?",
             )
@@ -261,7 +262,7 @@ impl Store {
             }
         }
         let revoked = now();
-        sqlx::query("UPDATE tokens SET revoked_ns = ? WHERE name = ? AND revoked_ns IS NULL")
+        query("UPDATE tokens SET revoked_ns = ? WHERE name = ? AND revoked_ns IS NULL")
             .bind(revoked.unix_ns())
             .bind(name)
             .execute(&mut *tx)

@@ -3,6 +3,7 @@
 //! routes give them.
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use serde_json::{Value, json};
 use support::TestServer;
@@ -22,9 +23,8 @@ fn sensor<'a>(fleet: &'a Value, sat: &str, id: &str) -> &'a Value {
         .unwrap_or_else(|| panic!("no sensor {id}: {fleet}"))
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_fleet_summary_names_each_sensors_versions_job_and_next_run() {
-    let server = TestServer::start(1, 16 * 1024 * 1024).await;
+async fn the_fleet_summary_names_each_sensors_versions_job_and_next_run(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 16 * 1024 * 1024).await;
     let data = support::dataset(300, 10.0, 3);
     server
         .create_sensor("sat-a", "mag", Some(data.sigma_nt))
@@ -105,3 +105,5 @@ async fn the_fleet_summary_names_each_sensors_versions_job_and_next_run() {
     let bare = fleet["satellites"][1]["sensors"].as_array().unwrap();
     assert!(bare.is_empty(), "{fleet}");
 }
+
+crate::on_both_backends!(the_fleet_summary_names_each_sensors_versions_job_and_next_run,);

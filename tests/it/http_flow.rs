@@ -3,15 +3,15 @@
 //! its audit trail, and a second version compared with the approved one.
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use std::time::Duration;
 
 use serde_json::json;
 use support::{TestServer, dataset, version_parameters};
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn ingest_calibrate_approve_uplink() {
-    let server = TestServer::start(2, 64 * 1024 * 1024).await;
+async fn ingest_calibrate_approve_uplink(db: TestDb) {
+    let server = TestServer::start_on(db, 2, 64 * 1024 * 1024).await;
     let data = dataset(6000, 4.0, 1);
     server
         .create_sensor("sat-1", "mag-1", Some(data.sigma_nt))
@@ -194,9 +194,8 @@ async fn ingest_calibrate_approve_uplink() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn failed_jobs_say_why() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn failed_jobs_say_why(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     let data = dataset(400, 10.0, 2);
     server.create_sensor("sat-2", "mag-1", None).await;
     let (s, _) = server
@@ -301,9 +300,8 @@ fn geodetic_positions(data: &support::Dataset) -> String {
     out
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn geodetic_positions_are_an_ephemeris_for_jobs() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn geodetic_positions_are_an_ephemeris_for_jobs(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     let data = dataset(3000, 2.0, 11);
     server
         .create_sensor("gps-sat", "mag-1", Some(data.sigma_nt))
@@ -368,3 +366,9 @@ async fn geodetic_positions_are_an_ephemeris_for_jobs() {
     }
     server.stop().await;
 }
+
+crate::on_both_backends!(
+    ingest_calibrate_approve_uplink,
+    failed_jobs_say_why,
+    geodetic_positions_are_an_ephemeris_for_jobs,
+);

@@ -2,6 +2,7 @@
 //! and the error statuses (404, 413, 415) with JSON bodies; plus read-back by window.
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use serde_json::json;
 use support::TestServer;
@@ -30,9 +31,8 @@ async fn count(server: &TestServer, sat: &str, sensor: &str) -> usize {
     v.as_array().unwrap().len()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn formats_duplicates_and_read_back() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn formats_duplicates_and_read_back(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let path = "/satellites/sat/sensors/mag/telemetry";
 
@@ -97,9 +97,8 @@ async fn formats_duplicates_and_read_back() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_malformed_line_stores_nothing_and_is_named() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn a_malformed_line_stores_nothing_and_is_named(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let path = "/satellites/sat/sensors/mag/telemetry";
     let mut lines: Vec<String> = csv_lines(60_000, 0).lines().map(str::to_string).collect();
@@ -151,9 +150,8 @@ async fn a_malformed_line_stores_nothing_and_is_named() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn error_statuses_are_json() {
-    let server = TestServer::start(1, 1024 * 1024).await;
+async fn error_statuses_are_json(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let path = "/satellites/sat/sensors/mag/telemetry";
 
@@ -270,9 +268,8 @@ async fn error_statuses_are_json() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn ephemeris_uploads_of_every_kind() {
-    let server = TestServer::start(1, 8 * 1024 * 1024).await;
+async fn ephemeris_uploads_of_every_kind(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 8 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let path = "/satellites/sat/ephemerides";
     let tle = "ISS (ZARYA)\n1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927\n2 25544  51.6416 247.4627 0006703 130.5360 325.0288 15.72125391563537\n";
@@ -337,11 +334,10 @@ async fn ephemeris_uploads_of_every_kind() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_early_error_reaches_a_client_still_sending_the_body() {
+async fn an_early_error_reaches_a_client_still_sending_the_body(db: TestDb) {
     // The second line is malformed and 25 MB follow: the server answers at line 2, and reads
     // (and drops) the rest so that the answer is not lost to a connection reset.
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let path = "/satellites/sat/sensors/mag/telemetry";
     let mut body = String::from("time,bx_nt,by_nt,bz_nt\nnot-a-time,1,2,3\n");
@@ -360,3 +356,11 @@ async fn an_early_error_reaches_a_client_still_sending_the_body() {
     assert_eq!(count(&server, "sat", "mag").await, 0);
     server.stop().await;
 }
+
+crate::on_both_backends!(
+    formats_duplicates_and_read_back,
+    a_malformed_line_stores_nothing_and_is_named,
+    error_statuses_are_json,
+    ephemeris_uploads_of_every_kind,
+    an_early_error_reaches_a_client_still_sending_the_body,
+);

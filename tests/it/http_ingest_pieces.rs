@@ -4,6 +4,7 @@
 //! with every kind of line gives what the line-by-line reader gives.
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use support::TestServer;
 
@@ -40,9 +41,8 @@ fn body(lines: &[String]) -> Vec<u8> {
     (lines.join("\n") + "\n").into_bytes()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_first_error_by_line_is_named_whatever_piece_holds_it() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn the_first_error_by_line_is_named_whatever_piece_holds_it(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let good = lines(80_000);
     assert!(body(&good).len() > 4 << 20, "the body spans several pieces");
@@ -96,9 +96,8 @@ async fn the_first_error_by_line_is_named_whatever_piece_holds_it() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_body_of_every_kind_of_line_reads_as_line_by_line() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn a_body_of_every_kind_of_line_reads_as_line_by_line(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     // Fast-path lines with CRLF, comments, blank lines, and lines only the general reader
     // takes (offsets, exponents, lower-case separators, padding), across several pieces.
@@ -163,3 +162,8 @@ async fn a_body_of_every_kind_of_line_reads_as_line_by_line() {
     assert_eq!(temps(&got), temps(&expected));
     server.stop().await;
 }
+
+crate::on_both_backends!(
+    the_first_error_by_line_is_named_whatever_piece_holds_it,
+    a_body_of_every_kind_of_line_reads_as_line_by_line,
+);

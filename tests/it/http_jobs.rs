@@ -2,6 +2,7 @@
 //! of a running job (no version results from either).
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use std::time::Duration;
 
@@ -36,9 +37,8 @@ fn instant(v: &Value) -> i64 {
         .unix_ns()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn two_sensors_in_parallel() {
-    let server = TestServer::start(2, 256 * 1024 * 1024).await;
+async fn two_sensors_in_parallel(db: TestDb) {
+    let server = TestServer::start_on(db, 2, 256 * 1024 * 1024).await;
     let a = prepare(&server, "sat", "mag-a", 200_000, 11).await;
     let b = prepare(&server, "sat", "mag-b", 200_000, 12).await;
     let (_, ja) = server.post_json("/jobs", a).await;
@@ -70,9 +70,8 @@ async fn two_sensors_in_parallel() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_queued_and_running_jobs() {
-    let server = TestServer::start(1, 256 * 1024 * 1024).await;
+async fn cancel_queued_and_running_jobs(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 256 * 1024 * 1024).await;
     let long = prepare(&server, "sat", "mag-long", 600_000, 21).await;
     let short = prepare(&server, "sat", "mag-short", 2_000, 22).await;
     let (_, running) = server.post_json("/jobs", long).await;
@@ -131,3 +130,5 @@ async fn cancel_queued_and_running_jobs() {
     assert_eq!(s, 404);
     server.stop().await;
 }
+
+crate::on_both_backends!(two_sensors_in_parallel, cancel_queued_and_running_jobs,);

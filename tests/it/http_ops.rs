@@ -2,6 +2,7 @@
 //! metrics, the uplink export round trip, and MCAP import through the API.
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use std::time::Duration;
 
@@ -15,9 +16,8 @@ fn rank(role: &str) -> usize {
     ROLES.iter().position(|r| *r == role).unwrap()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn every_route_times_every_role() {
-    let server = TestServer::start(1, 16 * 1024 * 1024).await;
+async fn every_route_times_every_role(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 16 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let mut clients = vec![
         ("none", reqwest::Client::new()),
@@ -89,9 +89,8 @@ async fn every_route_times_every_role() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn uplink_export_round_trip_and_metrics() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn uplink_export_round_trip_and_metrics(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     let data = dataset(3000, 4.0, 41);
     server
         .create_sensor("sat-x", "mag-1", Some(data.sigma_nt))
@@ -243,9 +242,8 @@ async fn uplink_export_round_trip_and_metrics() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn mcap_import_through_the_api() {
-    let server = TestServer::start(1, 64 * 1024 * 1024).await;
+async fn mcap_import_through_the_api(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 * 1024 * 1024).await;
     server.create_sensor("sat", "mag", None).await;
     let path = "/satellites/sat/sensors/mag/telemetry/mcap";
     let file = std::fs::read(concat!(
@@ -340,3 +338,9 @@ async fn mcap_import_through_the_api() {
     assert_eq!(s, 404);
     server.stop().await;
 }
+
+crate::on_both_backends!(
+    every_route_times_every_role,
+    uplink_export_round_trip_and_metrics,
+    mcap_import_through_the_api,
+);

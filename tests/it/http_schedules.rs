@@ -3,15 +3,15 @@
 //! (bad cron 422, unknown sensor 404, bad window or minimum 422, unknown field 400).
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use magcal::jobs::cron::next_due;
 use magcal::time::Epoch;
 use serde_json::json;
 use support::TestServer;
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn create_list_delete_and_rejections() {
-    let server = TestServer::start(1, 1024 * 1024).await;
+async fn create_list_delete_and_rejections(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 1024 * 1024).await;
     server.create_sensor("sat-1", "mag-1", Some(5.0)).await;
 
     let before = magcal::store::now();
@@ -138,3 +138,5 @@ async fn create_list_delete_and_rejections() {
     assert_eq!(s, 404, "{e}");
     server.stop().await;
 }
+
+crate::on_both_backends!(create_list_delete_and_rejections,);

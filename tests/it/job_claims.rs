@@ -2,14 +2,14 @@
 //! caller's own instance; a worker whose job was taken over changes nothing; attempts run out
 //! into a failure with the reason; a release and a transient requeue do not count.
 
+use crate::support::db::TestDb;
 use std::time::Duration;
 
 use magcal::store::{Claim, JobStatus, NewCalibration, NewJob, Store, StoredVersion};
 use magcal::time::Epoch;
 
-async fn store_with_job() -> (tempfile::TempDir, Store, String, i64) {
-    let dir = tempfile::tempdir().unwrap();
-    let store = Store::open(&dir.path().join("magcal.db")).await.unwrap();
+async fn store_with_job(dir: TestDb) -> (TestDb, Store, String, i64) {
+    let store = dir.open().await;
     store.insert_satellite("sat", "sat").await.unwrap();
     let sensor = store.insert_sensor("sat", "mag", Some(5.0)).await.unwrap();
     let job = store
@@ -43,9 +43,10 @@ fn calibration(sensor_key: i64) -> NewCalibration {
 const SHORT: Duration = Duration::from_millis(200);
 const LONG: Duration = Duration::from_secs(60);
 
-#[tokio::test]
-async fn a_live_lease_is_kept_and_an_expired_one_is_taken_over_with_the_stale_worker_locked_out() {
-    let (_dir, store, id, key) = store_with_job().await;
+async fn a_live_lease_is_kept_and_an_expired_one_is_taken_over_with_the_stale_worker_locked_out(
+    db: TestDb,
+) {
+    let (_dir, store, id, key) = store_with_job(db).await;
     let (job, a) = store.claim_job("a", LONG).await.unwrap().unwrap();
     assert_eq!(
         (job.id.as_str(), job.attempts, job.claims),
@@ -94,9 +95,8 @@ async fn a_live_lease_is_kept_and_an_expired_one_is_taken_over_with_the_stale_wo
     assert_eq!((job.status, job.attempts), (JobStatus::Succeeded, 2));
 }
 
-#[tokio::test]
-async fn attempts_run_out_into_a_failure_but_releases_and_retries_do_not_count() {
-    let (_dir, store, id, _) = store_with_job().await;
+async fn attempts_run_out_into_a_failure_but_releases_and_retries_do_not_count(db: TestDb) {
+    let (_dir, store, id, _) = store_with_job(db).await;
     // A release at shutdown and a transient requeue: no attempt counted.
     let (_, c) = store.claim_job("a", SHORT).await.unwrap().unwrap();
     assert!(store.release_job(&c).await.unwrap());
@@ -161,3 +161,8 @@ async fn attempts_run_out_into_a_failure_but_releases_and_retries_do_not_count()
         "{reason}"
     );
 }
+
+crate::on_both_backends!(
+    a_live_lease_is_kept_and_an_expired_one_is_taken_over_with_the_stale_worker_locked_out,
+    attempts_run_out_into_a_failure_but_releases_and_retries_do_not_count,
+);

@@ -9,6 +9,7 @@
 //! `MAGCAL_TEST_PANIC_SENSOR` (read by the job pipeline only).
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -20,7 +21,7 @@ use support::service_process::{Service, get, setup_sensor, submit_job, wait_job}
 
 /// The jobs as stored (with `claimed_by` and `claims`, which the API does not show).
 async fn stored_jobs(db: &Path) -> HashMap<String, Job> {
-    let store = Store::open(db).await.unwrap();
+    let store = Store::connect(&db.to_string_lossy()).await.unwrap();
     let jobs = store.jobs(None, 1000).await.unwrap();
     store.close().await;
     jobs.into_iter().map(|j| (j.id.clone(), j)).collect()
@@ -38,10 +39,8 @@ fn held_by(job: &Job, pid: u32) -> bool {
         .is_some_and(|c| c.starts_with(&format!("{pid}-")))
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn two_services_on_one_file_run_each_job_once_and_take_over_a_killed_ones_jobs() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("magcal.db");
+async fn two_services_on_one_file_run_each_job_once_and_take_over_a_killed_ones_jobs(tdb: TestDb) {
+    let db = std::path::PathBuf::from(&tdb.url);
     let args = ["--workers", "1", "--lease-s", "3"];
     // Each job spends 2 × 2.5 s in blocking stages: almost twice the lease.
     let env = [("MAGCAL_TEST_STAGE_DELAY_MS", "2500")];
@@ -155,7 +154,7 @@ async fn queue_in_order(
     db: &Path,
     jobs: &[(&str, &str, &support::Dataset); 2],
 ) -> (String, String) {
-    let store = Store::open(db).await.unwrap();
+    let store = Store::connect(&db.to_string_lossy()).await.unwrap();
     for (sat, sensor, data) in jobs {
         let key = store.sensor(sat, sensor).await.unwrap().key;
         store
@@ -237,10 +236,10 @@ async fn supervise(
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_job_that_aborts_the_process_fails_after_three_attempts_and_the_next_job_runs() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("magcal.db");
+async fn a_job_that_aborts_the_process_fails_after_three_attempts_and_the_next_job_runs(
+    tdb: TestDb,
+) {
+    let db = std::path::PathBuf::from(&tdb.url);
     let args = ["--workers", "1", "--lease-s", "1"];
     let env = [("MAGCAL_TEST_ABORT_SENSOR", "bad")];
     let data = dataset(200, 10.0, 11);
@@ -272,10 +271,8 @@ async fn a_job_that_aborts_the_process_fails_after_three_attempts_and_the_next_j
     service.kill();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_panicking_job_fails_with_a_reason_and_the_worker_goes_on() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("magcal.db");
+async fn a_panicking_job_fails_with_a_reason_and_the_worker_goes_on(tdb: TestDb) {
+    let db = std::path::PathBuf::from(&tdb.url);
     let mut service = Service::spawn(
         &db,
         &["--workers", "1"],
@@ -302,10 +299,8 @@ async fn a_panicking_job_fails_with_a_reason_and_the_worker_goes_on() {
     service.kill();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_window_over_the_sample_cap_fails_naming_the_count_and_the_limit() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("magcal.db");
+async fn a_window_over_the_sample_cap_fails_naming_the_count_and_the_limit(tdb: TestDb) {
+    let db = std::path::PathBuf::from(&tdb.url);
     let service = Service::spawn(&db, &["--workers", "1", "--max-job-samples", "100"], &[]);
     let client = support::client_with(service.token.as_deref().unwrap());
     let data = dataset(150, 10.0, 17);
@@ -334,10 +329,8 @@ async fn a_window_over_the_sample_cap_fails_naming_the_count_and_the_limit() {
     service.kill();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn sigterm_releases_a_job_in_a_long_stage_at_once_without_counting_an_attempt() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("magcal.db");
+async fn sigterm_releases_a_job_in_a_long_stage_at_once_without_counting_an_attempt(tdb: TestDb) {
+    let db = std::path::PathBuf::from(&tdb.url);
     let service = Service::spawn(
         &db,
         &["--workers", "1"],
@@ -403,13 +396,13 @@ fn limited_magcal(limit_kib: u64) -> std::process::Command {
     command
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_job_that_runs_out_of_memory_fails_after_three_attempts_and_the_next_job_runs() {
+async fn a_job_that_runs_out_of_memory_fails_after_three_attempts_and_the_next_job_runs(
+    tdb: TestDb,
+) {
     // No fault injection: a 10^6-sample window under an address-space limit that the service
     // and a small job fit in, and the big job does not. The allocation failure aborts the
     // process, as it did in the report of the defect.
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("magcal.db");
+    let db = std::path::PathBuf::from(&tdb.url);
     let big = dataset(1_000_000, 0.1, 12);
     let small = dataset(200, 10.0, 13);
 
@@ -473,3 +466,12 @@ async fn a_job_that_runs_out_of_memory_fails_after_three_attempts_and_the_next_j
     assert_eq!(done_good["attempts"], 1, "{done_good}");
     service.kill();
 }
+
+crate::on_both_backends!(
+    two_services_on_one_file_run_each_job_once_and_take_over_a_killed_ones_jobs,
+    a_job_that_aborts_the_process_fails_after_three_attempts_and_the_next_job_runs,
+    a_panicking_job_fails_with_a_reason_and_the_worker_goes_on,
+    a_window_over_the_sample_cap_fails_naming_the_count_and_the_limit,
+    sigterm_releases_a_job_in_a_long_stage_at_once_without_counting_an_attempt,
+    a_job_that_runs_out_of_memory_fails_after_three_attempts_and_the_next_job_runs,
+);

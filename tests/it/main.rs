@@ -51,6 +51,7 @@ mod orbit_oem_xml;
 mod orbit_reference_cli;
 mod orbit_tle;
 mod parsers_never_panic;
+mod postgres_fleet;
 mod retention;
 mod scheduler;
 mod service_crash;

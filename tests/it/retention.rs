@@ -11,6 +11,7 @@ use magcal::time::Epoch;
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
 
+use crate::support::db::{Kind, TestDb};
 use crate::support::{self, TestServer};
 
 const SEC: i64 = 1_000_000_000;
@@ -41,11 +42,12 @@ fn now_s() -> i64 {
     magcal::store::now().unix_ns() / SEC * SEC
 }
 
-#[tokio::test]
-async fn sweep_drops_old_blocks_keeps_the_rest_and_the_file_shrinks() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("magcal.db");
-    let store = Store::open(&path).await.unwrap();
+/// On PostgreSQL the same, but no file to shrink (autovacuum reuses the space; the sweep
+/// frees no pages).
+async fn sweep_drops_old_blocks_keeps_the_rest_and_the_file_shrinks(db: TestDb) {
+    let sqlite = db.kind == Kind::Sqlite;
+    let path = std::path::PathBuf::from(&db.url);
+    let store = db.open().await;
     store.insert_satellite("sat", "Sat").await.unwrap();
     let swept = store.insert_sensor("sat", "swept", None).await.unwrap().key;
     let own = store.insert_sensor("sat", "own", None).await.unwrap().key;
@@ -72,14 +74,18 @@ async fn sweep_drops_old_blocks_keeps_the_rest_and_the_file_shrinks() {
     let report = store.sweep_telemetry(None, epoch(now)).await.unwrap();
     assert_eq!(report.blocks, 0, "{report:?}");
     store.reclaim_space().await.unwrap();
-    let size_before = std::fs::metadata(&path).unwrap().len();
+    let size_before = if sqlite {
+        std::fs::metadata(&path).unwrap().len()
+    } else {
+        0
+    };
 
     let report = store.sweep_telemetry(Some(5), epoch(now)).await.unwrap();
     assert_eq!(report.sensors, 1, "{report:?}");
     assert_eq!(report.samples, old_n, "{report:?}");
     assert!(report.blocks >= old_n / 4096, "{report:?}");
     assert!(report.bytes > old_n * 12, "{report:?}");
-    assert!(report.pages_freed > 0, "{report:?}");
+    assert_eq!(report.pages_freed > 0, sqlite, "{report:?}");
 
     let old = (epoch(old_first), epoch(old_first + old_n * SEC));
     let new = (epoch(new_first), epoch(new_first + new_n * SEC));
@@ -93,11 +99,13 @@ async fn sweep_drops_old_blocks_keeps_the_rest_and_the_file_shrinks() {
         old_n
     );
 
-    let size_after = std::fs::metadata(&path).unwrap().len();
-    assert!(
-        size_after * 10 < size_before * 7,
-        "the file did not shrink: {size_before} -> {size_after} bytes"
-    );
+    if sqlite {
+        let size_after = std::fs::metadata(&path).unwrap().len();
+        assert!(
+            size_after * 10 < size_before * 7,
+            "the file did not shrink: {size_before} -> {size_after} bytes"
+        );
+    }
 
     // The removed span is on record, for the old window only.
     let removed = store
@@ -342,3 +350,5 @@ async fn over_http_versions_stay_and_a_job_over_removed_telemetry_fails() {
     assert_eq!(r["days"], serde_json::Value::Null);
     server.stop().await;
 }
+
+crate::on_both_backends!(sweep_drops_old_blocks_keeps_the_rest_and_the_file_shrinks);

@@ -3,7 +3,7 @@
 //! schedulers on the same file, missed due times, skipped runs with their reasons, minimum
 //! sample counts, deletion, and the wake-up on a new schedule.
 
-use std::path::Path;
+use crate::support::db::TestDb;
 use std::time::Duration;
 
 use magcal::jobs::scheduler::MISSED_REASON;
@@ -26,8 +26,8 @@ fn at(hms: &str) -> Epoch {
     t(&format!("2026-06-01T{hms}Z"))
 }
 
-async fn open(dir: &Path) -> Store {
-    Store::open(&dir.join("magcal.db")).await.unwrap()
+async fn open(db: &TestDb) -> Store {
+    db.open().await
 }
 
 /// A satellite and a sensor; returns the sensor key.
@@ -115,10 +115,8 @@ async fn pass_at(rx: &mut watch::Receiver<Option<PassReport>>, t: Epoch) -> Pass
     seen.clone().unwrap()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn each_due_time_queues_exactly_one_job_for_its_window() {
-    let dir = tempfile::tempdir().unwrap();
-    let store = open(dir.path()).await;
+async fn each_due_time_queues_exactly_one_job_for_its_window(db: TestDb) {
+    let store = open(&db).await;
     let key = sensor(&store).await;
     telemetry(&store, key, at("00:00:00"), at("07:00:00"), 60).await;
     let clock = ManualClock::new(at("00:00:30"));
@@ -187,13 +185,11 @@ async fn each_due_time_queues_exactly_one_job_for_its_window() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_restart_at_the_same_instant_queues_nothing_twice() {
-    let dir = tempfile::tempdir().unwrap();
+async fn a_restart_at_the_same_instant_queues_nothing_twice(db: TestDb) {
     let clock = ManualClock::new(at("00:00:30"));
     let wake = SchedulerWake::new();
     let id = {
-        let store = open(dir.path()).await;
+        let store = open(&db).await;
         let key = sensor(&store).await;
         telemetry(&store, key, at("00:00:00"), at("06:00:00"), 60).await;
         let s = schedule(&store, key, "0 * * * *", None, clock.now()).await;
@@ -209,7 +205,7 @@ async fn a_restart_at_the_same_instant_queues_nothing_twice() {
     assert_eq!(clock.now(), at("03:00:00"));
 
     // Reopen the same file and start again with the clock where it was.
-    let store = open(dir.path()).await;
+    let store = open(&db).await;
     assert_eq!(jobs(&store).await.len(), 3);
     let handle = scheduler(&store, &clock, &wake).start();
     let mut passes = handle.passes();
@@ -253,10 +249,8 @@ async fn a_restart_at_the_same_instant_queues_nothing_twice() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn two_schedulers_on_one_file_queue_a_due_time_once() {
-    let dir = tempfile::tempdir().unwrap();
-    let store_a = open(dir.path()).await;
+async fn two_schedulers_on_one_file_queue_a_due_time_once(db: TestDb) {
+    let store_a = open(&db).await;
     let key = sensor(&store_a).await;
     telemetry(&store_a, key, at("00:00:00"), at("02:00:00"), 10).await;
     let clock = ManualClock::new(at("00:00:30"));
@@ -268,7 +262,7 @@ async fn two_schedulers_on_one_file_queue_a_due_time_once() {
                 .id,
         );
     }
-    let store_b = open(dir.path()).await;
+    let store_b = open(&db).await;
     let wake = SchedulerWake::new();
     let (a, b) = (
         scheduler(&store_a, &clock, &wake),
@@ -284,10 +278,39 @@ async fn two_schedulers_on_one_file_queue_a_due_time_once() {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn missed_due_times_are_skipped_and_only_the_latest_runs() {
-    let dir = tempfile::tempdir().unwrap();
-    let store = open(dir.path()).await;
+async fn three_schedulers_queue_each_of_50_due_times_exactly_once(db: TestDb) {
+    let store = open(&db).await;
+    let key = sensor(&store).await;
+    telemetry(&store, key, at("00:00:00"), at("02:00:00"), 10).await;
+    let clock = ManualClock::new(at("01:00:30"));
+    let s = schedule(&store, key, "* * * * *", None, clock.now()).await;
+    let wake = SchedulerWake::new();
+    let stores = [store.clone(), open(&db).await, open(&db).await];
+    let [a, b, c] = [0, 1, 2].map(|i| scheduler(&stores[i], &clock, &wake));
+    for minute in 1..=50 {
+        clock.set(at(&format!("01:{minute:02}:00")));
+        let (ra, rb, rc) = tokio::join!(a.run_pass(), b.run_pass(), c.run_pass());
+        let (ra, rb, rc) = (ra.unwrap(), rb.unwrap(), rc.unwrap());
+        assert_eq!(
+            ra.enqueued + rb.enqueued + rc.enqueued,
+            1,
+            "due time 01:{minute:02}: {ra:?} {rb:?} {rc:?}"
+        );
+    }
+    let runs = runs(&store, &s.id).await;
+    assert_eq!(runs.len(), 50);
+    let mut due: Vec<Epoch> = runs.iter().map(|r| r.due).collect();
+    due.dedup();
+    assert_eq!(due.len(), 50, "one run per due time");
+    let jobs = jobs(&store).await;
+    assert_eq!(jobs.len(), 50, "one job per due time");
+    let mut windows: Vec<(Epoch, Epoch)> = jobs.iter().map(|j| (j.start, j.end)).collect();
+    windows.dedup();
+    assert_eq!(windows.len(), 50);
+}
+
+async fn missed_due_times_are_skipped_and_only_the_latest_runs(db: TestDb) {
+    let store = open(&db).await;
     let key = sensor(&store).await;
     telemetry(&store, key, at("00:00:00"), at("06:00:00"), 60).await;
     let clock = ManualClock::new(at("00:00:30"));
@@ -325,10 +348,8 @@ async fn missed_due_times_are_skipped_and_only_the_latest_runs() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_window_without_telemetry_records_a_skipped_run_with_its_reason() {
-    let dir = tempfile::tempdir().unwrap();
-    let store = open(dir.path()).await;
+async fn a_window_without_telemetry_records_a_skipped_run_with_its_reason(db: TestDb) {
+    let store = open(&db).await;
     let key = sensor(&store).await;
     // Telemetry until 02:00 only.
     telemetry(&store, key, at("00:00:00"), at("02:00:00"), 60).await;
@@ -355,10 +376,8 @@ async fn a_window_without_telemetry_records_a_skipped_run_with_its_reason() {
     assert_eq!(jobs(&store).await.len(), 2);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn min_samples_is_respected_and_the_window_end_is_exclusive() {
-    let dir = tempfile::tempdir().unwrap();
-    let store = open(dir.path()).await;
+async fn min_samples_is_respected_and_the_window_end_is_exclusive(db: TestDb) {
+    let store = open(&db).await;
     let key = sensor(&store).await;
     // 12 samples in [00:00, 01:00) and one exactly at 01:00 (outside that window).
     telemetry(&store, key, at("00:00:00"), at("01:00:01"), 300).await;
@@ -394,10 +413,8 @@ async fn min_samples_is_respected_and_the_window_end_is_exclusive() {
     assert_eq!(exact_runs[0].job_id.as_deref(), Some(jobs[0].id.as_str()));
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_deleted_schedule_gets_no_more_runs() {
-    let dir = tempfile::tempdir().unwrap();
-    let store = open(dir.path()).await;
+async fn a_deleted_schedule_gets_no_more_runs(db: TestDb) {
+    let store = open(&db).await;
     let key = sensor(&store).await;
     telemetry(&store, key, at("00:00:00"), at("03:00:00"), 60).await;
     let clock = ManualClock::new(at("00:00:30"));
@@ -446,10 +463,8 @@ async fn a_deleted_schedule_gets_no_more_runs() {
     assert_eq!(jobs(&store).await.len(), 3);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_new_schedule_wakes_the_sleeping_scheduler() {
-    let dir = tempfile::tempdir().unwrap();
-    let store = open(dir.path()).await;
+async fn a_new_schedule_wakes_the_sleeping_scheduler(db: TestDb) {
+    let store = open(&db).await;
     let key = sensor(&store).await;
     let clock = ManualClock::new(at("00:00:30"));
     let wake = SchedulerWake::new();
@@ -471,3 +486,15 @@ async fn a_new_schedule_wakes_the_sleeping_scheduler() {
     );
     handle.shutdown(Duration::from_secs(10)).await;
 }
+
+crate::on_both_backends!(
+    three_schedulers_queue_each_of_50_due_times_exactly_once,
+    each_due_time_queues_exactly_one_job_for_its_window,
+    a_restart_at_the_same_instant_queues_nothing_twice,
+    two_schedulers_on_one_file_queue_a_due_time_once,
+    missed_due_times_are_skipped_and_only_the_latest_runs,
+    a_window_without_telemetry_records_a_skipped_run_with_its_reason,
+    min_samples_is_respected_and_the_window_end_is_exclusive,
+    a_deleted_schedule_gets_no_more_runs,
+    a_new_schedule_wakes_the_sleeping_scheduler,
+);

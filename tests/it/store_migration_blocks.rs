@@ -17,52 +17,52 @@ const PREVIOUS: &[(i64, &str, &str)] = &[
     (
         1,
         "initial",
-        include_str!("../../migrations/0001_initial.sql"),
+        include_str!("../../migrations/sqlite/0001_initial.sql"),
     ),
     (
         2,
         "schedules",
-        include_str!("../../migrations/0002_schedules.sql"),
+        include_str!("../../migrations/sqlite/0002_schedules.sql"),
     ),
     (
         3,
         "tokens",
-        include_str!("../../migrations/0003_tokens.sql"),
+        include_str!("../../migrations/sqlite/0003_tokens.sql"),
     ),
     (
         4,
         "job leases",
-        include_str!("../../migrations/0004_job_leases.sql"),
+        include_str!("../../migrations/sqlite/0004_job_leases.sql"),
     ),
     (
         5,
         "health probe",
-        include_str!("../../migrations/0005_health_probe.sql"),
+        include_str!("../../migrations/sqlite/0005_health_probe.sql"),
     ),
     (
         9,
         "typed versions",
-        include_str!("../../migrations/0009_typed_versions.sql"),
+        include_str!("../../migrations/sqlite/0009_typed_versions.sql"),
     ),
     (
         10,
         "telemetry aux",
-        include_str!("../../migrations/0010_telemetry_aux.sql"),
+        include_str!("../../migrations/sqlite/0010_telemetry_aux.sql"),
     ),
     (
         11,
         "indices and models",
-        include_str!("../../migrations/0011_indices_and_models.sql"),
+        include_str!("../../migrations/sqlite/0011_indices_and_models.sql"),
     ),
     (
         12,
         "tle max age",
-        include_str!("../../migrations/0012_tle_max_age.sql"),
+        include_str!("../../migrations/sqlite/0012_tle_max_age.sql"),
     ),
     (
         13,
         "earth orientation",
-        include_str!("../../migrations/0013_earth_orientation.sql"),
+        include_str!("../../migrations/sqlite/0013_earth_orientation.sql"),
     ),
 ];
 

@@ -4,6 +4,7 @@
 //! that hold it; a multi-block page is sent without a length (streamed, not rendered whole).
 
 use crate::support;
+use crate::support::db::TestDb;
 
 use support::TestServer;
 
@@ -50,9 +51,8 @@ async fn page(server: &TestServer, query: &str) -> (String, Option<String>, Opti
     (r.text().await.unwrap(), next, length)
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn pages_followed_by_next_start_give_back_the_upload_in_csv_json_and_ndjson() {
-    let server = TestServer::start(1, 64 << 20).await;
+async fn pages_followed_by_next_start_give_back_the_upload_in_csv_json_and_ndjson(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 64 << 20).await;
     server.create_sensor("sat", "mag", None).await;
     let (n, coil_from) = (12_000usize, 9_500usize);
     let csv = upload(n, coil_from);
@@ -153,3 +153,5 @@ async fn pages_followed_by_next_start_give_back_the_upload_in_csv_json_and_ndjso
     );
     server.stop().await;
 }
+
+crate::on_both_backends!(pages_followed_by_next_start_give_back_the_upload_in_csv_json_and_ndjson,);

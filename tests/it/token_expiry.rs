@@ -2,6 +2,7 @@
 //! future), listed, honoured to the second (200 before, 401 naming the expiry after), and an
 //! expiring admin token does not count as the admin that keeps the service manageable.
 
+use crate::support::db::TestDb;
 use std::time::Duration;
 
 use serde_json::json;
@@ -24,9 +25,8 @@ fn in_seconds(secs: i64) -> String {
     Epoch::from_unix_ns(magcal::store::now().unix_ns() + secs * 1_000_000_000).to_rfc3339()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_token_is_refused_from_its_expiry_on_and_the_refusal_says_so() {
-    let server = TestServer::start(1, 1 << 20).await;
+async fn a_token_is_refused_from_its_expiry_on_and_the_refusal_says_so(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 1 << 20).await;
 
     // Bad expiry instants create nothing.
     for (expires, status, says) in [
@@ -92,9 +92,8 @@ async fn a_token_is_refused_from_its_expiry_on_and_the_refusal_says_so() {
     server.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_last_admin_token_without_expiry_cannot_be_revoked() {
-    let server = TestServer::start(1, 1 << 20).await;
+async fn the_last_admin_token_without_expiry_cannot_be_revoked(db: TestDb) {
+    let server = TestServer::start_on(db, 1, 1 << 20).await;
     let (_, admin) = server.get("/tokens/me").await;
     let admin = admin["name"].as_str().unwrap().to_string();
     // A second admin that expires in an hour: revoking the lasting one would leave the
@@ -150,3 +149,8 @@ async fn the_last_admin_token_without_expiry_cannot_be_revoked() {
     assert_eq!(r.status().as_u16(), 200);
     server.stop().await;
 }
+
+crate::on_both_backends!(
+    a_token_is_refused_from_its_expiry_on_and_the_refusal_says_so,
+    the_last_admin_token_without_expiry_cannot_be_revoked,
+);

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod binary;
+pub mod db;
 pub mod service_process;
 
 use std::fmt::Write as _;
@@ -228,6 +229,29 @@ impl TestServer {
         retention: magcal::store::RetentionConfig,
     ) -> Self {
         let database = dir.path().join("magcal.db");
+        Self::launch(database, dir, workers, max_body_bytes, retention).await
+    }
+
+    /// Starts a server on the test database `db` (SQLite or PostgreSQL).
+    pub async fn start_on(db: db::TestDb, workers: usize, max_body_bytes: u64) -> Self {
+        let database = std::path::PathBuf::from(&db.url);
+        Self::launch(
+            database,
+            db.dir,
+            workers,
+            max_body_bytes,
+            magcal::store::RetentionConfig::default(),
+        )
+        .await
+    }
+
+    async fn launch(
+        database: std::path::PathBuf,
+        dir: tempfile::TempDir,
+        workers: usize,
+        max_body_bytes: u64,
+        retention: magcal::store::RetentionConfig,
+    ) -> Self {
         let admin_token = admin_token(&database).await;
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
@@ -406,7 +430,9 @@ async fn admin_token(database: &std::path::Path) -> String {
     if let Some((_, t)) = TOKENS.lock().unwrap().iter().find(|(p, _)| p == database) {
         return t.clone();
     }
-    let store = magcal::store::Store::open(database).await.unwrap();
+    let store = magcal::store::Store::connect(&database.to_string_lossy())
+        .await
+        .unwrap();
     let (_, secret) = store
         .create_token("tests-admin", magcal::store::Role::Admin)
         .await
