@@ -98,6 +98,74 @@ pub fn read<'a>(
     }
 }
 
+/// Reads the selected columns of a text arriving in blocks of whole lines: `first` holds the
+/// header `header` with its body at `body_start`, `rest` yields batches of the following
+/// blocks (an item that is an error ends the read with it). Each batch is parsed by the fast
+/// reader as it comes (its blocks in parallel) and its text let go, so the whole text is never
+/// held; from the first batch the fast reader declines on, the blocks are kept and read at the
+/// end by the general reader (with the header before them and their true line numbers), which
+/// accepts them or names the line of the first problem. The result is the rows in
+/// consecutive parts (one per batch), not joined; rows are not kept ([`Selection::keep_rows`]
+/// is ignored).
+pub fn read_stream<E>(
+    first: &str,
+    header: &Header,
+    body_start: usize,
+    rest: impl Iterator<Item = Result<Vec<String>, E>>,
+    selection: Selection<'_>,
+) -> Result<Vec<Columns<'static>>, Result<CsvError, E>> {
+    let selection = Selection {
+        keep_rows: false,
+        ..selection
+    };
+    let (header_line, header_text) = content_lines(first).next().unwrap_or((1, ""));
+    let fields = header.names().len();
+    let mut parts: Vec<Columns<'static>> = Vec::new();
+    // The line number of the next block's first line.
+    let mut line = header_line + 1;
+    // Blocks from the first batch the fast reader declined, and that batch's first line.
+    let mut declined: Option<(usize, String)> = None;
+    let mut take = |blocks: &[&str], declined: &mut Option<(usize, String)>| {
+        if let Some((_, kept)) = declined.as_mut() {
+            blocks.iter().for_each(|b| kept.push_str(b));
+            return;
+        }
+        match fast(blocks, line, fields, selection) {
+            // Every line of an accepted batch is a row.
+            Some(c) => {
+                line += c.len();
+                parts.push(Columns {
+                    numbers: c.numbers,
+                    times: c.times,
+                    lines: c.lines,
+                    rows: Vec::new(),
+                });
+            }
+            None => *declined = Some((line, blocks.concat())),
+        }
+    };
+    take(&[first.get(body_start..).unwrap_or_default()], &mut declined);
+    for batch in rest {
+        let batch = batch.map_err(Err)?;
+        let blocks: Vec<&str> = batch.iter().map(String::as_str).collect();
+        take(&blocks, &mut declined);
+    }
+    if let Some((from_line, kept)) = declined {
+        // The general reader on the header and the kept blocks; its line 2 is `from_line`.
+        let text = format!("{header_text}\n{kept}");
+        let shift = |l: usize| if l >= 2 { l + from_line - 2 } else { l };
+        let mut tail = general(&text, selection).map_err(|mut e| {
+            e.line = shift(e.line);
+            Ok(e)
+        })?;
+        for l in &mut tail.lines {
+            *l = shift(*l);
+        }
+        parts.push(tail);
+    }
+    Ok(parts)
+}
+
 /// The general reader: the table's rules and its errors (its rows are owned, so the result
 /// does not borrow `text`).
 fn general<'a>(text: &str, selection: Selection<'_>) -> Result<Columns<'a>, CsvError> {
@@ -183,7 +251,10 @@ fn fast<'a>(
         .collect();
     let rows: usize = counts.iter().sum();
     let mut out = Columns {
-        numbers: vec![vec![0.0; rows]; selection.numbers.len()],
+        // Each column allocated zeroed on its own (`vec![column; n]` would copy the first).
+        numbers: (0..selection.numbers.len())
+            .map(|_| vec![0.0; rows])
+            .collect(),
         times: if selection.time.is_some() {
             vec![Epoch::from_unix_ns(0); rows]
         } else {
@@ -376,6 +447,71 @@ mod tests {
         assert_eq!(blocked.times, fast.times);
         assert_eq!(blocked.lines, fast.lines);
         assert_eq!(blocked.rows, fast.rows);
+    }
+
+    /// [`read_stream`] of `blocks` (the first holding the header), in batches of `per`.
+    fn streamed(
+        blocks: &[&str],
+        per: usize,
+        numbers: &[usize],
+    ) -> Result<Vec<Columns<'static>>, CsvError> {
+        let (h, start) = header(blocks[0]).unwrap();
+        let s = Selection {
+            numbers,
+            time: None,
+            keep_rows: false,
+        };
+        let rest: Vec<Result<Vec<String>, ()>> = blocks[1..]
+            .chunks(per)
+            .map(|c| Ok(c.iter().map(|b| b.to_string()).collect()))
+            .collect();
+        read_stream(blocks[0], &h, start, rest.into_iter(), s).map_err(|e| e.unwrap())
+    }
+
+    #[test]
+    fn a_stream_of_blocks_reads_as_the_whole_text_in_parts() {
+        let mut blocks = vec![String::from("# a comment\na,b,c\n1,2,3\n")];
+        for k in 0..9 {
+            blocks.push(format!("{k},{}.5,-{k}e3\n{k}1,7,8\n", 2 * k));
+        }
+        let refs: Vec<&str> = blocks.iter().map(String::as_str).collect();
+        let whole = blocks.concat();
+        let (h, start) = header(&whole).unwrap();
+        let s = Selection {
+            numbers: &[2, 0],
+            time: None,
+            keep_rows: false,
+        };
+        let want = read(&[&whole], &h, start, s).unwrap();
+        for per in [1, 2, 4, 9] {
+            let parts = streamed(&refs, per, &[2, 0]).unwrap();
+            assert_eq!(parts.len(), 1 + 9_usize.div_ceil(per));
+            let numbers: Vec<Vec<f64>> = (0..2)
+                .map(|c| parts.iter().flat_map(|p| p.numbers[c].clone()).collect())
+                .collect();
+            let lines: Vec<usize> = parts.iter().flat_map(|p| p.lines.clone()).collect();
+            assert_eq!(numbers, want.numbers);
+            assert_eq!(lines, want.lines);
+            assert_eq!(lines[0], 3);
+        }
+        // A failed read ends the stream with its error.
+        let (h, start) = header(refs[0]).unwrap();
+        let rest = vec![Ok(vec![refs[1].to_string()]), Err("gone")];
+        let e = read_stream(refs[0], &h, start, rest.into_iter(), s).unwrap_err();
+        assert_eq!(e, Err("gone"));
+    }
+
+    #[test]
+    fn a_streamed_block_the_fast_reader_declines_is_read_by_the_general_one_at_its_lines() {
+        let blocks = ["a,b\n1,2\n", "3,4\n", "\n5, 6\n", "7,8\n"];
+        let parts = streamed(&blocks, 1, &[1, 0]).unwrap();
+        let lines: Vec<usize> = parts.iter().flat_map(|p| p.lines.clone()).collect();
+        let b: Vec<f64> = parts.iter().flat_map(|p| p.numbers[0].clone()).collect();
+        assert_eq!(b, vec![2.0, 4.0, 6.0, 8.0]);
+        assert_eq!(lines, vec![2, 3, 5, 6]);
+        let bad = ["a,b\n1,2\n", "3,4\n", "\n5, 6\n", "7,x\n"];
+        let e = streamed(&bad, 1, &[1, 0]).unwrap_err();
+        assert_eq!(e.to_string(), "line 6, column \"b\": \"x\" is not a number");
     }
 
     #[test]

@@ -202,56 +202,206 @@ impl Text {
     }
 
     /// Reads `reader` to its end in blocks of whole lines; `name` names it in errors.
-    fn read_blocks(mut reader: impl std::io::Read, name: &str) -> Result<Self, CliError> {
-        let failed = |e: std::io::Error| CliError::BadInput(format!("{name}: cannot read: {e}"));
+    fn read_blocks(reader: impl std::io::Read, name: &str) -> Result<Self, CliError> {
         let mut blocks = Vec::new();
-        // Line ends in the blocks so far (for the line of a UTF-8 error).
-        let mut lines_before = 0;
-        let mut buffer = vec![0_u8; BLOCK_BYTES];
-        let mut len = 0;
-        loop {
-            let n = loop {
-                match reader.read(&mut buffer[len..]) {
-                    Ok(n) => break n,
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => return Err(failed(e)),
-                }
-            };
-            len += n;
-            let end = n == 0;
-            if !end && len < buffer.len() {
-                continue;
+        read_blocks_into(reader, name, &mut |block| {
+            blocks.push(block);
+            true
+        })?;
+        Ok(Self { blocks })
+    }
+}
+
+/// Reads `reader` to its end in blocks of about [`BLOCK_BYTES`] of whole lines (only the last
+/// may end without a line end) and hands each to `sink`, which returns `false` to stop early;
+/// `name` names the input in errors (a read error, or a line that is not UTF-8).
+fn read_blocks_into(
+    mut reader: impl std::io::Read,
+    name: &str,
+    sink: &mut dyn FnMut(String) -> bool,
+) -> Result<(), CliError> {
+    let failed = |e: std::io::Error| CliError::BadInput(format!("{name}: cannot read: {e}"));
+    // Line ends in the blocks so far (for the line of a UTF-8 error).
+    let mut lines_before = 0;
+    let mut buffer = vec![0_u8; BLOCK_BYTES];
+    let mut len = 0;
+    loop {
+        let n = loop {
+            match reader.read(&mut buffer[len..]) {
+                Ok(n) => break n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(failed(e)),
             }
-            // Cut after the last line end; the rest starts the next block. A full buffer
-            // without a line end (a line longer than a block) grows until one comes.
-            let cut = if end {
-                len
-            } else if let Some(p) = memchr::memrchr(b'\n', &buffer[..len]) {
-                p + 1
-            } else {
-                buffer.resize(buffer.len() + BLOCK_BYTES, 0);
-                continue;
-            };
-            let rest = len - cut;
-            let mut next = vec![0_u8; BLOCK_BYTES.max(2 * rest)];
-            next[..rest].copy_from_slice(&buffer[cut..len]);
-            buffer.truncate(cut);
-            if !buffer.is_empty() {
-                let block = String::from_utf8(buffer).map_err(|e| {
-                    let at = e.utf8_error().valid_up_to();
-                    let line =
-                        lines_before + memchr::memchr_iter(b'\n', &e.as_bytes()[..at]).count() + 1;
-                    CliError::BadInput(format!("{name}: line {line}: not valid UTF-8"))
-                })?;
-                lines_before += memchr::memchr_iter(b'\n', block.as_bytes()).count();
-                blocks.push(block);
-            }
-            buffer = next;
-            len = rest;
-            if end {
-                return Ok(Self { blocks });
+        };
+        len += n;
+        let end = n == 0;
+        if !end && len < buffer.len() {
+            continue;
+        }
+        // Cut after the last line end; the rest starts the next block. A full buffer
+        // without a line end (a line longer than a block) grows until one comes.
+        let cut = if end {
+            len
+        } else if let Some(p) = memchr::memrchr(b'\n', &buffer[..len]) {
+            p + 1
+        } else {
+            buffer.resize(buffer.len() + BLOCK_BYTES, 0);
+            continue;
+        };
+        let rest = len - cut;
+        let mut next = vec![0_u8; BLOCK_BYTES.max(2 * rest)];
+        next[..rest].copy_from_slice(&buffer[cut..len]);
+        buffer.truncate(cut);
+        if !buffer.is_empty() {
+            let block = String::from_utf8(buffer).map_err(|e| {
+                let at = e.utf8_error().valid_up_to();
+                let line =
+                    lines_before + memchr::memchr_iter(b'\n', &e.as_bytes()[..at]).count() + 1;
+                CliError::BadInput(format!("{name}: line {line}: not valid UTF-8"))
+            })?;
+            lines_before += memchr::memchr_iter(b'\n', block.as_bytes()).count();
+            if !sink(block) {
+                return Ok(());
             }
         }
+        buffer = next;
+        len = rest;
+        if end {
+            return Ok(());
+        }
+    }
+}
+
+/// Standard input read on a thread of its own in blocks of whole lines and handed over as
+/// they arrive, so that a command can parse one block while the next is read (and the
+/// command before the pipe is never held up by it). The checks of [`read_input`] apply: an
+/// empty input is an error from [`Self::first`], an input cut off in the middle of a line
+/// the last item of the iteration.
+pub struct StdinBlocks {
+    blocks: std::sync::mpsc::Receiver<Result<String, CliError>>,
+    /// Line ends seen so far.
+    lines: usize,
+    /// Whether the last block seen ended with a line end.
+    ends_line: bool,
+    /// Whether the end was reached (and checked).
+    done: bool,
+    /// An error met while gathering a batch, given by the next call.
+    stashed: Option<CliError>,
+}
+
+/// Blocks standard input may be ahead of the parser (bounds the memory held, 64 MiB).
+const STDIN_BLOCKS_AHEAD: usize = 64;
+
+impl StdinBlocks {
+    /// Starts reading standard input.
+    pub fn start() -> Self {
+        let (send, blocks) = std::sync::mpsc::sync_channel(STDIN_BLOCKS_AHEAD);
+        std::thread::spawn(move || {
+            let stdin = std::io::stdin().lock();
+            let result = read_blocks_into(stdin, STDIN_NAME, &mut |block| send.send(Ok(block)).is_ok());
+            if let Err(e) = result {
+                let _ = send.send(Err(e));
+            }
+        });
+        Self {
+            blocks,
+            lines: 0,
+            ends_line: true,
+            done: false,
+            stashed: None,
+        }
+    }
+
+    /// The first block holding a line of content (blocks of only comments before it are
+    /// joined to it), or the empty-input error.
+    pub fn first(&mut self) -> Result<String, CliError> {
+        let mut first = String::new();
+        while crate::tabular::content_lines(&first).next().is_none() {
+            match self.next() {
+                Some(block) => first.push_str(&block?),
+                None => {
+                    return Err(CliError::BadInput(format!(
+                        "{STDIN_NAME}: empty input, expected a CSV header line (did the command before the pipe fail?)"
+                    )));
+                }
+            }
+        }
+        Ok(first)
+    }
+}
+
+impl StdinBlocks {
+    /// The bookkeeping of one item received (`None`: the sender is gone, the input ended).
+    fn take(&mut self, received: Option<Result<String, CliError>>) -> Option<Result<String, CliError>> {
+        if self.done {
+            return None;
+        }
+        match received {
+            Some(Ok(block)) => {
+                self.lines += memchr::memchr_iter(b'\n', block.as_bytes()).count();
+                self.ends_line = block.ends_with('\n');
+                Some(Ok(block))
+            }
+            Some(Err(e)) => {
+                self.done = true;
+                Some(Err(e))
+            }
+            None => {
+                self.done = true;
+                (!self.ends_line).then(|| {
+                    Err(CliError::BadInput(format!(
+                        "{STDIN_NAME}: line {}: the input ends in the middle of a line (no end of line): it was cut off (did the command before the pipe fail?)",
+                        self.lines + 1
+                    )))
+                })
+            }
+        }
+    }
+
+    /// The next block and every further one already read (at most [`STDIN_BLOCKS_AHEAD`]),
+    /// waiting only for the first: a batch to parse in parallel. An error comes alone, after
+    /// the blocks before it.
+    pub fn next_batch(&mut self) -> Option<Result<Vec<String>, CliError>> {
+        if let Some(e) = self.stashed.take() {
+            return Some(Err(e));
+        }
+        let first = match self.next()? {
+            Ok(block) => block,
+            Err(e) => return Some(Err(e)),
+        };
+        let mut batch = vec![first];
+        while batch.len() < STDIN_BLOCKS_AHEAD {
+            let received = match self.blocks.try_recv() {
+                Ok(item) => Some(item),
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => None,
+            };
+            let ended = received.is_none();
+            match self.take(received) {
+                Some(Ok(block)) => batch.push(block),
+                Some(Err(e)) => {
+                    self.stashed = Some(e);
+                    break;
+                }
+                None => break,
+            }
+            if ended {
+                break;
+            }
+        }
+        Some(Ok(batch))
+    }
+}
+
+impl Iterator for StdinBlocks {
+    type Item = Result<String, CliError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if let Some(e) = self.stashed.take() {
+            return Some(Err(e));
+        }
+        let received = self.blocks.recv().ok();
+        self.take(received)
     }
 }
 

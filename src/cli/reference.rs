@@ -141,6 +141,14 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let model = Igrf14::get();
     // Along the track, as a job computes it: exact nodes at most 10 s apart, interpolated
     // between them for dense sorted instants (within 10⁻⁵ nT and 10⁻⁸ km of the exact values).
+    if args.format == Format::Csv && args.attitude.is_none() {
+        let track = reference::track::Track::new(&ephemeris, model, &read.times);
+        if track.evaluation() != reference::track::Evaluation::Exact {
+            let head = csv_head(&header, false);
+            return stream_csv(&head, &read.rows, &track)
+                .map_err(|e| e.into_cli(&times_file, &read.lines));
+        }
+    }
     let (mut samples, _) = reference::track::reference_samples(&ephemeris, model, &read.times)
         .map_err(|e| map_error(&times_file, &read.lines, e))?;
     let mut rows = read.rows;
@@ -156,20 +164,12 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     match args.format {
         Format::Csv => {
             let mut stdout = std::io::stdout().lock();
-            let mut head = header.names().join(",");
-            for c in OUTPUT_COLUMNS
-                .iter()
-                .chain(body.as_ref().map_or(&[][..], |_| &BODY_COLUMNS[..]))
-            {
-                head.push(',');
-                head.push_str(c);
-            }
-            head.push('\n');
+            let head = csv_head(&header, body.is_some());
             stdout.write_all(head.as_bytes()).map_err(output_error)?;
             let starts: Vec<usize> = (0..samples.len()).step_by(PIECE_ROWS).collect();
             // Pieces are formatted in parallel, a window of them at a time, and written in order.
             for window in starts.chunks(4 * rayon::current_num_threads()) {
-                let pieces: Vec<String> = window
+                let pieces: Vec<Vec<u8>> = window
                     .par_iter()
                     .map(|&start| {
                         let end = (start + PIECE_ROWS).min(samples.len());
@@ -178,7 +178,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                     })
                     .collect();
                 for piece in pieces {
-                    stdout.write_all(piece.as_bytes()).map_err(output_error)?;
+                    stdout.write_all(&piece).map_err(output_error)?;
                 }
             }
             stdout.flush().map_err(output_error)
@@ -188,6 +188,135 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             super::write_stdout(out.as_bytes())
         }
     }
+}
+
+/// The CSV header line: the times file's columns, then the output columns.
+fn csv_head(header: &crate::tabular::Header, with_body: bool) -> String {
+    let mut head = header.names().join(",");
+    for c in OUTPUT_COLUMNS
+        .iter()
+        .chain(if with_body { &BODY_COLUMNS[..] } else { &[][..] })
+    {
+        head.push(',');
+        head.push_str(c);
+    }
+    head.push('\n');
+    head
+}
+
+/// Why streaming the track stopped.
+enum StreamError {
+    /// Writing to standard output failed.
+    Output(std::io::Error),
+    /// The reference at an instant failed after some rows were written.
+    Reference(ReferenceError),
+}
+
+impl StreamError {
+    fn into_cli(self, file: &str, lines: &[usize]) -> CliError {
+        match self {
+            Self::Output(e) => output_error(e),
+            Self::Reference(e) => map_error(file, lines, e),
+        }
+    }
+}
+
+/// Writes the CSV of an interpolated track piece by piece, as it is computed: pieces of
+/// [`PIECE_ROWS`] instants are interpolated and formatted in parallel, a window of them at a
+/// time, and written in order, so no table of the whole track is ever held and a reader at
+/// the other end of a pipe works while later pieces are computed. An interpolated point
+/// cannot fail except in its geodetic coordinates (a position at the centre of the Earth);
+/// should that happen after rows were written, the output ends in an incomplete last line
+/// (`incomplete`, no line end), which every CSV reader of magcal refuses.
+fn stream_csv(
+    head: &str,
+    rows: &[std::borrow::Cow<'_, str>],
+    track: &reference::track::Track<'_>,
+) -> Result<(), StreamError> {
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(head.as_bytes())
+        .map_err(StreamError::Output)?;
+    let starts: Vec<usize> = (0..track.len()).step_by(PIECE_ROWS).collect();
+    for window in starts.chunks(4 * rayon::current_num_threads()) {
+        let pieces: Vec<Result<Vec<u8>, ReferenceError>> = window
+            .par_iter()
+            .map(|&start| {
+                let end = (start + PIECE_ROWS).min(track.len());
+                let points = track.points(start..end)?;
+                track_rows(&rows[start..end], &track.times()[start..end], &points, start)
+            })
+            .collect();
+        for piece in pieces {
+            match piece {
+                Ok(text) => stdout
+                    .write_all(&text)
+                    .map_err(StreamError::Output)?,
+                Err(e) => {
+                    stdout
+                        .write_all(b"incomplete")
+                        .and_then(|()| stdout.flush())
+                        .map_err(StreamError::Output)?;
+                    return Err(StreamError::Reference(e));
+                }
+            }
+        }
+    }
+    stdout.flush().map_err(StreamError::Output)
+}
+
+/// The CSV lines of the track points of the instants from `first` on: the rows of the times
+/// file with the output columns appended (as [`csv_rows`] writes them).
+fn track_rows(
+    rows: &[std::borrow::Cow<'_, str>],
+    times: &[crate::time::Epoch],
+    points: &[reference::track::TrackPoint],
+    first: usize,
+) -> Result<Vec<u8>, ReferenceError> {
+    let mut out =
+        Vec::with_capacity(points.len() * (150 + rows.first().map_or(0, |r| r.len())));
+    for (k, ((row, p), &instant)) in rows.iter().zip(points).zip(times).enumerate() {
+        let geodetic = crate::geodesy::ecef_to_geodetic(p.position_itrf_km).map_err(|source| {
+            ReferenceError::Geodesy {
+                index: first + k,
+                instant,
+                source,
+            }
+        })?;
+        push_row(
+            &mut out,
+            row,
+            p.position_itrf_km,
+            &geodetic,
+            p.field_ecef_nt,
+            p.magnitude_nt(),
+        );
+        out.push(b'\n');
+    }
+    Ok(out)
+}
+
+/// Appends a row of the times file and the ten output columns (km to 1 mm, degrees to 1e-8,
+/// nT to 0.001), without the line end.
+fn push_row(
+    out: &mut Vec<u8>,
+    row: &str,
+    position_km: [f64; 3],
+    geodetic: &crate::geodesy::Geodetic,
+    field_nt: [f64; 3],
+    magnitude_nt: f64,
+) {
+    out.extend_from_slice(row.as_bytes());
+    for v in position_km {
+        push_fixed::<6>(out, v);
+    }
+    push_fixed::<8>(out, geodetic.lat_deg);
+    push_fixed::<8>(out, geodetic.lon_deg);
+    push_fixed::<6>(out, geodetic.alt_km);
+    for v in field_nt {
+        push_fixed::<3>(out, v);
+    }
+    push_fixed::<3>(out, magnitude_nt);
 }
 
 /// Rows per piece of the parallel formatting.
@@ -319,28 +448,24 @@ fn csv_rows(
     rows: &[std::borrow::Cow<'_, str>],
     samples: &[ReferenceSample],
     body: Option<&[[f64; 3]]>,
-) -> String {
+) -> Vec<u8> {
     let mut out =
-        String::with_capacity(samples.len() * (180 + rows.first().map_or(0, |r| r.len())));
+        Vec::with_capacity(samples.len() * (180 + rows.first().map_or(0, |r| r.len())));
     for (k, (row, s)) in rows.iter().zip(samples).enumerate() {
-        out.push_str(row);
-        let g = &s.geodetic;
-        for v in s.position_itrf_km {
-            push_fixed(&mut out, v, 6);
-        }
-        push_fixed(&mut out, g.lat_deg, 8);
-        push_fixed(&mut out, g.lon_deg, 8);
-        push_fixed(&mut out, g.alt_km, 6);
-        for v in s.field_ecef_nt {
-            push_fixed(&mut out, v, 3);
-        }
-        push_fixed(&mut out, s.magnitude_nt, 3);
+        push_row(
+            &mut out,
+            row,
+            s.position_itrf_km,
+            &s.geodetic,
+            s.field_ecef_nt,
+            s.magnitude_nt,
+        );
         if let Some(b) = body.and_then(|b| b.get(k)) {
             for v in b {
-                push_fixed(&mut out, *v, 3);
+                push_fixed::<3>(&mut out, *v);
             }
         }
-        out.push('\n');
+        out.push(b'\n');
     }
     out
 }
@@ -359,34 +484,73 @@ const POW10: [i64; 10] = [
     1_000_000_000,
 ];
 
-/// Appends `,` and `value` with `decimals` (at most 9) digits after the point: the value
-/// times `10^decimals`, rounded half away from zero, printed as an integer with the point put
-/// in (`itoa`), for values below 2^53 in that unit; `format!` otherwise.
-pub fn push_fixed(out: &mut String, value: f64, decimals: usize) {
-    out.push(',');
-    let scale = POW10.get(decimals).copied().unwrap_or(1);
+/// Appends `,` and `value` with `DECIMALS` (at most 9) digits after the point: the value
+/// times `10^DECIMALS`, rounded half away from zero, printed as an integer with the point put
+/// in (its digits written back to front into a small buffer, two at a time), for values below
+/// 2^53 in that unit; `format!` otherwise.
+pub fn push_fixed<const DECIMALS: usize>(out: &mut Vec<u8>, value: f64) {
+    out.push(b',');
+    let Some(&scale) = POW10.get(DECIMALS) else {
+        out.extend_from_slice(format!("{value:.DECIMALS$}").as_bytes());
+        return;
+    };
     let scaled = (value * scale as f64).round();
-    if scaled.is_nan() || scaled.abs() >= 9_007_199_254_740_992.0 || decimals >= POW10.len() {
-        out.push_str(&format!("{value:.decimals$}"));
+    if scaled.is_nan() || scaled.abs() >= 9_007_199_254_740_992.0 {
+        out.extend_from_slice(format!("{value:.DECIMALS$}").as_bytes());
         return;
     }
     let units = scaled as i64;
-    if units < 0 {
-        out.push('-');
-    }
-    let units = units.unsigned_abs();
+    let magnitude = units.unsigned_abs();
     let scale = scale.unsigned_abs();
-    let mut buffer = itoa::Buffer::new();
-    out.push_str(buffer.format(units / scale));
-    if decimals > 0 {
-        out.push('.');
-        let fraction = buffer.format(units % scale);
-        for _ in fraction.len()..decimals {
-            out.push('0');
-        }
-        out.push_str(fraction);
+    // At most 16 digits below 2^53, a point and a sign, written back to front.
+    let mut buffer = [b'0'; 24];
+    let mut at = buffer.len();
+    if DECIMALS > 0 {
+        let mut fraction = magnitude % scale;
+        at = write_digits(&mut buffer, at, &mut fraction, DECIMALS);
+        at -= 1;
+        buffer[at] = b'.';
     }
+    let mut integer = magnitude / scale;
+    while integer >= 100 {
+        at = write_digits(&mut buffer, at, &mut integer, 2);
+    }
+    let count = if integer >= 10 { 2 } else { 1 };
+    at = write_digits(&mut buffer, at, &mut integer, count);
+    if units < 0 {
+        at -= 1;
+        buffer[at] = b'-';
+    }
+    out.extend_from_slice(&buffer[at..]);
 }
+
+/// Writes the last `count` decimal digits of `value` (leading zeros included) into `buffer`
+/// ending before `at`, two at a time, takes them off `value`, and returns the new start.
+#[inline]
+fn write_digits(buffer: &mut [u8; 24], mut at: usize, value: &mut u64, count: usize) -> usize {
+    let mut left = count;
+    while left >= 2 {
+        let pair = (*value % 100) as usize * 2;
+        *value /= 100;
+        at -= 2;
+        buffer[at..at + 2].copy_from_slice(&DIGIT_PAIRS[pair..pair + 2]);
+        left -= 2;
+    }
+    if left == 1 {
+        at -= 1;
+        buffer[at] = b'0' + (*value % 10) as u8;
+        *value /= 10;
+    }
+    at
+}
+
+/// "00" to "99", for [`push_fixed`].
+const DIGIT_PAIRS: &[u8; 200] = b"\
+0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
 
 #[derive(Serialize)]
 struct JsonOut<'a> {
@@ -466,6 +630,52 @@ fn json(
 mod tests {
     use super::*;
 
+    /// `push_fixed` with the decimals given at run time, as text.
+    fn fixed(value: f64, decimals: usize) -> String {
+        let mut out = Vec::new();
+        match decimals {
+            0 => push_fixed::<0>(&mut out, value),
+            1 => push_fixed::<1>(&mut out, value),
+            3 => push_fixed::<3>(&mut out, value),
+            6 => push_fixed::<6>(&mut out, value),
+            8 => push_fixed::<8>(&mut out, value),
+            9 => push_fixed::<9>(&mut out, value),
+            _ => unreachable!("not a width the tests use"),
+        }
+        String::from_utf8(out).unwrap()
+    }
+
+    #[test]
+    fn fixed_decimals_are_the_rounded_integer_with_the_point_put_in() {
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        for k in 0..20_000 {
+            // A spread of magnitudes and signs, from 1e-9 to 1e12.
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mantissa = (x >> 11) as f64 / (1u64 << 53) as f64;
+            let value = (mantissa - 0.5) * 10f64.powi((k % 22) - 9);
+            for decimals in [0, 1, 3, 6, 8, 9] {
+                let out = fixed(value, decimals);
+                let scaled = (value * 10f64.powi(decimals as i32)).round();
+                if scaled.abs() >= 9_007_199_254_740_992.0 {
+                    assert_eq!(out, format!(",{value:.decimals$}"));
+                    continue;
+                }
+                let units = scaled as i64;
+                let digits = format!("{:0>width$}", units.unsigned_abs(), width = decimals + 1);
+                let (int, frac) = digits.split_at(digits.len() - decimals);
+                let sign = if units < 0 { "-" } else { "" };
+                let want = if decimals == 0 {
+                    format!(",{sign}{int}")
+                } else {
+                    format!(",{sign}{int}.{frac}")
+                };
+                assert_eq!(out, want, "{value} to {decimals}");
+            }
+        }
+    }
+
     #[test]
     fn fixed_decimals_read_back_as_format_does() {
         let values = [
@@ -485,8 +695,7 @@ mod tests {
         ];
         for v in values {
             for decimals in [0, 3, 6, 8] {
-                let mut out = String::new();
-                push_fixed(&mut out, v, decimals);
+                let out = fixed(v, decimals);
                 let text = out.strip_prefix(',').unwrap();
                 let want = format!("{v:.decimals$}");
                 let (a, b): (f64, f64) = (text.parse().unwrap(), want.parse().unwrap());
@@ -502,9 +711,7 @@ mod tests {
                 );
             }
         }
-        let mut out = String::new();
-        push_fixed(&mut out, -6_778.137_25, 3);
-        push_fixed(&mut out, 45_870.2, 3);
+        let out = fixed(-6_778.137_25, 3) + &fixed(45_870.2, 3);
         assert_eq!(out, ",-6778.137,45870.200");
     }
 }

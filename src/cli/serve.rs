@@ -67,6 +67,9 @@ pub struct Args {
     pub log_format: String,
 }
 
+/// Blocking threads kept for requests beside one per worker (uploads parse on them).
+const RESERVED_REQUEST_THREADS: usize = 4;
+
 /// Runs `magcal serve` until SIGINT or SIGTERM.
 pub fn run(args: &Args) -> Result<(), CliError> {
     init_tracing(&args.log_format)?;
@@ -136,11 +139,21 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             "--max-readback-samples must be at least 1".into(),
         ));
     }
+    // The threads the service computes on are made at start-up and kept: rayon's pool, and
+    // as many blocking threads as can run at once (a stage of each worker, plus requests that
+    // parse uploads). A job that exhausts the memory cannot then leave the service without a
+    // thread to run the next stage on (a new thread's stack needs memory too).
+    if let Err(e) = rayon::ThreadPoolBuilder::new().build_global() {
+        return Err(CliError::Failed(format!("cannot start the compute threads: {e}")));
+    }
+    let blocking_threads = config.workers.workers + RESERVED_REQUEST_THREADS;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
+        .thread_keep_alive(Duration::from_secs(365 * 86_400))
         .build()
         .map_err(|e| CliError::Failed(format!("cannot start the runtime: {e}")))?;
     let result = runtime.block_on(async {
+        crate::task::reserve_blocking_threads(blocking_threads).await;
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
             .map_err(|e| CliError::BadInput(format!("--listen {}: {e}", args.listen)))?;

@@ -181,6 +181,31 @@ async fn queue_in_order(
 /// A supervisor, as systemd or a container runtime is: starts the service with `spawn`, and
 /// restarts it whenever it dies, until jobs `bad` and `good` are both finished. Returns the
 /// live service, the two jobs as the API shows them, and how many times the process died.
+/// The name, state and wait channel of each thread of process `pid` (Linux `/proc`), one
+/// line each, for a report of a service that stopped answering.
+fn thread_states(pid: u32) -> String {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return format!("(no /proc/{pid}/task)");
+    };
+    let mut lines = Vec::new();
+    for task in tasks.flatten() {
+        let read = |name: &str| {
+            std::fs::read_to_string(task.path().join(name)).unwrap_or_default()
+        };
+        let stat = read("stat");
+        let state = stat.rsplit(") ").next().and_then(|s| s.split(' ').next());
+        lines.push(format!(
+            "{:?} {} state {} wchan {}",
+            task.file_name(),
+            read("comm").trim(),
+            state.unwrap_or("?"),
+            read("wchan").trim()
+        ));
+    }
+    lines.sort();
+    lines.join("\n")
+}
+
 async fn supervise(
     spawn: impl Fn() -> Service,
     client: &reqwest::Client,
@@ -197,6 +222,7 @@ async fn supervise(
     loop {
         assert!(Instant::now() < deadline, "jobs not done; {aborts} aborts");
         let mut service = spawn();
+        let (mut last_answer, mut dumped) = (Instant::now(), false);
         loop {
             if let Some(status) = service.child.try_wait().unwrap() {
                 assert!(!status.success(), "the process died: {status:?}");
@@ -205,15 +231,19 @@ async fn supervise(
             }
             // The process may die between the check and the request: a failed request is
             // answered by the next turn of the loop.
+            // Each request has a timeout, so a service that stops answering ends the test at
+            // its deadline, with the state of its threads, instead of holding it forever.
             let jobs = async {
                 let jb = client
                     .get(format!("{}/jobs/{bad}", service.api))
+                    .timeout(Duration::from_secs(20))
                     .send()
                     .await
                     .ok()?;
                 let jb: serde_json::Value = jb.json().await.ok()?;
                 let jg = client
                     .get(format!("{}/jobs/{good}", service.api))
+                    .timeout(Duration::from_secs(20))
                     .send()
                     .await
                     .ok()?;
@@ -221,6 +251,15 @@ async fn supervise(
                 Some((jb, jg))
             }
             .await;
+            if jobs.is_some() {
+                last_answer = Instant::now();
+            } else if last_answer.elapsed() > Duration::from_secs(60) && !dumped {
+                eprintln!(
+                    "the service has not answered for 60 s; its threads:\n{}",
+                    thread_states(service.pid())
+                );
+                dumped = true;
+            }
             if let Some((jb, jg)) = jobs {
                 if finished(&jb) && finished(&jg) {
                     if service.child.try_wait().unwrap().is_none() {

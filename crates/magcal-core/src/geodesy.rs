@@ -165,7 +165,7 @@ pub fn prime_vertical_radius_km(sin_lat: f64) -> f64 {
 pub fn ecef_to_geodetic(position_ecef_km: [f64; 3]) -> Result<Geodetic, GeodesyError> {
     check_ecef_finite(position_ecef_km)?;
     let [x, y, z] = position_ecef_km;
-    let rho = x.hypot(y);
+    let rho = norm2(x, y);
     if rho == 0.0 {
         if z == 0.0 {
             return Err(GeodesyError::AtCentre);
@@ -180,7 +180,7 @@ pub fn ecef_to_geodetic(position_ecef_km: [f64; 3]) -> Result<Geodetic, GeodesyE
     // Angles are carried as normalised (sin, cos) pairs, so an iteration costs two square roots
     // and no trigonometric call; one atan2 gives the latitude at the end.
     let unit = |s: f64, c: f64| {
-        let n = s.hypot(c);
+        let n = norm2(s, c);
         (s / n, c / n)
     };
     let (mut sb, mut cb) = unit(z, (1.0 - WGS84_F) * rho);
@@ -204,6 +204,19 @@ pub fn ecef_to_geodetic(position_ecef_km: [f64; 3]) -> Result<Geodetic, GeodesyE
         lon_deg: lon.to_degrees(),
         alt_km,
     })
+}
+
+/// √(a² + b²) by the plain formula, which is within an ulp of `f64::hypot` and several times
+/// faster (no call into libm); `hypot` takes over where the squares would overflow or lose
+/// precision to underflow (|a|, |b| outside about 1e-150..1e150).
+#[inline]
+fn norm2(a: f64, b: f64) -> f64 {
+    let n = (a * a + b * b).sqrt();
+    if n.is_finite() && n > 1e-150 {
+        n
+    } else {
+        a.hypot(b)
+    }
 }
 
 /// Checks that every component of an ECEF position is finite.
@@ -299,6 +312,23 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn norm2_agrees_with_hypot_to_an_ulp_from_tiny_to_huge() {
+        for exp in (-320..=307).step_by(7) {
+            for (a, b) in [(1.0, 0.0), (3.0, 4.0), (-0.7, 1e-9), (6378.137, -6356.75)] {
+                let scale = 10f64.powi(exp);
+                let (a, b) = (a * scale, b * scale);
+                let (fast, exact) = (norm2(a, b), a.hypot(b));
+                assert!(
+                    (fast - exact).abs() <= 2.0 * f64::EPSILON * exact,
+                    "{a} {b}: {fast} vs {exact}"
+                );
+            }
+        }
+        assert_eq!(norm2(0.0, 0.0), 0.0);
+        assert_eq!(norm2(f64::MAX, f64::MAX), f64::MAX.hypot(f64::MAX));
+    }
 
     #[test]
     fn constants_are_exact_wgs84() {

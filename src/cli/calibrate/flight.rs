@@ -14,11 +14,13 @@ use crate::calibration::flight::{
 };
 use crate::calibration::{CalibrationError, Noise, Sample};
 use crate::geodesy::Geodetic;
-use crate::tabular::CsvError;
+use crate::tabular::{CsvError, Header};
 use crate::time::Epoch;
 
-use super::super::columns::{self, Selection};
-use super::super::{CliError, TextOrJson, input_name, read_input, read_text};
+use super::super::columns::{self, Columns, Selection};
+use super::super::{
+    CliError, StdinBlocks, TextOrJson, input_name, is_stdin, read_input, read_text,
+};
 use super::{
     Args, NO_REFERENCE, NOT_CHANNELS, check_enough, magnitude_column, map_error, options, report,
     vector_columns,
@@ -43,8 +45,18 @@ enum Position {
 }
 
 /// Reads the input, a text in consecutive segments of whole lines (see [`columns::read`]).
-fn read(segments: &[&str], model: &ModelOptions) -> Result<Input, Result<CsvError, CliError>> {
-    let first = segments.first().copied().unwrap_or_default();
+/// The calibration input of a CSV whose header is in `first` (the whole text, or its first
+/// block), its columns read by `columns_of` (given the header, the body's start in `first`
+/// and the columns wanted) in consecutive parts of rows.
+fn read<'c>(
+    first: &str,
+    columns_of: impl FnOnce(
+        &Header,
+        usize,
+        Selection<'_>,
+    ) -> Result<Vec<Columns<'c>>, Result<CsvError, CliError>>,
+    model: &ModelOptions,
+) -> Result<Input, Result<CsvError, CliError>> {
     let (header, body) = columns::header(first).map_err(Ok)?;
     let col = |name: &str| header.position(name);
     let b = [
@@ -134,15 +146,25 @@ fn read(segments: &[&str], model: &ModelOptions) -> Result<Input, Result<CsvErro
         time,
         keep_rows: false,
     };
-    let mut c = columns::read(segments, &header, body, selection).map_err(Ok)?;
-    let n = c.len();
+    let mut parts = columns_of(&header, body, selection)?;
+    let n: usize = parts.iter().map(Columns::len).sum();
     if n == 0 {
         return Err(Ok(CsvError::at_line(0, "no data rows after the header")));
     }
+    let lens: Vec<usize> = parts.iter().map(Columns::len).collect();
+    let lines = joined(&mut parts, |p| std::mem::take(&mut p.lines));
+    // Row `r` of the input is row `k` of part `p`.
+    let rows = || {
+        parts
+            .iter()
+            .zip(&lens)
+            .flat_map(|(p, &len)| (0..len).map(move |k| (p, k)))
+            .enumerate()
+    };
     let mut samples = Vec::with_capacity(n);
     let mut dirs = rvec.map(|_| Vec::with_capacity(n));
-    for k in 0..n {
-        let at = |i: usize| c.numbers[i][k];
+    for (r, (p, k)) in rows() {
+        let at = |i: usize| p.numbers[i][k];
         let measured = [at(0), at(1), at(2)];
         let vector = rvec.map(|_| [at(vector_at), at(vector_at + 1), at(vector_at + 2)]);
         let magnitude = match (rmag, vector) {
@@ -153,9 +175,9 @@ fn read(segments: &[&str], model: &ModelOptions) -> Result<Input, Result<CsvErro
         if magnitude <= 0.0 || magnitude.is_nan() {
             return Err(Ok(match rmag {
                 Some((_, name)) => {
-                    CsvError::at_cell(c.lines[k], name, "reference magnitude must be positive")
+                    CsvError::at_cell(lines[r], name, "reference magnitude must be positive")
                 }
-                None => CsvError::at_line(c.lines[k], "reference vector is zero"),
+                None => CsvError::at_line(lines[r], "reference vector is zero"),
             }));
         }
         if let (Some(d), Some(v)) = (dirs.as_mut(), vector) {
@@ -169,22 +191,22 @@ fn read(segments: &[&str], model: &ModelOptions) -> Result<Input, Result<CsvErro
     let positions: Option<Vec<[f64; 3]>> = match position {
         None => None,
         Some(Position::Ecef(_)) => Some(
-            (0..n)
-                .map(|k| {
-                    let at = |i: usize| c.numbers[position_at + i][k];
+            rows()
+                .map(|(_, (p, k))| {
+                    let at = |i: usize| p.numbers[position_at + i][k];
                     [at(0), at(1), at(2)]
                 })
                 .collect(),
         ),
         Some(Position::Geodetic(_)) => {
-            let mut p = Vec::with_capacity(n);
-            for k in 0..n {
-                let at = |i: usize| c.numbers[position_at + i][k];
+            let mut out = Vec::with_capacity(n);
+            for (r, (p, k)) in rows() {
+                let at = |i: usize| p.numbers[position_at + i][k];
                 let geo = Geodetic::new(at(0), at(1), at(2))
-                    .map_err(|e| Ok(CsvError::at_line(c.lines[k], e.to_string())))?;
-                p.push(geo.to_ecef_km());
+                    .map_err(|e| Ok(CsvError::at_line(lines[r], e.to_string())))?;
+                out.push(geo.to_ecef_km());
             }
-            Some(p)
+            Some(out)
         }
     };
     let mut data = FlightData {
@@ -194,10 +216,10 @@ fn read(segments: &[&str], model: &ModelOptions) -> Result<Input, Result<CsvErro
     for (j, (_, name)) in channel_cols.iter().enumerate() {
         data.channels.push(Channel {
             name: name.clone(),
-            values: std::mem::take(&mut c.numbers[channels_at + j]),
+            values: joined(&mut parts, |p| std::mem::take(&mut p.numbers[channels_at + j])),
         });
     }
-    let times = time.map(|_| std::mem::take(&mut c.times));
+    let times = time.map(|_| joined(&mut parts, |p| std::mem::take(&mut p.times)));
     if let Some(t) = &times {
         let t0 = t[0];
         data.time_s = t.iter().map(|x| x.seconds_since(t0)).collect();
@@ -216,15 +238,43 @@ fn read(segments: &[&str], model: &ModelOptions) -> Result<Input, Result<CsvErro
     Ok(Input {
         data,
         times,
-        lines: c.lines,
+        lines,
     })
 }
 
 /// Runs the flight calibration of `magcal calibrate`.
 pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Result<(), CliError> {
     let file = input_name(&args.input);
-    let text = read_text(&args.input)?;
-    let mut input = read(&text.segments(), model).map_err(|e| match e {
+    let input = if is_stdin(&args.input) {
+        // Standard input is parsed block by block as it arrives (see `columns::read_stream`).
+        let mut blocks = StdinBlocks::start();
+        let first = blocks.first()?;
+        read(
+            &first,
+            |header, body, selection| {
+                let batches = std::iter::from_fn(|| blocks.next_batch());
+                columns::read_stream(&first, header, body, batches, selection)
+            },
+            model,
+        )
+    } else {
+        let text = read_text(&args.input)?;
+        let segments = text.segments();
+        let first = segments.first().copied().unwrap_or_default();
+        let input = read(
+            first,
+            |header, body, selection| {
+                columns::read(&segments, header, body, selection)
+                    .map(|c| vec![c])
+                    .map_err(Ok)
+            },
+            model,
+        );
+        // The text is given back before the fit, whose tables can then reuse its memory.
+        drop(text);
+        input
+    };
+    let mut input = input.map_err(|e| match e {
         Ok(csv) => CliError::BadInput(format!("{file}: {csv}")),
         Err(cli) => match cli {
             CliError::BadInput(m) => CliError::BadInput(format!("{file}: {m}")),
@@ -257,6 +307,21 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
         TextOrJson::Text => text_report(&result),
     };
     super::super::print_line(&out)
+}
+
+/// One column of every part, taken out by `take` and joined in order (the one part's own
+/// vector when there is one).
+fn joined<T: Clone>(parts: &mut [Columns<'_>], take: impl Fn(&mut Columns<'_>) -> Vec<T>) -> Vec<T> {
+    match parts {
+        [one] => take(one),
+        _ => {
+            let mut out = Vec::new();
+            for part in parts {
+                out.extend_from_slice(&take(part));
+            }
+            out
+        }
+    }
 }
 
 fn map_flight_error(file: &str, lines: &[usize], e: FlightError) -> CliError {
@@ -319,6 +384,19 @@ fn text_report(c: &FlightCalibration) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`read`] of one whole text.
+    fn read_whole(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliError>> {
+        read(
+            text,
+            |header, body, selection| {
+                columns::read(&[text], header, body, selection)
+                    .map(|c| vec![c])
+                    .map_err(Ok)
+            },
+            model,
+        )
+    }
     use crate::cli::field::{CsvOrJson, field_table};
 
     const ASTROPI: &str =
@@ -331,7 +409,7 @@ mod tests {
         let head: Vec<&str> = ASTROPI.lines().take(301).collect();
         let points = head.join("\n") + "\n";
         let field = field_table(&points, "astropi.csv", CsvOrJson::Csv).unwrap();
-        let input = read(&[&field], &ModelOptions::default()).unwrap_or_else(|e| panic!("{e:?}"));
+        let input = read_whole(&field, &ModelOptions::default()).unwrap_or_else(|e| panic!("{e:?}"));
         let names: Vec<&str> = input
             .data
             .channels
@@ -360,7 +438,7 @@ mod tests {
             }],
             ..ModelOptions::default()
         };
-        match read(&[text], &model) {
+        match read_whole(text, &model) {
             Err(Err(CliError::BadInput(m))) => assert!(m.contains("never"), "{m}"),
             Err(other) => panic!("{other:?}"),
             Ok(_) => panic!("accepted"),

@@ -99,6 +99,90 @@ pub fn along_track(
     Ok(Evaluation::Exact)
 }
 
+/// The reference along one list of instants, prepared once and then read in any pieces, in
+/// any order or in parallel: the nodes of [`along_track`] when the instants are sorted and
+/// dense, or nothing (each piece is then evaluated exactly). For writers that stream a long
+/// track out piece by piece instead of holding every [`ReferenceSample`] at once.
+pub struct Track<'a> {
+    ephemeris: &'a Ephemeris,
+    model: &'a dyn FieldModel,
+    times: &'a [Epoch],
+    nodes: Option<Nodes>,
+}
+
+impl<'a> Track<'a> {
+    /// Prepares the track of `times` (any order; sorted and dense ones are interpolated,
+    /// their nodes evaluated now).
+    pub fn new(ephemeris: &'a Ephemeris, model: &'a dyn FieldModel, times: &'a [Epoch]) -> Self {
+        let nodes = if times.is_sorted() {
+            Nodes::evaluate(ephemeris, model, times)
+        } else {
+            None
+        };
+        Self {
+            ephemeris,
+            model,
+            times,
+            nodes,
+        }
+    }
+
+    /// How the pieces are computed.
+    pub fn evaluation(&self) -> Evaluation {
+        match &self.nodes {
+            Some(nodes) => Evaluation::Interpolated {
+                nodes: nodes.offsets_s.len(),
+            },
+            None => Evaluation::Exact,
+        }
+    }
+
+    /// Number of instants.
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    /// Whether there are no instants.
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// The instants, UTC.
+    pub fn times(&self) -> &'a [Epoch] {
+        self.times
+    }
+
+    /// The track points (ECEF position and field) of the instants `range` of the list, in
+    /// order: interpolated (exactly what the sequential walk of [`along_track`] gives; it
+    /// cannot fail) or exact, where an error names the failing instant by its index in the
+    /// whole list.
+    pub fn points(&self, range: std::ops::Range<usize>) -> Result<Vec<TrackPoint>, ReferenceError> {
+        let times = self.times.get(range.clone()).unwrap_or_default();
+        let Some(nodes) = &self.nodes else {
+            let field = reference_field(self.ephemeris, self.model, times)
+                .map_err(|e| e.offset(range.start))?;
+            return Ok(field
+                .iter()
+                .map(|r| TrackPoint {
+                    field_ecef_nt: r.field_ecef_nt,
+                    position_itrf_km: r.position_itrf_km,
+                })
+                .collect());
+        };
+        let mut interval = times
+            .first()
+            .map_or(0, |t| nodes.search(t.seconds_since(nodes.first)));
+        Ok(times
+            .iter()
+            .map(|t| {
+                let s = t.seconds_since(nodes.first);
+                interval = nodes.walk(s, interval);
+                nodes.point(s, interval)
+            })
+            .collect())
+    }
+}
+
 /// Instants per parallel task of [`reference_samples`] (at least).
 const SAMPLE_CHUNK: usize = 16_384;
 
@@ -448,6 +532,33 @@ mod tests {
             samples,
             reference_field(&eph, Igrf14::get(), &shuffled).unwrap()
         );
+    }
+
+    #[test]
+    fn a_prepared_track_read_in_pieces_is_the_sequential_track() {
+        let start = t("2026-03-01T00:00:00Z");
+        let eph = leo(start, 2);
+        let times: Vec<Epoch> = (0..30_000)
+            .map(|k| start.checked_add_ns(60_000_000_000 + k * 100_000_000).unwrap())
+            .collect();
+        let mut walked = Vec::new();
+        along_track(&eph, Igrf14::get(), &times, |_, p| walked.push(*p)).unwrap();
+        let track = Track::new(&eph, Igrf14::get(), &times);
+        assert!(matches!(track.evaluation(), Evaluation::Interpolated { .. }));
+        assert_eq!(track.len(), times.len());
+        // Pieces out of order, of uneven sizes, one of them empty.
+        for range in [20_000..30_000, 0..1, 1..7_777, 7_777..7_777, 7_777..20_000] {
+            let points = track.points(range.clone()).unwrap();
+            assert_eq!(points, walked[range]);
+        }
+        // Unsorted instants are exact, and an error names its index in the whole list.
+        let mut late = times[..100].to_vec();
+        late.swap(0, 1);
+        late.push(start.checked_add_ns(10 * 3_600_000_000_000).unwrap());
+        let track = Track::new(&eph, Igrf14::get(), &late);
+        assert_eq!(track.evaluation(), Evaluation::Exact);
+        assert_eq!(track.points(0..50).unwrap().len(), 50);
+        assert_eq!(track.points(50..101).unwrap_err().index(), 100);
     }
 
     #[test]
