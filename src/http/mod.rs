@@ -15,6 +15,7 @@
 //! Handlers do I/O through the [`Store`](crate::store::Store) and hand CPU work (parsing
 //! ephemerides, the field model) to blocking threads.
 
+pub mod attitude;
 pub mod auth;
 pub mod calibrations;
 pub mod cron_preview;
@@ -118,6 +119,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(telemetry_read::router())
         .merge(mcap::router())
         .merge(ephemerides::router())
+        .merge(attitude::router())
         .merge(field::router())
         .merge(indices::router())
         .merge(earth_orientation::router())

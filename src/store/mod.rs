@@ -1,4 +1,4 @@
-//! The store, on one SQLite file or one PostgreSQL database ([`Backend`]): satellites, sensors, telemetry, ephemerides, index series, uploaded
+//! The store, on one SQLite file or one PostgreSQL database ([`Backend`]): satellites, sensors, telemetry, ephemerides, attitude histories, index series, uploaded
 //! Earth-orientation tables, jobs (with
 //! their flight-model options), calibration versions
 //! with their audit trail and residual series, recalibration schedules with their runs, and API tokens.
@@ -12,6 +12,7 @@
 //! read before they write open their transaction with `BEGIN IMMEDIATE`, so they queue on the
 //! busy timeout instead of failing on a stale snapshot.
 
+mod attitudes;
 mod calibrations;
 mod earth_orientation;
 mod ephemerides;
@@ -47,6 +48,7 @@ use sqlx::{AnyPool, SqlSafeStr};
 pub use sql::Backend;
 pub(crate) use sql::{Lock, lock_named, query, query_as, query_scalar};
 
+pub use attitudes::{AttitudeRecordStored, AttitudeUploadKind, NewAttitude};
 pub use calibrations::{
     CalibrationEvent, CalibrationRecord, CalibrationStatus, DigestRecord, NewCalibration, Page,
 };
@@ -481,11 +483,18 @@ const SQLITE_PRAGMAS: &str = "PRAGMA auto_vacuum = INCREMENTAL; PRAGMA journal_m
      PRAGMA synchronous = FULL; PRAGMA busy_timeout = 30000; PRAGMA foreign_keys = ON;";
 
 /// The PostgreSQL schema, embedded from `migrations/postgres/`.
-const POSTGRES_MIGRATIONS: &[(i64, &str, &str)] = &[(
-    1,
-    "initial",
-    include_str!("../../migrations/postgres/0001_initial.sql"),
-)];
+const POSTGRES_MIGRATIONS: &[(i64, &str, &str)] = &[
+    (
+        1,
+        "initial",
+        include_str!("../../migrations/postgres/0001_initial.sql"),
+    ),
+    (
+        2,
+        "attitudes",
+        include_str!("../../migrations/postgres/0002_attitudes.sql"),
+    ),
+];
 
 /// The SQLite schema migrations, embedded from `migrations/sqlite/` (numbered, applied in
 /// order, each once).
@@ -559,6 +568,11 @@ const SQLITE_MIGRATIONS: &[(i64, &str, &str)] = &[
         17,
         "telemetry retention",
         include_str!("../../migrations/sqlite/0017_telemetry_retention.sql"),
+    ),
+    (
+        18,
+        "attitudes",
+        include_str!("../../migrations/sqlite/0018_attitudes.sql"),
     ),
 ];
 

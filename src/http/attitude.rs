@@ -1,0 +1,328 @@
+//! Attitude histories of a satellite: `POST /satellites/{sat}/attitude` (a CCSDS AEM in KVN
+//! form, or the attitude CSV `time,qw,qx,qy,qz` with `?frame=`), `GET` to list them.
+//!
+//! As for ephemerides ([`super::ephemerides`]): the text is parsed in full before anything is
+//! stored (an error names the line), so a stored history is known to be usable, and its usable
+//! span is stored beside it for the vector jobs' coverage search; one statement stores it.
+
+use std::collections::HashMap;
+
+use axum::Json;
+use axum::body::Body;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode};
+use serde::Serialize;
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::auth;
+use super::error::ErrorBody;
+use super::{ApiError, AppState, Gate, blocking, check_content_length, media_type, read_body};
+use crate::attitude::{AttitudeHistory, AttitudeKind, aem, csv, supported_frame};
+use crate::orbit::Frame;
+use crate::store::Role;
+use crate::store::{AttitudeRecordStored, AttitudeUploadKind, NewAttitude};
+use crate::time::Epoch;
+use crate::timescale::TaiInstant;
+
+/// The routes of this resource.
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::default()
+        .routes(auth::role(Role::Viewer, routes!(list_attitudes)))
+        .routes(auth::role(Role::Operator, routes!(upload_attitude)))
+}
+
+/// An attitude history as `text/plain`: a CCSDS AEM in KVN form (recognised by
+/// `CCSDS_AEM_VERS`; versions 1.0 and 2.0, quaternion attitude types, both `ATTITUDE_DIR`
+/// values, several segments), or an attitude CSV (recognised by a header naming `qw`).
+// Documentation type (never built): the schema of a body the handler reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String)]
+pub struct AemText(pub String);
+
+/// An attitude CSV as `text/csv`: a header naming `time` (RFC 3339 UTC) and `qw,qx,qy,qz`
+/// (the reference → body quaternion, scalar first, `v_body = A(q) v_ref`), one record per
+/// line, times strictly increasing, in the frame given by `?frame=`; other columns ignored.
+// Documentation type (never built): the schema of a body the handler reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String, example = "time,qw,qx,qy,qz\n2026-06-01T00:00:00Z,1,0,0,0\n")]
+pub struct AttitudeCsv(pub String);
+
+/// An attitude history as returned by the API.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct AttitudeView {
+    /// Store id.
+    pub id: i64,
+    /// `aem` or `csv`.
+    pub kind: AttitudeUploadKind,
+    /// The reference frames the quaternions map from (`EME2000`, `GCRF`, `ICRF` or `ITRF`),
+    /// each once, in order of first use (an AEM's segments may differ).
+    pub frames: Vec<String>,
+    /// OBJECT_NAME of an AEM (null for a CSV).
+    pub object_name: Option<String>,
+    /// First usable instant, RFC 3339 UTC.
+    #[schema(format = DateTime)]
+    pub start: String,
+    /// Last usable instant, RFC 3339 UTC.
+    #[schema(format = DateTime)]
+    pub end: String,
+    /// Attitude records in all segments.
+    pub records: usize,
+    /// SHA-256 (lower-case hex) of the uploaded text.
+    pub sha256: String,
+    /// Upload instant, RFC 3339.
+    #[schema(format = DateTime)]
+    pub uploaded_at: String,
+}
+
+impl From<AttitudeRecordStored> for AttitudeView {
+    fn from(r: AttitudeRecordStored) -> Self {
+        Self {
+            id: r.id,
+            kind: r.kind,
+            frames: r.frames,
+            object_name: r.object_name,
+            start: r.start.to_rfc3339(),
+            end: r.end.to_rfc3339(),
+            records: r.records,
+            sha256: r.sha256,
+            uploaded_at: r.created.to_rfc3339(),
+        }
+    }
+}
+
+/// The answer to an upload: the stored history plus the gaps between its segments.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct AttitudeUploadView {
+    /// The stored history.
+    #[serde(flatten)]
+    pub attitude: AttitudeView,
+    /// Segments in the history.
+    pub segments: usize,
+    /// Spans between segments that no segment covers, `[start, end]` pairs of RFC 3339
+    /// instants (samples there get no attitude).
+    #[schema(value_type = Vec<Vec<String>>)]
+    pub gaps: Vec<[String; 2]>,
+}
+
+/// Lists the attitude histories of a satellite, newest first.
+#[utoipa::path(
+    get,
+    path = "/satellites/{sat}/attitude",
+    tag = "attitude",
+    params(("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id.")),
+    responses(
+        (status = 200, description = "The attitude histories, newest first.", body = Vec<AttitudeView>),
+        (status = 404, description = "No such satellite.", body = ErrorBody),
+    )
+)]
+async fn list_attitudes(
+    State(state): State<AppState>,
+    Path(sat): Path<String>,
+) -> Result<Json<Vec<AttitudeView>>, ApiError> {
+    Ok(Json(
+        state
+            .store
+            .attitudes(&sat)
+            .await?
+            .into_iter()
+            .map(Into::into)
+            .collect(),
+    ))
+}
+
+/// Uploads an attitude history of a satellite.
+///
+/// The text is parsed in full before it is stored (all or nothing); vector jobs search the
+/// stored spans for histories covering their samples, the newest upload covering an instant
+/// serving it.
+#[utoipa::path(
+    post,
+    path = "/satellites/{sat}/attitude",
+    tag = "attitude",
+    params(
+        ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
+        ("frame" = Option<String>, Query, pattern = "^(EME2000|GCRF|ICRF|ITRF)$", description = "The reference frame of an attitude CSV (required for it, refused for an AEM, which names its own): `EME2000`, `GCRF`, `ICRF` or `ITRF`."),
+    ),
+    request_body(
+        description = "UTF-8 text: a CCSDS AEM (KVN) or an attitude CSV as `text/plain` (told by the content), or an attitude CSV as `text/csv`.",
+        content(
+            (AemText = "text/plain"),
+            (AttitudeCsv = "text/csv"),
+        ),
+    ),
+    responses(
+        (status = 201, description = "Stored: the history, its usable span, segments and gaps.", body = AttitudeUploadView),
+        (status = 400, description = "The text does not parse (the message names the line and the keyword or column), is not UTF-8, is neither an AEM nor an attitude CSV, or `frame` is missing (CSV), unknown or given for an AEM.", body = ErrorBody),
+        (status = 404, description = "No such satellite.", body = ErrorBody),
+        (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
+        (status = 415, description = "Not `text/plain` or `text/csv`.", body = ErrorBody),
+        (status = 422, description = "The usable span cannot be stated in UTC.", body = ErrorBody),
+    )
+)]
+async fn upload_attitude(
+    State(state): State<AppState>,
+    gate: Gate,
+    Path(sat): Path<String>,
+    Query(query): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+    body: Body,
+) -> Result<(StatusCode, Json<AttitudeUploadView>), ApiError> {
+    state.store.satellite(&sat).await?;
+    let frame = query
+        .get("frame")
+        .map(|f| {
+            supported_frame(f).ok_or_else(|| {
+                ApiError::BadRequest(format!(
+                    "unknown attitude frame {f:?} (expected EME2000, GCRF, ICRF or ITRF)"
+                ))
+            })
+        })
+        .transpose()?;
+    let is_csv = match media_type(&headers).as_deref() {
+        Some("text/csv") => true,
+        Some("text/plain") => false,
+        other => {
+            return Err(ApiError::UnsupportedMediaType(format!(
+                "an attitude history is text/plain (CCSDS AEM, or an attitude CSV) or text/csv (attitude CSV), not {}",
+                other.unwrap_or("(none)")
+            )));
+        }
+    };
+    check_content_length(&headers, state.config.max_body_bytes)?;
+    let text = String::from_utf8(read_body(body, state.config.max_body_bytes).await?).map_err(
+        |e| {
+            ApiError::BadRequest(format!(
+                "attitude text is not UTF-8 (byte {})",
+                e.utf8_error().valid_up_to()
+            ))
+        },
+    )?;
+    let kind = if is_csv {
+        AttitudeKind::Csv
+    } else {
+        AttitudeKind::detect(&text).ok_or_else(|| {
+            ApiError::BadRequest(
+                "text/plain body is neither a CCSDS AEM (CCSDS_AEM_VERS first) nor an attitude CSV (a header naming time,qw,qx,qy,qz)"
+                    .into(),
+            )
+        })?
+    };
+    let frame = match (kind, frame) {
+        (AttitudeKind::Csv, Some(f)) => Some(f),
+        (AttitudeKind::Csv, None) => {
+            return Err(ApiError::BadRequest(
+                "an attitude CSV needs its reference frame: add ?frame=EME2000|GCRF|ICRF|ITRF"
+                    .into(),
+            ));
+        }
+        (AttitudeKind::Aem, None) => None,
+        (AttitudeKind::Aem, Some(_)) => {
+            return Err(ApiError::BadRequest(
+                "?frame= is only for attitude CSVs; an AEM states REF_FRAME_A and REF_FRAME_B"
+                    .into(),
+            ));
+        }
+    };
+    let (text, parsed) = blocking(move || {
+        let parsed = parse(&text, kind, frame);
+        (text, parsed)
+    })
+    .await?;
+    let parsed = parsed?;
+    gate.commit()?;
+    let record = state
+        .store
+        .insert_attitude(&NewAttitude {
+            satellite_id: &sat,
+            kind: parsed.kind,
+            frames: parsed.frames,
+            object_name: parsed.object_name.as_deref(),
+            start: parsed.start,
+            end: parsed.end,
+            records: parsed.records,
+            text: &text,
+        })
+        .await?;
+    let view = AttitudeUploadView {
+        attitude: record.into(),
+        segments: parsed.segments,
+        gaps: parsed.gaps,
+    };
+    Ok((StatusCode::CREATED, Json(view)))
+}
+
+/// What an upload's parse gives the store and the answer.
+struct Parsed {
+    kind: AttitudeUploadKind,
+    frames: Vec<String>,
+    object_name: Option<String>,
+    start: Epoch,
+    end: Epoch,
+    records: usize,
+    segments: usize,
+    gaps: Vec<[String; 2]>,
+}
+
+/// Parses an upload of `kind` in full (400 naming the line, 422 for a span outside UTC).
+fn parse(text: &str, kind: AttitudeKind, frame: Option<Frame>) -> Result<Parsed, ApiError> {
+    let (history, object_name, stored_kind) = match (kind, frame) {
+        (AttitudeKind::Aem, _) => {
+            let a = aem::parse(text).map_err(|e| ApiError::BadRequest(format!("AEM: {e}")))?;
+            let object = a.metadata.first().map(|m| m.object_name.clone());
+            (a.history, object, AttitudeUploadKind::Aem)
+        }
+        (AttitudeKind::Csv, Some(f)) => (
+            csv::parse(text, f).map_err(|e| ApiError::BadRequest(format!("attitude CSV: {e}")))?,
+            None,
+            AttitudeUploadKind::Csv,
+        ),
+        (AttitudeKind::Csv, None) => {
+            return Err(ApiError::BadRequest(
+                "an attitude CSV needs its reference frame".into(),
+            ));
+        }
+    };
+    summary(&history, object_name, stored_kind)
+}
+
+fn utc(t: TaiInstant) -> Result<Epoch, ApiError> {
+    t.to_utc().map_err(|e| {
+        ApiError::Unprocessable(format!("attitude span instant not in UTC: {e}"))
+    })
+}
+
+/// The stored summary of a parsed history.
+fn summary(
+    history: &AttitudeHistory,
+    object_name: Option<String>,
+    kind: AttitudeUploadKind,
+) -> Result<Parsed, ApiError> {
+    let (first, last) = history.span();
+    let mut frames: Vec<String> = Vec::new();
+    let mut gaps = Vec::new();
+    let mut previous_stop: Option<TaiInstant> = None;
+    for s in history.segments() {
+        let name = s.frame.name().to_string();
+        if !frames.contains(&name) {
+            frames.push(name);
+        }
+        if let Some(stop) = previous_stop
+            && s.usable_start > stop
+        {
+            gaps.push([utc(stop)?.to_rfc3339(), utc(s.usable_start)?.to_rfc3339()]);
+        }
+        previous_stop = Some(s.usable_stop);
+    }
+    Ok(Parsed {
+        kind,
+        frames,
+        object_name,
+        start: utc(first)?,
+        end: utc(last)?,
+        records: history.record_count(),
+        segments: history.segments().len(),
+        gaps,
+    })
+}
