@@ -191,14 +191,13 @@ async fn upload_attitude(
         }
     };
     check_content_length(&headers, state.config.max_body_bytes)?;
-    let text = String::from_utf8(read_body(body, state.config.max_body_bytes).await?).map_err(
-        |e| {
+    let text =
+        String::from_utf8(read_body(body, state.config.max_body_bytes).await?).map_err(|e| {
             ApiError::BadRequest(format!(
                 "attitude text is not UTF-8 (byte {})",
                 e.utf8_error().valid_up_to()
             ))
-        },
-    )?;
+        })?;
     let kind = if is_csv {
         AttitudeKind::Csv
     } else {
@@ -288,9 +287,8 @@ fn parse(text: &str, kind: AttitudeKind, frame: Option<Frame>) -> Result<Parsed,
 }
 
 fn utc(t: TaiInstant) -> Result<Epoch, ApiError> {
-    t.to_utc().map_err(|e| {
-        ApiError::Unprocessable(format!("attitude span instant not in UTC: {e}"))
-    })
+    t.to_utc()
+        .map_err(|e| ApiError::Unprocessable(format!("attitude span instant not in UTC: {e}")))
 }
 
 /// The stored summary of a parsed history.

@@ -45,7 +45,8 @@ pub struct SubmitJob {
     /// Window end, RFC 3339 (exclusive; after `start`).
     #[schema(format = DateTime, example = "2026-06-02T00:00:00Z")]
     pub end: String,
-    /// `consistent` (default), `twostep` or `centered`.
+    /// `consistent` (default), `twostep`, `centered` or `vector` (the attitude-aided vector
+    /// fit: needs attitude histories of the satellite covering the window).
     #[schema(value_type = Option<MethodName>, example = "consistent")]
     pub method: Option<String>,
     /// `symmetric` (default: bias and symmetric D), `diagonal` (bias and diagonal D) or `bias`
@@ -53,8 +54,8 @@ pub struct SubmitJob {
     #[schema(value_type = Option<FitName>, example = "symmetric")]
     pub fit: Option<String>,
     /// The flight model (needs `method` `consistent`): auxiliary-channel bias and scale terms,
-    /// an external field, the magnetic-latitude cut and a mask channel. Absent: the
-    /// 9-parameter model.
+    /// an external field, the magnetic-latitude cut and a mask channel. With `method`
+    /// `vector`, only `aux` (the magnetorquer couplings). Absent: the 9-parameter model.
     pub model: Option<JobModel>,
     /// Days on either side of a TLE's epoch that the TLE serves when the job stitches the
     /// satellite's ephemerides (more than 0, at most 365). Absent: the service default
@@ -78,7 +79,7 @@ pub struct JobView {
     /// Window end, RFC 3339 (exclusive).
     #[schema(format = DateTime)]
     pub end: String,
-    /// Estimator: `consistent`, `twostep` or `centered`.
+    /// Estimator: `consistent`, `twostep`, `centered` or `vector`.
     #[schema(value_type = MethodName)]
     pub method: String,
     /// Fit kind: `symmetric`, `diagonal` or `bias`.
@@ -156,8 +157,8 @@ pub(super) fn check_tle_max_age(days: Option<f64>) -> Result<(), ApiError> {
 }
 
 /// Checks a job's or schedule's model options (422 naming the member): the options
-/// themselves, the method (the flight model is the consistent estimator's) and that a named
-/// index series is stored.
+/// themselves, the method (the flight model is the consistent estimator's; the vector fit
+/// takes `aux` channels only) and that a named index series is stored.
 pub(super) async fn check_model(
     state: &AppState,
     method: Method,
@@ -167,6 +168,9 @@ pub(super) async fn check_model(
         return Ok(());
     };
     model.check().map_err(ApiError::Unprocessable)?;
+    if method == Method::Vector {
+        return model.check_vector().map_err(ApiError::Unprocessable);
+    }
     if method != Method::Consistent {
         return Err(ApiError::Unprocessable(format!(
             "model: the flight model needs method consistent, not {method}"
@@ -200,7 +204,7 @@ pub(super) async fn check_model(
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "`end` is not after `start`, an unknown `method` or `fit`, or an invalid `model`: a name twice, `max_magnetic_latitude_deg` not in (0, 90], an `index:NAME` with no stored index NAME, or a method other than `consistent`.", body = ErrorBody),
+        (status = 422, description = "`end` is not after `start`, an unknown `method` or `fit`, or an invalid `model`: a name twice, `max_magnetic_latitude_deg` not in (0, 90], an `index:NAME` with no stored index NAME, a method other than `consistent` (or, for `vector`, a member other than `aux`).", body = ErrorBody),
     )
 )]
 async fn submit_job(

@@ -343,6 +343,11 @@ pub enum MethodName {
     Twostep,
     /// The centered linear estimator alone.
     Centered,
+    /// The attitude-aided vector fit: the sensor model of `consistent` plus the misalignment
+    /// of the sensor to the body frame, fitted on the three components of the reference field
+    /// rotated into the body frame by the satellite's attitude histories
+    /// (`POST /satellites/{sat}/attitude`); `model` may name `aux` channels only.
+    Vector,
 }
 
 /// The fit kinds of the API (the schema of `fit` fields; parsed by [`method_and_fit`]).
@@ -363,17 +368,12 @@ pub enum FitName {
 }
 
 /// The estimator and fit kind of a request: the service defaults (`consistent`, `symmetric`)
-/// when absent, 422 for an unknown name and for `vector` (no attitude input in the service yet).
+/// when absent, 422 for an unknown name.
 pub fn method_and_fit(method: Option<&str>, fit: Option<&str>) -> Result<(Method, Fit), ApiError> {
     let method = method
         .unwrap_or(Method::Consistent.as_str())
         .parse()
         .map_err(ApiError::Unprocessable)?;
-    if method == Method::Vector {
-        return Err(ApiError::Unprocessable(
-            "method vector: the service has no attitude input yet; run the vector fit with magcal calibrate --method vector".into(),
-        ));
-    }
     let fit = fit
         .unwrap_or(Fit::Symmetric.as_str())
         .parse()

@@ -63,7 +63,7 @@ pub struct CreateSchedule {
     #[schema(minimum = 1, maximum = 31_622_400, example = 86_400)]
     #[serde(deserialize_with = "super::integer")]
     pub window_s: i64,
-    /// `consistent` (default), `twostep` or `centered`.
+    /// `consistent` (default), `twostep`, `centered` or `vector` (as for `POST /jobs`).
     #[schema(value_type = Option<MethodName>)]
     pub method: Option<String>,
     /// `symmetric` (default), `diagonal` or `bias`.
@@ -75,7 +75,7 @@ pub struct CreateSchedule {
     #[serde(default, deserialize_with = "super::optional_integer")]
     pub min_samples: Option<i64>,
     /// The flight model of the jobs it queues (as `model` of `POST /jobs`; needs `method`
-    /// `consistent`). Absent: the 9-parameter model.
+    /// `consistent`, or `aux` alone with `vector`). Absent: the 9-parameter model.
     pub model: Option<JobModel>,
     /// As `tle_max_age_days` of `POST /jobs`, for the jobs it queues.
     #[schema(minimum = 0, maximum = 365, example = 3)]
@@ -117,7 +117,7 @@ pub struct ScheduleView {
     pub cron: String,
     /// Window length, seconds.
     pub window_s: i64,
-    /// Estimator: `consistent`, `twostep` or `centered`.
+    /// Estimator: `consistent`, `twostep`, `centered` or `vector`.
     #[schema(value_type = MethodName)]
     pub method: String,
     /// Fit kind: `symmetric`, `diagonal` or `bias`.

@@ -13,6 +13,7 @@
 //! claiming, and a running job is dropped and released to the queue at once (not counted as
 //! an attempt).
 
+pub mod attitude;
 pub mod clock;
 pub mod cron;
 pub mod ephemerides;
@@ -21,6 +22,7 @@ mod flight;
 pub mod pipeline;
 mod residuals;
 pub mod scheduler;
+mod vector;
 pub mod version;
 mod worker;
 

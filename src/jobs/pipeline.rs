@@ -3,7 +3,9 @@
 //! [`super::ephemerides`]), compute the IGRF-14 reference field at every
 //! sample, calibrate (with the flight model of [`super::flight`] when the job has one: its
 //! channels, its index series interpolated to the samples, R̂ and the dipole latitude along
-//! the ephemeris), bin the residuals before and after for the plots ([`super::residuals`]),
+//! the ephemeris; for method `vector` the reference vectors rotated into the body frame by the
+//! satellite's stitched attitude histories, [`super::attitude`], and the vector fit of
+//! [`super::vector`]), bin the residuals before and after for the plots ([`super::residuals`]),
 //! and store the result as a new `candidate` version (with its residual series), with the
 //! job's success, in one transaction.
 //!
@@ -13,8 +15,10 @@
 //! outcomes. A failure records a reason a person can act on; storing the version is retried
 //! while the database reports a transient error (busy, full, I/O).
 
+use crate::attitude::body::DEFAULT_MAX_GAP_S;
 use crate::calibration::flight::{FlightData, ModelOptions};
 use crate::calibration::{self, Fit, Method, Noise, Options, Sample};
+use crate::orbit::EarthOrientation;
 use crate::orbit::eop::parse_iers;
 use crate::store::{
     Claim, EarthOrientationSource, Job, NewCalibration, Store, StoreError, StoredEarthOrientation,
@@ -22,11 +26,13 @@ use crate::store::{
 use crate::task::{BlockingError, blocking};
 use crate::time::Epoch;
 
+use super::attitude;
 use super::ephemerides;
 use super::faults::Faults;
 use super::flight;
 use super::residuals;
-use super::version::{self, FlightContext, VersionContext};
+use super::vector;
+use super::version::{self, FlightContext, VectorContext, VersionContext};
 use super::worker::is_transient;
 use super::{EopInUse, WorkerConfig};
 
@@ -142,8 +148,18 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     ctx.stage(0.15, "finding the ephemerides").await?;
     let candidates = ephemerides::candidates(store, &sensor.satellite_id, (first, last)).await?;
     timer.lap("ephemeris");
+    let is_vector = method == Method::Vector;
+    let attitude_candidates = if is_vector {
+        ctx.stage(0.2, "finding the attitude histories").await?;
+        attitude::candidates(store, &sensor.satellite_id, (first, last)).await?
+    } else {
+        Vec::new()
+    };
 
     let model = job.model.clone();
+    if let (true, Some(m)) = (is_vector, &model) {
+        m.check_vector().map_err(Stop::Failed)?;
+    }
     let index = match &model {
         Some(m) => flight::load_index(store, m).await?,
         None => None,
@@ -164,11 +180,14 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         None => ctx.config.earth_orientation.clone(),
     };
     let eop_record = eop.as_ref().map(|e| e.record.clone());
+    let eop_table = eop
+        .as_ref()
+        .map_or_else(EarthOrientation::none, |e| e.table.clone());
     let tle_max_age_days = job.tle_max_age_days.unwrap_or(ctx.config.tle_max_age_days);
     let satellite = sensor.satellite_id.clone();
     let stage_faults = faults.clone();
-    let wants_geometry = model.is_some();
-    let (input_sha256, times, samples, geometry, served, latitudes) =
+    let wants_geometry = model.is_some() && !is_vector;
+    let (input_sha256, times, samples, geometry, served, latitudes, field_itrf) =
         blocking(move || -> Result<_, String> {
             stage_faults.blocking_stage();
             stage_faults.reference_stage();
@@ -189,6 +208,12 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
             } else {
                 None
             };
+            // The vector fit rotates the reference vectors (ECEF) into the body frame.
+            let mut field_itrf = if is_vector {
+                vec![[f64::NAN; 3]; times.len()]
+            } else {
+                Vec::new()
+            };
             let served = ephemerides::stitched_track(
                 &satellite,
                 &candidates,
@@ -203,9 +228,20 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                     if let Some(g) = geometry.as_mut() {
                         g.set(k, point, latitude_deg);
                     }
+                    if let Some(f) = field_itrf.get_mut(k) {
+                        *f = point.field_ecef_nt;
+                    }
                 },
             )?;
-            Ok((input_sha256, times, samples, geometry, served, latitudes))
+            Ok((
+                input_sha256,
+                times,
+                samples,
+                geometry,
+                served,
+                latitudes,
+                field_itrf,
+            ))
         })
         .await?
         .map_err(Stop::Failed)?;
@@ -217,6 +253,49 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         None => None,
     };
 
+    let (input, times, latitudes, body) = if is_vector {
+        ctx.stage(0.55, "rotating the reference into the body frame")
+            .await?;
+        let satellite = sensor.satellite_id.clone();
+        let vector_model = model.clone();
+        blocking(move || -> Result<_, String> {
+            let body = attitude::stitched_body(
+                &satellite,
+                &attitude_candidates,
+                &eop_table,
+                &times,
+                &field_itrf,
+                DEFAULT_MAX_GAP_S,
+            )?;
+            let prepared = vector::prepare(
+                &samples,
+                &times,
+                latitudes.values(),
+                &flight_channels,
+                &body,
+                vector_model.as_ref(),
+            )?;
+            Ok((
+                Input::Vector(Box::new(prepared)),
+                times,
+                latitudes,
+                Some(body),
+            ))
+        })
+        .await?
+        .map_err(Stop::Failed)?
+    } else {
+        let input = match (&model, geometry) {
+            (Some(m), Some(g)) => Input::Flight(
+                m.options(),
+                Box::new(flight::data(samples, &times, g, flight_channels, index_nt)),
+            ),
+            _ => Input::Plain(samples),
+        };
+        (input, times, latitudes, None)
+    };
+    timer.lap("attitude");
+
     ctx.stage(0.7, "calibrating").await?;
     let noise_sigma = sensor.noise_sigma_nt;
     let options = Options {
@@ -224,38 +303,48 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         fit,
         ..Options::default()
     };
-    let input = match (&model, geometry) {
-        (Some(m), Some(g)) => Input::Flight(
-            m.options(),
-            Box::new(flight::data(samples, &times, g, flight_channels, index_nt)),
-        ),
-        _ => Input::Plain(samples),
-    };
     let sample_count = times.len();
-    let (calibration, flight_result, residuals) = blocking(move || -> Result<_, String> {
-        faults.blocking_stage();
-        faults.calibration_stage();
-        let noise = match noise_sigma {
-            Some(sigma) => Noise::Isotropic { sigma },
-            None => Noise::Unknown,
-        };
-        let (calibration, flight_result, samples) = match &input {
-            Input::Flight(model, data) => {
-                let r = calibration::flight::calibrate_flight(data, noise, &options, model)
-                    .map_err(|e| e.to_string())?;
-                (r.calibration.clone(), Some(r), &data.samples)
-            }
-            Input::Plain(samples) => (
-                calibration::calibrate(samples, noise, &options).map_err(|e| e.to_string())?,
-                None,
-                samples,
-            ),
-        };
-        let residuals = residuals::series(&times, samples, latitudes.values(), &calibration);
-        Ok((calibration, flight_result, residuals))
-    })
-    .await?
-    .map_err(Stop::Failed)?;
+    let (calibration, flight_result, vector_result, residuals) =
+        blocking(move || -> Result<_, String> {
+            faults.blocking_stage();
+            faults.calibration_stage();
+            let noise = match noise_sigma {
+                Some(sigma) => Noise::Isotropic { sigma },
+                None => Noise::Unknown,
+            };
+            let (calibration, flight_result, vector_result, residuals) = match &input {
+                Input::Flight(model, data) => {
+                    let r = calibration::flight::calibrate_flight(data, noise, &options, model)
+                        .map_err(|e| e.to_string())?;
+                    let residuals = residuals::series(
+                        &times,
+                        &data.samples,
+                        latitudes.values(),
+                        &r.calibration,
+                    );
+                    (r.calibration.clone(), Some(r), None, residuals)
+                }
+                Input::Plain(samples) => {
+                    let c = calibration::calibrate(samples, noise, &options)
+                        .map_err(|e| e.to_string())?;
+                    let residuals = residuals::series(&times, samples, latitudes.values(), &c);
+                    (c, None, None, residuals)
+                }
+                Input::Vector(prepared) => {
+                    let r = vector::fit(prepared, noise, &options)?;
+                    let residuals = residuals::series(
+                        &prepared.times,
+                        &prepared.samples,
+                        &prepared.latitudes,
+                        &r.calibration,
+                    );
+                    (r.calibration.clone(), None, Some(r), residuals)
+                }
+            };
+            Ok((calibration, flight_result, vector_result, residuals))
+        })
+        .await?
+        .map_err(Stop::Failed)?;
     timer.lap("calibrate");
 
     ctx.stage(0.9, "storing the version").await?;
@@ -272,6 +361,15 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                 result,
                 options,
                 index: index.as_ref().map(|(record, _)| record),
+            }),
+            _ => None,
+        },
+        vector: match (&vector_result, &body) {
+            (Some(result), Some(body)) => Some(VectorContext {
+                result,
+                attitudes: &body.served,
+                excluded_gap: body.in_gap,
+                max_gap_s: DEFAULT_MAX_GAP_S,
             }),
             _ => None,
         },
@@ -305,10 +403,12 @@ fn eop_upload(stored: &StoredEarthOrientation) -> Result<EopInUse, String> {
     .ok_or_else(|| format!("stored Earth-orientation table {id} has no rows"))
 }
 
-/// The calibration's input: the samples alone, or the flight model's options and data.
+/// The calibration's input: the samples alone, the flight model's options and data, or the
+/// vector fit's samples with their body-frame reference.
 enum Input {
     Plain(Vec<Sample>),
     Flight(ModelOptions, Box<FlightData>),
+    Vector(Box<vector::Prepared>),
 }
 
 /// Stores the version and the job's success, retrying with a growing pause while the

@@ -6,17 +6,18 @@ use std::collections::BTreeMap;
 use sha2::{Digest, Sha256};
 
 use crate::calibration::flight::{Channel, FlightCalibration};
-use crate::calibration::{Calibration, PARAMETER_NAMES};
+use crate::calibration::{Calibration, PARAMETER_NAMES, VectorCalibration};
 use crate::geomag::igrf::Igrf14;
 use crate::orbit::{EphemerisKind, Frame};
 use crate::store::{
-    CalibrationRecord, Difference, EarthOrientationUsed, EphemerisRecord, EphemerisSpanUsed,
-    EphemerisUsed, IndexRecord, IndexUsed, JobModel, NamedParameter, ParameterDifference,
-    StoredVersion, VersionModel, VersionWindow,
+    AttitudeSpanUsed, CalibrationRecord, Difference, EarthOrientationUsed, EphemerisRecord,
+    EphemerisSpanUsed, EphemerisUsed, IndexRecord, IndexUsed, JobModel, NamedParameter,
+    ParameterDifference, StoredVersion, VersionModel, VersionVector, VersionWindow,
 };
 use crate::telemetry::TelemetrySample;
 use crate::time::Epoch;
 
+use super::attitude::AttitudeServed;
 use super::ephemerides::Served;
 
 /// What a version records besides the calibration itself.
@@ -35,6 +36,51 @@ pub struct VersionContext<'a> {
     pub previous: Option<&'a CalibrationRecord>,
     /// The flight model of the job, when it has one.
     pub flight: Option<FlightContext<'a>>,
+    /// The vector fit, for a job of method `vector`.
+    pub vector: Option<VectorContext<'a>>,
+}
+
+/// What a vector version records besides the (b, D) calibration.
+pub struct VectorContext<'a> {
+    /// The vector calibration (its `calibration` is the one given to [`document`]).
+    pub result: &'a VectorCalibration,
+    /// The attitude histories that served the samples, in the order of first use.
+    pub attitudes: &'a [AttitudeServed],
+    /// Samples left out by the gap limit.
+    pub excluded_gap: usize,
+    /// The gap limit, s.
+    pub max_gap_s: f64,
+}
+
+/// The vector member of a version.
+pub fn version_vector(v: &VectorContext<'_>) -> VersionVector {
+    let r = v.result;
+    VersionVector {
+        rotation: r.rotation,
+        misalignment: r.misalignment.clone(),
+        aux: r.aux.clone(),
+        residual_rms_nt: r.residual_rms_nt,
+        scalar_check: r.scalar_check.clone(),
+        parameter_names: r.parameter_names.clone(),
+        covariance_full: r.covariance_full.clone(),
+        covariance_full_newey_west: r.covariance_full_newey_west.clone(),
+        attitudes: v
+            .attitudes
+            .iter()
+            .map(|a| AttitudeSpanUsed {
+                id: a.record.id,
+                kind: a.record.kind,
+                frames: a.record.frames.clone(),
+                object_name: a.record.object_name.clone(),
+                sha256: a.record.sha256.clone(),
+                first: a.first,
+                last: a.last,
+                samples: a.samples,
+            })
+            .collect(),
+        excluded_attitude_gap: v.excluded_gap,
+        max_attitude_gap_s: v.max_gap_s,
+    }
 }
 
 /// What a flight-model version records besides the 9-parameter calibration.
@@ -240,6 +286,7 @@ pub fn document(c: &Calibration, ctx: &VersionContext<'_>) -> Result<StoredVersi
         input_sha256: ctx.input_sha256.to_string(),
         difference_to_approved: ctx.previous.map(|p| difference(c, &p.body, p.version)),
         model: ctx.flight.as_ref().map(|f| version_model(f)),
+        vector: ctx.vector.as_ref().map(version_vector),
     })
 }
 

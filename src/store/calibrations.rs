@@ -164,6 +164,16 @@ impl CalibrationRecord {
             reason: format!("{} is outside 1..={}", record.version, u32::MAX),
         })?;
         let body = &record.body;
+        // A vector version's table gives the body-frame field: C = Q (I + D) is stored, and
+        // the bias and channel coefficients are rotated by Q (see `crate::uplink`).
+        let rotate = |v: &[f64; 3]| match &body.vector {
+            Some(vector) => mat_vec(&vector.rotation, v),
+            None => *v,
+        };
+        let aux = match &body.vector {
+            Some(vector) => &vector.aux[..],
+            None => body.model.as_ref().map_or(&[][..], |m| &m.aux[..]),
+        };
         UplinkTable::new(UplinkFields {
             satellite: satellite.to_string(),
             sensor: sensor.to_string(),
@@ -171,22 +181,29 @@ impl CalibrationRecord {
             method: body.method,
             fit: body.fit,
             correction: body.correction,
-            bias_nt: body.bias,
+            bias_nt: rotate(&body.bias),
             valid_from: body.window.end,
             valid_to: None,
             input_sha256: body.input_sha256.clone(),
-            aux: body
-                .model
+            aux: aux
                 .iter()
-                .flat_map(|m| &m.aux)
                 .map(|a| UplinkAux {
                     name: a.name.clone(),
                     reference: a.reference,
-                    bias_nt_per_unit: a.bias_nt_per_unit,
+                    bias_nt_per_unit: rotate(&a.bias_nt_per_unit),
                 })
                 .collect(),
+            misalignment_deg: body
+                .vector
+                .as_ref()
+                .map(|v| v.misalignment.rotation_vector_deg),
         })
     }
+}
+
+/// `m v` for a row-major 3×3 matrix.
+fn mat_vec(m: &[[f64; 3]; 3], v: &[f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2])
 }
 
 /// A page of a sensor's version list (newest first): the versions numbered below `before`

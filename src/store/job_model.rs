@@ -173,6 +173,28 @@ impl JobModel {
         Ok(())
     }
 
+    /// Checks that the options suit the vector fit, which takes `aux` channels only (the
+    /// error names the first other member set).
+    pub fn check_vector(&self) -> Result<(), String> {
+        let other = if !self.aux_scale.is_empty() {
+            Some("aux_scale")
+        } else if self.external != ExternalSpec::None {
+            Some("external")
+        } else if self.max_magnetic_latitude_deg.is_some() {
+            Some("max_magnetic_latitude_deg")
+        } else if self.mask_channel.is_some() {
+            Some("mask_channel")
+        } else {
+            None
+        };
+        match other {
+            Some(member) => Err(format!(
+                "model.{member}: the vector fit takes model.aux only (the magnetorquer couplings); {member} needs method consistent"
+            )),
+            None => Ok(()),
+        }
+    }
+
     /// The core's model options.
     pub fn options(&self) -> ModelOptions {
         ModelOptions {

@@ -68,9 +68,9 @@ pub use telemetry::IngestCounts;
 pub use telemetry_page::TelemetryPage;
 pub use tokens::{Presented, Role, Token};
 pub use version_document::{
-    Difference, EarthOrientationSource, EarthOrientationUsed, EphemerisSpanUsed, EphemerisUsed,
-    IndexUsed, NamedParameter, ParameterDifference, StoredVersion, VersionDigest, VersionModel,
-    VersionWindow, largest_sigma_units,
+    AttitudeSpanUsed, Difference, EarthOrientationSource, EarthOrientationUsed, EphemerisSpanUsed,
+    EphemerisUsed, IndexUsed, NamedParameter, ParameterDifference, StoredVersion, VersionDigest,
+    VersionModel, VersionVector, VersionWindow, largest_sigma_units,
 };
 
 use crate::time::Epoch;

@@ -17,12 +17,13 @@ use std::collections::BTreeMap;
 
 use crate::calibration::diagnostics::Diagnostics;
 use crate::calibration::flight::{AuxEstimate, AuxScaleEstimate, ExternalEstimate, Selection};
+use crate::calibration::vector::{Misalignment, ScalarCheck};
 use crate::calibration::{
     CenteredStatus, ChiSquare, Fit, FitSelection, Method, NoiseReport, Observability, ResidualRms,
     SampleCounts, Warning,
 };
 use crate::orbit::{EphemerisKind, Frame};
-use crate::store::JobModel;
+use crate::store::{AttitudeUploadKind, JobModel};
 use crate::time::Epoch;
 
 /// The schema of a stored calibration version (the `body` column, JSON).
@@ -110,6 +111,67 @@ pub struct StoredVersion {
     /// (and for every version computed before the flight model existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<VersionModel>,
+    /// The attitude-aided vector fit (method `vector`): the misalignment, the couplings, the
+    /// scalar check and the attitude histories used; absent for the scalar methods. `bias`,
+    /// `d` mean what they mean in the scalar fit; `correction` is C = Q (I + D).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vector: Option<VersionVector>,
+}
+
+/// The vector fit of a version: calibrated field in the body frame
+/// `C E − Q b − Σ_j Q c_j (x_j − reference_j)`, with C = Q (I + D) the version's `correction`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct VersionVector {
+    /// The rotation Q from the sensor to the body frame, row-major.
+    pub rotation: [[f64; 3]; 3],
+    /// The misalignment θ (Q = exp([θ]×)), deg, with 3σ.
+    pub misalignment: Misalignment,
+    /// Coupling coefficients c_j of the `aux` channels (magnetorquer currents; nT per channel
+    /// unit, sensor axes), with their reference values and 3σ, in option order.
+    pub aux: Vec<AuxEstimate>,
+    /// RMS of the residual along each body axis, nT.
+    pub residual_rms_nt: [f64; 3],
+    /// The comparison with the consistent scalar fit of the same samples (the warning
+    /// `vector_scalar_disagree` above 4σ).
+    pub scalar_check: Option<ScalarCheck>,
+    /// Names of the full parameter vector: the nine of (b, D), then `theta_1..3` (rad) and
+    /// `c_<channel>_1..3`.
+    pub parameter_names: Vec<String>,
+    /// Reported covariance of the full parameter vector (nT, rad).
+    pub covariance_full: Vec<Vec<f64>>,
+    /// Newey–West covariance of the full parameter vector.
+    pub covariance_full_newey_west: Vec<Vec<f64>>,
+    /// Every attitude history used, in the order of first use, with the samples each served
+    /// (the newest upload giving an instant an attitude serves it).
+    pub attitudes: Vec<AttitudeSpanUsed>,
+    /// Samples of the window left out because they are farther than `max_attitude_gap_s`
+    /// from every attitude record.
+    pub excluded_attitude_gap: usize,
+    /// The gap limit, s.
+    pub max_attitude_gap_s: f64,
+}
+
+/// One attitude history of a vector version and the samples it served.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct AttitudeSpanUsed {
+    /// Store id of the upload.
+    pub id: i64,
+    /// Its form: `aem` or `csv`.
+    pub kind: AttitudeUploadKind,
+    /// The reference frames its quaternions map from.
+    pub frames: Vec<String>,
+    /// OBJECT_NAME of an AEM, if any.
+    pub object_name: Option<String>,
+    /// SHA-256 (hex) of the uploaded text.
+    pub sha256: String,
+    /// The first sample instant it served.
+    #[schema(value_type = String, format = DateTime)]
+    pub first: Epoch,
+    /// The last sample instant it served.
+    #[schema(value_type = String, format = DateTime)]
+    pub last: Epoch,
+    /// How many samples it served.
+    pub samples: usize,
 }
 
 /// The flight model of a version: the job's options, the index series used, the extra

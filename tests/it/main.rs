@@ -34,6 +34,7 @@ mod http_jobs;
 mod http_ops;
 mod http_schedules;
 mod http_telemetry_aux;
+mod http_vector;
 mod igrf;
 mod job_claims;
 mod job_leases;

@@ -481,6 +481,8 @@ pub fn routes() -> Vec<(reqwest::Method, &'static str, Option<&'static str>)> {
             "/api/v1/satellites/sat/ephemerides",
             Some("operator"),
         ),
+        (M::GET, "/api/v1/satellites/sat/attitude", Some("viewer")),
+        (M::POST, "/api/v1/satellites/sat/attitude", Some("operator")),
         (
             M::GET,
             "/api/v1/field?time=2026-01-01T00:00:00Z&lat=0&lon=0&alt_km=0",

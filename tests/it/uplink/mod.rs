@@ -79,6 +79,7 @@ pub fn stored_body() -> serde_json::Value {
         input_sha256: &input_sha256,
         previous: None,
         flight: None,
+        vector: None,
     };
     serde_json::to_value(version::document(&c, &context).unwrap()).unwrap()
 }

@@ -12,7 +12,9 @@ pub const MAGIC: [u8; 4] = *b"MAGC";
 pub const FORMAT_VERSION: u16 = 1;
 /// The format version of a table with auxiliary-channel bias coefficients.
 pub const FORMAT_VERSION_AUX: u16 = 2;
-/// Bytes per auxiliary channel in a format-version-2 table.
+/// The format version of a vector calibration's table (with the misalignment).
+pub const FORMAT_VERSION_VECTOR: u16 = 3;
+/// Bytes per auxiliary channel in a format-version-2 or -3 table.
 pub const AUX_ENTRY_BYTES: usize = AUX_NAME_BYTES + 4 * 8;
 /// Length of a format-version-1 table in bytes, CRC included.
 pub const TABLE_BYTES: usize = 292;
@@ -37,13 +39,17 @@ const AUX_COUNT: usize = CRC_OFFSET;
 const AUX_RESERVED: usize = AUX_COUNT + 1;
 const AUX_ENTRIES: usize = AUX_COUNT + 8;
 const _: () = assert!(AUX_ENTRIES.is_multiple_of(8) && AUX_ENTRY_BYTES.is_multiple_of(8));
+/// Format version 3: the channel count and reserved bytes as in version 2, the misalignment
+/// (3 × f64, deg), then the entries.
+const MISALIGNMENT: usize = AUX_ENTRIES;
+const VECTOR_ENTRIES: usize = MISALIGNMENT + 3 * 8;
 
-/// The length of a table with `aux` auxiliary channels, CRC included.
-pub(crate) fn table_len(aux: usize) -> usize {
-    if aux == 0 {
-        TABLE_BYTES
-    } else {
-        AUX_ENTRIES + AUX_ENTRY_BYTES * aux + 4
+/// The length of a table of format `version` with `aux` auxiliary channels, CRC included.
+pub(crate) fn table_len(version: u16, aux: usize) -> usize {
+    match version {
+        FORMAT_VERSION_VECTOR => VECTOR_ENTRIES + AUX_ENTRY_BYTES * aux + 4,
+        _ if aux == 0 => TABLE_BYTES,
+        _ => AUX_ENTRIES + AUX_ENTRY_BYTES * aux + 4,
     }
 }
 const _: () =
@@ -78,10 +84,11 @@ fn fit_code(f: Fit) -> u8 {
 }
 
 /// The binary table of `table` (layout in the module doc): format version 1, [`TABLE_BYTES`]
-/// bytes, without auxiliary channels; format version 2, 300 + 64 n bytes, with n of them.
+/// bytes, without auxiliary channels; format version 2, 300 + 64 n bytes, with n of them;
+/// format version 3 (a vector calibration), 324 + 64 n bytes.
 pub fn to_binary(table: &UplinkTable) -> Vec<u8> {
     let f = table.fields();
-    let len = table_len(f.aux.len());
+    let len = table_len(table.format_version(), f.aux.len());
     let mut out = Vec::with_capacity(len);
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&table.format_version().to_le_bytes());
@@ -106,9 +113,14 @@ pub fn to_binary(table: &UplinkTable) -> Vec<u8> {
         out.extend_from_slice(&v.to_le_bytes());
     }
     out.extend_from_slice(&sha256_bytes(&f.input_sha256));
-    if !f.aux.is_empty() {
+    if !f.aux.is_empty() || f.misalignment_deg.is_some() {
         out.push(f.aux.len() as u8);
         out.extend_from_slice(&[0u8; 7]);
+        if let Some(theta) = &f.misalignment_deg {
+            for v in theta {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
         for a in &f.aux {
             let mut name = [0u8; AUX_NAME_BYTES];
             for (slot, b) in name.iter_mut().zip(a.name.bytes()) {
@@ -157,10 +169,15 @@ pub fn from_binary(bytes: &[u8]) -> Result<UplinkTable, UplinkError> {
         return Err(UplinkError::BadMagic { found: magic });
     }
     let version = u16::from_le_bytes(take(bytes, 4)?);
-    if version != FORMAT_VERSION && version != FORMAT_VERSION_AUX {
+    if ![FORMAT_VERSION, FORMAT_VERSION_AUX, FORMAT_VERSION_VECTOR].contains(&version) {
         return Err(UplinkError::UnsupportedVersion { version });
     }
     let declared = usize::from(u16::from_le_bytes(take(bytes, 6)?));
+    let entries = if version == FORMAT_VERSION_VECTOR {
+        VECTOR_ENTRIES
+    } else {
+        AUX_ENTRIES
+    };
     let aux_count = if version == FORMAT_VERSION {
         if declared != TABLE_BYTES {
             return Err(UplinkError::BadField {
@@ -172,9 +189,22 @@ pub fn from_binary(bytes: &[u8]) -> Result<UplinkTable, UplinkError> {
             });
         }
         0
+    } else if version == FORMAT_VERSION_VECTOR {
+        let n = declared.saturating_sub(VECTOR_ENTRIES + 4) / AUX_ENTRY_BYTES;
+        if n > MAX_AUX || declared < VECTOR_ENTRIES + 4 || table_len(version, n) != declared {
+            return Err(UplinkError::BadField {
+                offset: 6,
+                field: "table length",
+                reason: format!(
+                    "{declared} bytes declared; format version 3 tables are {} + {AUX_ENTRY_BYTES} n bytes for n = 0 to {MAX_AUX} channels",
+                    VECTOR_ENTRIES + 4
+                ),
+            });
+        }
+        n
     } else {
         let n = declared.saturating_sub(AUX_ENTRIES + 4) / AUX_ENTRY_BYTES;
-        if !(1..=MAX_AUX).contains(&n) || table_len(n) != declared {
+        if !(1..=MAX_AUX).contains(&n) || table_len(version, n) != declared {
             return Err(UplinkError::BadField {
                 offset: 6,
                 field: "table length",
@@ -249,7 +279,15 @@ pub fn from_binary(bytes: &[u8]) -> Result<UplinkTable, UplinkError> {
     let digest: [u8; 32] = take(bytes, INPUT_SHA256)?;
     let input_sha256 = digest.iter().map(|b| format!("{b:02x}")).collect();
     let mut aux = Vec::with_capacity(aux_count);
-    if aux_count > 0 {
+    let mut misalignment_deg = None;
+    if version == FORMAT_VERSION_VECTOR {
+        let mut theta = [0.0; 3];
+        for (k, v) in theta.iter_mut().enumerate() {
+            *v = f64::from_le_bytes(take(bytes, MISALIGNMENT + 8 * k)?);
+        }
+        misalignment_deg = Some(theta);
+    }
+    if version != FORMAT_VERSION {
         let [n] = take::<1>(bytes, AUX_COUNT)?;
         if usize::from(n) != aux_count {
             return Err(bad(
@@ -263,7 +301,7 @@ pub fn from_binary(bytes: &[u8]) -> Result<UplinkTable, UplinkError> {
             return Err(bad(AUX_RESERVED + k, "reserved", "non-zero byte".into()));
         }
         for j in 0..aux_count {
-            let at = AUX_ENTRIES + AUX_ENTRY_BYTES * j;
+            let at = entries + AUX_ENTRY_BYTES * j;
             let name = read_text::<AUX_NAME_BYTES>(bytes, at, "aux name")?;
             let value = |k: usize| -> Result<f64, UplinkError> {
                 Ok(f64::from_le_bytes(take(
@@ -290,6 +328,7 @@ pub fn from_binary(bytes: &[u8]) -> Result<UplinkTable, UplinkError> {
         valid_to,
         input_sha256,
         aux,
+        misalignment_deg,
     })
     .map_err(|e| match e {
         UplinkError::Field { field, reason } => {
@@ -300,7 +339,8 @@ pub fn from_binary(bytes: &[u8]) -> Result<UplinkTable, UplinkError> {
                 "correction" => (CORRECTION, "correction"),
                 "bias_nt" => (BIAS, "bias"),
                 "valid_to" => (VALID_TO, "valid to"),
-                "aux" => (AUX_ENTRIES, "aux"),
+                "aux" => (entries, "aux"),
+                "misalignment_deg" => (MISALIGNMENT, "misalignment"),
                 _ => (INPUT_SHA256, "input sha256"),
             };
             bad(offset, name, reason)

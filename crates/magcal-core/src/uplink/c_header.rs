@@ -46,8 +46,10 @@ fn c_int64(ns: i64) -> String {
 /// SHA-256 of the canonical JSON, CRC), and `static const` definitions, with `P` =
 /// [`c_identifier_prefix`]: `P_VERSION` (`uint32_t`), `P_VALID_FROM_NS` and `P_VALID_TO_NS`
 /// (`int64_t`, ns since 1970 UTC; `INT64_MAX` = open-ended), `P_CORRECTION[3][3]` and
-/// `P_BIAS_NT[3]` (`double`), `P_TABLE_SIZE` (a macro), `P_TABLE[]` (`uint8_t`, the
-/// [`to_binary`] bytes) and `P_TABLE_CRC32` (`uint32_t`).
+/// `P_BIAS_NT[3]` (`double`), for a vector table (format version 3) also
+/// `P_MISALIGNMENT_DEG[3]`, `P_AUX<j>_REFERENCE` and `P_AUX<j>_BIAS_NT_PER_UNIT[3]`,
+/// `P_TABLE_SIZE` (a macro), `P_TABLE[]` (`uint8_t`, the [`to_binary`] bytes) and
+/// `P_TABLE_CRC32` (`uint32_t`).
 pub fn to_c_header(table: &UplinkTable) -> String {
     let f = table.fields();
     let p = c_identifier_prefix(&f.sensor);
@@ -82,9 +84,26 @@ pub fn to_c_header(table: &UplinkTable) -> String {
         ),
         format!("table crc32:   0x{crc:08X}"),
         String::new(),
-        "Calibrated field (nT, sensor frame): B_cal = CORRECTION * B_raw - BIAS_NT.".into(),
     ];
     let mut comment = comment.to_vec();
+    match &f.misalignment_deg {
+        Some(theta) => {
+            comment.push(format!(
+                "misalignment:  [{}, {}, {}] deg (rotation vector, sensor to body; Q = exp([theta]x))",
+                c_double(theta[0]),
+                c_double(theta[1]),
+                c_double(theta[2])
+            ));
+            comment.push(
+                "Calibrated field (nT, body frame): B_cal = CORRECTION * B_raw - BIAS_NT,".into(),
+            );
+            comment
+                .push("with CORRECTION = Q (I + D), BIAS_NT = Q b and each c = Q c_sensor.".into());
+        }
+        None => comment.push(
+            "Calibrated field (nT, sensor frame): B_cal = CORRECTION * B_raw - BIAS_NT.".into(),
+        ),
+    }
     for a in &f.aux {
         comment.push(format!(
             "aux {}: BIAS_NT += c * ({} - {}), c = [{}, {}, {}] nT per unit.",
@@ -115,9 +134,14 @@ pub fn to_c_header(table: &UplinkTable) -> String {
         "static const int64_t {p}_VALID_TO_NS = {};",
         c_int64(f.valid_to.map_or(i64::MAX, Epoch::unix_ns))
     );
+    let matrix = if f.misalignment_deg.is_some() {
+        "Q (I + D)"
+    } else {
+        "I + D"
+    };
     let _ = writeln!(
         h,
-        "\n/* Correction matrix I + D, [row][column], dimensionless. */"
+        "\n/* Correction matrix {matrix}, [row][column], dimensionless. */"
     );
     let _ = writeln!(h, "static const double {p}_CORRECTION[3][3] = {{");
     for row in &f.correction {
@@ -132,6 +156,41 @@ pub fn to_c_header(table: &UplinkTable) -> String {
         "static const double {p}_BIAS_NT[3] = {{{}}};",
         bias.join(", ")
     );
+    if let Some(theta) = &f.misalignment_deg {
+        // Vector tables (format version 3) state their misalignment and channel terms as
+        // constants too; the older formats keep their constants unchanged.
+        let _ = writeln!(
+            h,
+            "\n/* Misalignment, rotation vector sensor to body, deg. */"
+        );
+        let cells: Vec<String> = theta.iter().map(|&v| c_double(v)).collect();
+        let _ = writeln!(
+            h,
+            "static const double {p}_MISALIGNMENT_DEG[3] = {{{}}};",
+            cells.join(", ")
+        );
+        for (j, a) in f.aux.iter().enumerate() {
+            let _ = writeln!(
+                h,
+                "/* Channel {} ({}): reference value, bias coefficients in nT per unit (body frame). */",
+                j + 1,
+                a.name
+            );
+            let _ = writeln!(
+                h,
+                "static const double {p}_AUX{}_REFERENCE = {};",
+                j + 1,
+                c_double(a.reference)
+            );
+            let cells: Vec<String> = a.bias_nt_per_unit.iter().map(|&v| c_double(v)).collect();
+            let _ = writeln!(
+                h,
+                "static const double {p}_AUX{}_BIAS_NT_PER_UNIT[3] = {{{}}};",
+                j + 1,
+                cells.join(", ")
+            );
+        }
+    }
     let _ = writeln!(
         h,
         "\n/* The binary table (little-endian, CRC-32 in the last 4 bytes). */"

@@ -44,6 +44,13 @@
 //! auxiliary channels the member is absent and the format version is 1, so such exports are
 //! unchanged.
 //!
+//! A table of a vector calibration (method `vector`) has `"format_version":3`, the member
+//! `"misalignment_deg":[θ1,θ2,θ3]` (the rotation vector from the sensor to the body frame, deg)
+//! and always an `aux` member (`[]` without channels). Its `correction` is C = Q (I + D),
+//! `bias_nt` is Q b and each `bias_nt_per_unit` is Q c_j (Q = exp([θ]×)): the same on-board
+//! formula `C·B − b − Σ_j c_j (x_j − x_j,ref)` then gives the field in the **body** frame. The
+//! version's own b and c_j (sensor frame, as the scalar fit states them) are Qᵀ times these.
+//!
 //! `sha256` is the SHA-256 (lower-case hex) of the UTF-8 bytes of the same canonical object
 //! **without** the `sha256` member, i.e. of the document with the substring `,"sha256":"<hex>"`
 //! removed. To verify: drop the member, re-serialise canonically (any RFC 8785 implementation),
@@ -57,7 +64,9 @@
 //! RFC 3339 UTC; `valid_to` is empty when open-ended; numbers as in the JSON. Ids are slugs
 //! (below), so no field needs quoting. Each auxiliary channel j = 1, 2, … adds five columns at
 //! the end: `aux_j_name,aux_j_reference,aux_j_bias_1_nt_per_unit,aux_j_bias_2_nt_per_unit,
-//! aux_j_bias_3_nt_per_unit`.
+//! aux_j_bias_3_nt_per_unit`. A vector table (format version 3) has three more columns
+//! after `input_sha256` and before the channels' columns:
+//! `misalignment_1_deg,misalignment_2_deg,misalignment_3_deg`.
 //!
 //! # Binary table (format version 1)
 //!
@@ -68,7 +77,7 @@
 //! | 0 | 4 | bytes | magic `MAGC` (`4D 41 47 43`) |
 //! | 4 | 2 | u16 | format version, 1 |
 //! | 6 | 2 | u16 | table length in bytes including the CRC, 292 |
-//! | 8 | 1 | u8 | method: 1 `centered`, 2 `twostep`, 3 `consistent` |
+//! | 8 | 1 | u8 | method: 1 `centered`, 2 `twostep`, 3 `consistent`, 4 `vector` |
 //! | 9 | 1 | u8 | fit: 1 `bias`, 2 `diagonal`, 3 `symmetric` |
 //! | 10 | 2 | u16 | reserved, 0 |
 //! | 12 | 4 | u32 | calibration version (≥ 1) |
@@ -97,6 +106,21 @@
 //!
 //! The bias to apply at channel values x is `b + Σ_j c_j (x_j − x_j,ref)`.
 //!
+//! # Binary table (format version 3: a vector calibration)
+//!
+//! 324 + 64 n bytes for n = 0 to 8 channels: bytes 0..288 as in version 1 (with format version
+//! 3, the table length 324 + 64 n and method 4 `vector`), then
+//!
+//! | offset | size | type | field |
+//! |---:|---:|---|---|
+//! | 288 | 1 | u8 | n, the number of auxiliary channels (0 to 8) |
+//! | 289 | 7 | bytes | reserved, 0 |
+//! | 296 | 24 | 3 × f64 | misalignment θ1 θ2 θ3, deg (sensor to body, Q = exp([θ]×)) |
+//! | 320 + 64 j | 64 | | channel j as in version 2 (name, reference, 3 coefficients) |
+//! | 320 + 64 n | 4 | u32 | CRC-32 of bytes 0..320 + 64 n |
+//!
+//! As in the JSON, C, b and the coefficients give the field in the body frame.
+//!
 //! The CRC is CRC-32/ISO-HDLC (IEEE 802.3, zlib, PNG): polynomial 0x04C11DB7 reflected
 //! (0xEDB88320), initial value 0xFFFFFFFF, final XOR 0xFFFFFFFF; `crc32("123456789") =
 //! 0xCBF43926`. [`crc32`] computes it with the `crc32fast` crate.
@@ -120,12 +144,13 @@ use crate::calibration::{Fit, Method};
 use crate::time::Epoch;
 
 pub use binary::{
-    AUX_ENTRY_BYTES, CRC_OFFSET, FORMAT_VERSION, FORMAT_VERSION_AUX, MAGIC, TABLE_BYTES, crc32,
-    from_binary, to_binary,
+    AUX_ENTRY_BYTES, CRC_OFFSET, FORMAT_VERSION, FORMAT_VERSION_AUX, FORMAT_VERSION_VECTOR, MAGIC,
+    TABLE_BYTES, crc32, from_binary, to_binary,
 };
 pub use c_header::{c_identifier_prefix, to_c_header};
 pub use text::{
-    CSV_COLUMNS, canonical_json_sha256, csv_aux_columns, format_number, to_canonical_json, to_csv,
+    CSV_COLUMNS, CSV_MISALIGNMENT_COLUMNS, canonical_json_sha256, csv_aux_columns, format_number,
+    to_canonical_json, to_csv,
 };
 
 /// Why a version cannot be exported or a table cannot be built or decoded.
@@ -173,7 +198,7 @@ pub enum UplinkError {
     },
     /// The binary table has a format version this build does not read.
     #[error(
-        "binary uplink table, byte 4: format version {version} is not supported (expected 1 or 2)"
+        "binary uplink table, byte 4: format version {version} is not supported (expected 1, 2 or 3)"
     )]
     UnsupportedVersion {
         /// The format version found.
@@ -234,6 +259,12 @@ pub struct UplinkFields {
     /// channel values x is `bias_nt + Σ_j c_j (x_j − reference_j)`. Empty for a 9-parameter
     /// calibration (the table is then format version 1).
     pub aux: Vec<UplinkAux>,
+    /// The misalignment θ of a vector calibration (rotation vector from the sensor to the body
+    /// frame, deg; Q = exp([θ]×)); the table is then format version 3 and `correction`,
+    /// `bias_nt` and the auxiliary coefficients give the field in the **body** frame:
+    /// `correction` = C = Q (I + D), `bias_nt` = Q b and each c_j = Q c_j,sensor, so the
+    /// on-board formula is the same for every table. `None` for the scalar methods.
+    pub misalignment_deg: Option<[f64; 3]>,
 }
 
 /// The bias coefficient of one auxiliary channel (e.g. a temperature).
@@ -318,6 +349,14 @@ impl UplinkTable {
                 ));
             }
         }
+        if let Some(theta) = fields.misalignment_deg
+            && let Some(i) = (0..3).find(|&i| !theta[i].is_finite())
+        {
+            return Err(bad(
+                "misalignment_deg",
+                format!("element [{i}] is not finite"),
+            ));
+        }
         let hex = &fields.input_sha256;
         if hex.len() != 64 || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
             return Err(bad(
@@ -329,9 +368,12 @@ impl UplinkTable {
         Ok(Self { fields })
     }
 
-    /// The format version of the table: 1 without auxiliary channels, 2 with them.
+    /// The format version of the table: 3 with a misalignment (a vector calibration), else 1
+    /// without auxiliary channels and 2 with them.
     pub fn format_version(&self) -> u16 {
-        if self.fields.aux.is_empty() {
+        if self.fields.misalignment_deg.is_some() {
+            FORMAT_VERSION_VECTOR
+        } else if self.fields.aux.is_empty() {
             FORMAT_VERSION
         } else {
             FORMAT_VERSION_AUX

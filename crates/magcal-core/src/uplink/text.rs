@@ -92,7 +92,10 @@ fn members(table: &UplinkTable) -> Vec<(&'static str, String)> {
         ),
         ("version", f.version.to_string()),
     ];
-    if !f.aux.is_empty() {
+    if let Some(theta) = &f.misalignment_deg {
+        out.push(("misalignment_deg", json_numbers(theta)));
+    }
+    if !f.aux.is_empty() || f.misalignment_deg.is_some() {
         // Each entry's members in name order: bias_nt_per_unit, name, reference.
         let entries: Vec<String> = f
             .aux
@@ -163,6 +166,14 @@ pub const CSV_COLUMNS: [&str; 20] = [
     "input_sha256",
 ];
 
+/// The columns of the misalignment that follow [`CSV_COLUMNS`] in a vector table (format
+/// version 3), before the channels' columns.
+pub const CSV_MISALIGNMENT_COLUMNS: [&str; 3] = [
+    "misalignment_1_deg",
+    "misalignment_2_deg",
+    "misalignment_3_deg",
+];
+
 /// The columns of auxiliary channel j (1-based) that follow [`CSV_COLUMNS`] in a table with
 /// auxiliary channels.
 pub fn csv_aux_columns(j: usize) -> [String; 5] {
@@ -176,7 +187,8 @@ pub fn csv_aux_columns(j: usize) -> [String; 5] {
 }
 
 /// The CSV form of `table`: the header line of [`CSV_COLUMNS`] (then [`csv_aux_columns`] of
-/// each auxiliary channel, if any) and one record, each ended by `\n`.
+/// each auxiliary channel, if any; a vector table has [`CSV_MISALIGNMENT_COLUMNS`] before them)
+/// and one record, each ended by `\n`.
 pub fn to_csv(table: &UplinkTable) -> String {
     let f = table.fields();
     let mut row: Vec<String> = vec![
@@ -193,6 +205,10 @@ pub fn to_csv(table: &UplinkTable) -> String {
     row.push(f.input_sha256.clone());
     debug_assert_eq!(row.len(), CSV_COLUMNS.len());
     let mut header: Vec<String> = CSV_COLUMNS.iter().map(|c| c.to_string()).collect();
+    if let Some(theta) = &f.misalignment_deg {
+        header.extend(CSV_MISALIGNMENT_COLUMNS.iter().map(|c| c.to_string()));
+        row.extend(theta.iter().map(|&v| format_number(v)));
+    }
     for (j, a) in f.aux.iter().enumerate() {
         header.extend(csv_aux_columns(j + 1));
         row.push(a.name.clone());

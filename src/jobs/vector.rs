@@ -1,0 +1,107 @@
+//! The vector fit of a job (method `vector`): the samples that have a body-frame reference
+//! ([`super::attitude::stitched_body`]), with the model's `aux` channels, assembled into the
+//! core's [`VectorData`] and fitted with [`calibrate_vector`].
+//!
+//! The residual series stored with the version is that of its (b, D) on the samples used
+//! (as for the flight model, [`super::residuals`]): |(I + D) E − b| − |R|, which the rotation
+//! does not change.
+
+use crate::calibration::flight::Channel;
+use crate::calibration::{
+    Noise, Options, Sample, VectorCalibration, VectorData, VectorOptions, VectorSample,
+    calibrate_vector,
+};
+use crate::store::JobModel;
+use crate::time::Epoch;
+
+use super::attitude::BodyField;
+
+/// The input of a vector job's fit: the samples with attitude, and what the residual series
+/// needs of them.
+pub(super) struct Prepared {
+    /// The fit's input.
+    pub data: VectorData,
+    /// The fit's model options (the job model's `aux` channels).
+    pub options: VectorOptions,
+    /// Instants of the samples used.
+    pub times: Vec<Epoch>,
+    /// The samples used: measured B and |R|, nT.
+    pub samples: Vec<Sample>,
+    /// Dipole latitude of the samples used, deg.
+    pub latitudes: Vec<f32>,
+}
+
+/// The samples of the window (`samples[k]` at `times[k]`, dipole latitude `latitudes[k]`,
+/// channel values `channels[c].values[k]`) that have a body-frame reference in `body`.
+pub(super) fn prepare(
+    samples: &[Sample],
+    times: &[Epoch],
+    latitudes: &[f32],
+    channels: &[Channel],
+    body: &BodyField,
+    model: Option<&JobModel>,
+) -> Result<Prepared, String> {
+    let n = samples.len();
+    if times.len() != n || latitudes.len() != n || body.field_body_nt.len() != n {
+        return Err(format!(
+            "internal error: {n} samples, {} instants, {} latitudes, {} body references",
+            times.len(),
+            latitudes.len(),
+            body.field_body_nt.len()
+        ));
+    }
+    let options = VectorOptions {
+        aux: model.map(|m| m.options().aux).unwrap_or_default(),
+        time_shift: false,
+    };
+    let kept: Vec<usize> = (0..n)
+        .filter(|&k| body.field_body_nt[k].is_some())
+        .collect();
+    let mut vector_samples = Vec::with_capacity(kept.len());
+    for &k in &kept {
+        if let Some(reference_body) = body.field_body_nt[k] {
+            vector_samples.push(VectorSample {
+                measured: samples[k].measured,
+                reference_body,
+            });
+        }
+    }
+    let channels = channels
+        .iter()
+        .filter(|c| options.aux.iter().any(|a| a.name == c.name))
+        .map(|c| {
+            if c.values.len() != n {
+                return Err(format!(
+                    "internal error: channel {:?} has {} values for {n} samples",
+                    c.name,
+                    c.values.len()
+                ));
+            }
+            Ok(Channel {
+                name: c.name.clone(),
+                values: kept.iter().map(|&k| c.values[k]).collect(),
+            })
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    Ok(Prepared {
+        data: VectorData {
+            samples: vector_samples,
+            time_s: Vec::new(),
+            channels,
+        },
+        options,
+        times: kept.iter().map(|&k| times[k]).collect(),
+        samples: kept.iter().map(|&k| samples[k]).collect(),
+        latitudes: kept.iter().map(|&k| latitudes[k]).collect(),
+    })
+}
+
+/// Runs the vector fit of `prepared`.
+pub(super) fn fit(
+    prepared: &Prepared,
+    noise: Noise<'_>,
+    options: &Options,
+) -> Result<VectorCalibration, String> {
+    calibrate_vector(&prepared.data, noise, options, &prepared.options)
+        .map_err(|e| format!("vector fit: {e}"))
+}

@@ -1,0 +1,330 @@
+//! The attitude-aided vector fit over HTTP, end to end on the simulated vector case (magcal-sim:
+//! a sensor misaligned by 1° about an oblique axis, coupled to two magnetorquer currents,
+//! tumbling; an AEM from a star tracker): attitude upload (AEM and CSV) and listing, bad
+//! attitude refused naming the line with nothing stored, a vector job with the currents as
+//! `aux`, the version's misalignment and couplings within 3σ of the truth with the attitude
+//! source and its SHA-256, approval and the uplink export of C = Q (I + D); a window the
+//! attitude does not cover fails the job naming the uncovered samples. On SQLite and
+//! PostgreSQL.
+
+use crate::on_both_backends;
+use crate::support::{TestServer, db::TestDb};
+
+use std::time::Duration;
+
+use magcal::simulation::vector::{self, VectorCase};
+use magcal::simulation::{AttitudeKind, Settings};
+use serde_json::{Value, json};
+
+/// The simulated vector data set: 1 h at 2 s, tumbling, 20 nT of sensor noise, 2 arcsec of
+/// star-tracker noise.
+fn dataset() -> vector::VectorDataset {
+    let mut s = Settings::default();
+    s.orbit.duration_s = 3600.0;
+    s.orbit.step_s = 2.0;
+    s.attitude = AttitudeKind::Tumbling;
+    s.sensor.noise_sigma_nt = 20.0;
+    let case = VectorCase {
+        star_tracker_sigma_arcsec: 2.0,
+        ..VectorCase::default()
+    };
+    vector::pass(&s, &case).unwrap()
+}
+
+fn nums(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("not an array: {v}"))
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// The first and last sample instants of the telemetry CSV.
+fn span(telemetry: &str) -> (String, String) {
+    let times: Vec<&str> = telemetry
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    (times[0].to_string(), times[times.len() - 1].to_string())
+}
+
+/// The end of a window that includes `last` (1 ns after it).
+fn after(last: &str) -> String {
+    magcal::time::Epoch::parse_rfc3339(last)
+        .unwrap()
+        .checked_add_ns(1)
+        .unwrap()
+        .to_rfc3339()
+}
+
+/// Creates `sat/mag` (σ 20 nT) and uploads the telemetry and the OEM.
+async fn upload_telemetry_and_orbit(server: &TestServer, sat: &str, d: &vector::VectorDataset) {
+    server.create_sensor(sat, "mag", Some(20.0)).await;
+    let (s, r) = server
+        .post_body(
+            &format!("/satellites/{sat}/sensors/mag/telemetry"),
+            "text/csv",
+            d.telemetry_csv.clone(),
+        )
+        .await;
+    assert_eq!(s, 200, "{r}");
+    assert_eq!(r["stored"], d.samples, "{r}");
+    let (s, r) = server
+        .post_body(
+            &format!("/satellites/{sat}/ephemerides"),
+            "text/plain",
+            d.oem.clone(),
+        )
+        .await;
+    assert_eq!(s, 201, "{r}");
+}
+
+on_both_backends!(
+    attitude_uploads_are_parsed_whole_listed_and_refused_naming_the_line,
+    vector_job_recovers_the_misalignment_and_exports_the_correction,
+);
+
+async fn attitude_uploads_are_parsed_whole_listed_and_refused_naming_the_line(db: TestDb) {
+    let d = dataset();
+    let server = TestServer::start_on(db, 1, 64 << 20).await;
+    server.create_sensor("sat", "mag", Some(20.0)).await;
+
+    let (s, r) = server
+        .post_body(
+            "/satellites/sat/attitude",
+            "text/plain",
+            d.attitude_aem.clone(),
+        )
+        .await;
+    assert_eq!(s, 201, "{r}");
+    assert_eq!(r["kind"], "aem");
+    assert_eq!(r["frames"], json!(["ITRF"]));
+    assert_eq!(r["object_name"], "MAGCAL-SIM");
+    assert_eq!(r["records"], d.samples);
+    assert_eq!(r["segments"], 1);
+    assert_eq!(r["gaps"], json!([]));
+    let (first, last) = span(&d.telemetry_csv);
+    assert_eq!(r["start"], first);
+    assert_eq!(r["end"], last);
+    assert_eq!(
+        r["sha256"],
+        magcal::store::sha256_hex(d.attitude_aem.as_bytes())
+    );
+
+    // A non-unit quaternion: 400 naming its line, nothing stored.
+    let lines: Vec<&str> = d.attitude_aem.lines().collect();
+    let data_start = lines.iter().position(|l| *l == "DATA_START").unwrap();
+    let bad_line = data_start + 3; // 0-based index of the third record
+    let mut bad: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    let epoch = bad[bad_line].split(' ').next().unwrap().to_string();
+    bad[bad_line] = format!("{epoch} 0.5 0.5 0.5 0.9");
+    let (s, r) = server
+        .post_body(
+            "/satellites/sat/attitude",
+            "text/plain",
+            bad.join("\n") + "\n",
+        )
+        .await;
+    assert_eq!(s, 400, "{r}");
+    let message = r["error"]["message"].as_str().unwrap();
+    assert!(
+        message.contains(&format!("line {}", bad_line + 1)),
+        "{message}"
+    );
+    assert_eq!(r["error"]["code"], "bad_request", "{r}");
+
+    // The attitude CSV needs its frame; with it, it is stored.
+    let csv = format!("time,qw,qx,qy,qz\n{first},1,0,0,0\n{last},1,0,0,0\n");
+    let (s, r) = server
+        .post_body("/satellites/sat/attitude", "text/csv", csv.clone())
+        .await;
+    assert_eq!(s, 400, "{r}");
+    assert!(
+        r["error"]["message"].as_str().unwrap().contains("frame"),
+        "{r}"
+    );
+    let (s, r) = server
+        .post_body("/satellites/sat/attitude?frame=GCRF", "text/csv", csv)
+        .await;
+    assert_eq!(s, 201, "{r}");
+    assert_eq!(r["kind"], "csv");
+    assert_eq!(r["frames"], json!(["GCRF"]));
+    assert_eq!(r["records"], 2);
+    let bad_csv = format!("time,qw,qx,qy,qz\n{first},1,0,0,0\n{last},1,0,x,0\n");
+    let (s, r) = server
+        .post_body("/satellites/sat/attitude?frame=GCRF", "text/csv", bad_csv)
+        .await;
+    assert_eq!(s, 400, "{r}");
+    assert!(
+        r["error"]["message"].as_str().unwrap().contains("line 3"),
+        "{r}"
+    );
+
+    let (s, list) = server.get("/satellites/sat/attitude").await;
+    assert_eq!(s, 200, "{list}");
+    let list = list.as_array().unwrap();
+    assert_eq!(list.len(), 2, "{list:?}");
+    assert_eq!(list[0]["kind"], "csv", "newest first");
+    assert_eq!(list[1]["kind"], "aem");
+    let (s, r) = server.get("/satellites/nosat/attitude").await;
+    assert_eq!(s, 404, "{r}");
+    server.stop().await;
+}
+
+async fn vector_job_recovers_the_misalignment_and_exports_the_correction(db: TestDb) {
+    let d = dataset();
+    let truth: Value = serde_json::from_str(&d.truth_json).unwrap();
+    let server = TestServer::start_on(db, 1, 64 << 20).await;
+    upload_telemetry_and_orbit(&server, "sat", &d).await;
+    let (first, last) = span(&d.telemetry_csv);
+    let model = json!({"aux": [{"name": "mtq_x_ma"}, {"name": "mtq_y_ma", "reference": 0}]});
+    let job_body = json!({"satellite": "sat", "sensor": "mag", "start": first, "end": after(&last), "method": "vector", "model": model});
+
+    // No attitude yet: the job fails saying so.
+    let done = server.run_job(job_body.clone()).await;
+    assert_eq!(done["status"], "failed", "{done}");
+    let error = done["error"].as_str().unwrap();
+    assert!(
+        error.contains("no attitude history") && error.contains("/attitude"),
+        "{error}"
+    );
+
+    // Attitude over the first half only: the job fails naming the uncovered samples.
+    let mid = d.telemetry_csv.lines().nth(d.samples / 2).unwrap();
+    let mid = mid.split(',').next().unwrap().to_string();
+    let half = format!("time,qw,qx,qy,qz\n{first},1,0,0,0\n{mid},1,0,0,0\n");
+    let (s, r) = server
+        .post_body("/satellites/sat/attitude?frame=ITRF", "text/csv", half)
+        .await;
+    assert_eq!(s, 201, "{r}");
+    let done = server.run_job(job_body.clone()).await;
+    assert_eq!(done["status"], "failed", "{done}");
+    let error = done["error"].as_str().unwrap();
+    assert!(
+        error.contains("covers the samples from") && error.contains(&last),
+        "{error}"
+    );
+
+    // The star tracker's AEM (newer: it serves every sample).
+    let (s, aem) = server
+        .post_body(
+            "/satellites/sat/attitude",
+            "text/plain",
+            d.attitude_aem.clone(),
+        )
+        .await;
+    assert_eq!(s, 201, "{aem}");
+    let done = server.run_job(job_body).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["method"], "vector");
+    let v = server.job_version(&done).await;
+    assert_eq!(v["method"], "vector", "{v}");
+    let vector = &v["vector"];
+    let attitudes = vector["attitudes"].as_array().unwrap();
+    assert_eq!(attitudes.len(), 1, "{attitudes:?}");
+    assert_eq!(attitudes[0]["id"], aem["id"]);
+    assert_eq!(attitudes[0]["sha256"], aem["sha256"]);
+    assert_eq!(attitudes[0]["samples"], d.samples);
+    assert_eq!(attitudes[0]["first"], first);
+    assert_eq!(attitudes[0]["last"], last);
+    assert_eq!(vector["excluded_attitude_gap"], 0);
+
+    // The misalignment and the couplings within 3σ of the truth.
+    let theta = nums(&vector["misalignment"]["rotation_vector_deg"]);
+    let theta_s3 = nums(&vector["misalignment"]["sigma3_deg"]);
+    let want = nums(&truth["misalignment"]["rotation_vector_deg"]);
+    for i in 0..3 {
+        assert!(
+            (theta[i] - want[i]).abs() <= theta_s3[i],
+            "theta {i}: {} vs truth {} ± {}",
+            theta[i],
+            want[i],
+            theta_s3[i]
+        );
+        assert!(theta_s3[i] > 0.0 && theta_s3[i] < 0.05, "{theta_s3:?}");
+    }
+    for (j, name) in ["mtq_x_ma", "mtq_y_ma"].iter().enumerate() {
+        let a = &vector["aux"][j];
+        assert_eq!(a["name"], *name);
+        let c = nums(&a["bias_nt_per_unit"]);
+        let s3 = nums(&a["sigma3"]);
+        let want = nums(&truth["aux"][j]["bias_nt_per_unit"]);
+        for i in 0..3 {
+            assert!(
+                (c[i] - want[i]).abs() <= s3[i],
+                "c_{name} {i}: {} vs {} ± {}",
+                c[i],
+                want[i],
+                s3[i]
+            );
+        }
+    }
+    let b = nums(&v["bias"]);
+    let s3 = nums(&v["sigma3"]);
+    let b_true = nums(&truth["b_nt"]);
+    for i in 0..3 {
+        assert!(
+            (b[i] - b_true[i]).abs() <= s3[i],
+            "b {i}: {} vs {} ± {}",
+            b[i],
+            b_true[i],
+            s3[i]
+        );
+    }
+    let check = &vector["scalar_check"];
+    assert!(check["max_abs_z"].as_f64().unwrap() < 4.0, "{check}");
+    let names: Vec<&str> = vector["parameter_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert_eq!(names.len(), 9 + 3 + 6, "{names:?}");
+    assert_eq!(vector["covariance_full"].as_array().unwrap().len(), 18);
+    // C = Q (I + D): the stored correction against the truth's.
+    let c: Vec<Vec<f64>> = v["correction"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(nums)
+        .collect();
+    let c_true: Vec<Vec<f64>> = truth["correction"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(nums)
+        .collect();
+    for i in 0..3 {
+        for j in 0..3 {
+            assert!(
+                (c[i][j] - c_true[i][j]).abs() < 1e-3,
+                "C[{i}][{j}]: {} vs {}",
+                c[i][j],
+                c_true[i][j]
+            );
+        }
+    }
+
+    // Approve and export C.
+    let base = format!(
+        "/satellites/sat/sensors/mag/calibrations/{}",
+        v["version"].as_i64().unwrap()
+    );
+    let (s, a) = server
+        .post_json(&format!("{base}/approve"), json!({"note": "vector"}))
+        .await;
+    assert_eq!(s, 200, "{a}");
+    let (s, export) = server.get(&format!("{base}/uplink?format=json")).await;
+    assert_eq!(s, 200, "{export}");
+    assert_eq!(export["method"], "vector");
+    let exported: Vec<Vec<f64>> = export["correction"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(nums)
+        .collect();
+    assert_eq!(exported, c, "the export carries C = Q (I + D) as stored");
+    assert_eq!(export["aux"].as_array().map(Vec::len), Some(2), "{export}");
+    server.stop().await;
+}
