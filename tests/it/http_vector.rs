@@ -325,6 +325,51 @@ async fn vector_job_recovers_the_misalignment_and_exports_the_correction(db: Tes
         .map(nums)
         .collect();
     assert_eq!(exported, c, "the export carries C = Q (I + D) as stored");
-    assert_eq!(export["aux"].as_array().map(Vec::len), Some(2), "{export}");
+    assert_eq!(export["format_version"], 3, "{export}");
+    assert_eq!(
+        export["misalignment_deg"],
+        vector["misalignment"]["rotation_vector_deg"]
+    );
+    // The bias and couplings of the table are in the body frame: Q b, Q c_j.
+    let q: Vec<Vec<f64>> = vector["rotation"].as_array().unwrap().iter().map(nums).collect();
+    let rotate = |v: &[f64]| -> Vec<f64> {
+        (0..3)
+            .map(|i| q[i][0] * v[0] + q[i][1] * v[1] + q[i][2] * v[2])
+            .collect()
+    };
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+    assert!(close(&nums(&export["bias_nt"]), &rotate(&b)), "{export}");
+    let aux = export["aux"].as_array().unwrap();
+    assert_eq!(aux.len(), 2, "{export}");
+    for (j, a) in aux.iter().enumerate() {
+        assert_eq!(a["name"], vector["aux"][j]["name"]);
+        let c = nums(&vector["aux"][j]["bias_nt_per_unit"]);
+        assert!(close(&nums(&a["bias_nt_per_unit"]), &rotate(&c)), "{a}");
+    }
+    let bin = server
+        .client
+        .get(format!("{}{base}/uplink?format=bin", server.api))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(bin.status().as_u16(), 200);
+    let bytes = bin.bytes().await.unwrap();
+    assert_eq!(bytes.len(), 324 + 2 * 64);
+    let table = magcal::uplink::from_binary(&bytes).unwrap();
+    assert_eq!(table.fields().correction.map(|r| r.to_vec()).to_vec(), c);
+    assert_eq!(
+        table.fields().misalignment_deg.map(|t| t.to_vec()),
+        Some(theta.clone())
+    );
+    let h = server
+        .client
+        .get(format!("{}{base}/uplink?format=h", server.api))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(h.contains("MAGCAL_MAG_MISALIGNMENT_DEG[3]"), "{h}");
     server.stop().await;
 }

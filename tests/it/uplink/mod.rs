@@ -1,11 +1,13 @@
 //! Uplink export: a version calibrated from `data/examples/sphere.csv` (consistent, symmetric),
 //! stored in the form the job pipeline writes, exported in the four formats and read back.
 //! This file: the fixture and building a table from a stored version; `binary.rs`: the binary
-//! table and CRC; `text.rs`: canonical JSON, CSV, C header and the format names.
+//! table and CRC; `text.rs`: canonical JSON, CSV, C header and the format names; `aux.rs` and
+//! `vector.rs`: format versions 2 and 3.
 
 mod aux;
 mod binary;
 mod text;
+mod vector;
 
 use magcal::calibration::{self, Fit, Method, Noise, Options, Sample};
 use magcal::jobs::ephemerides::Served;
