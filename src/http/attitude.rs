@@ -1,5 +1,11 @@
 //! Attitude histories of a satellite: `POST /satellites/{sat}/attitude` (a CCSDS AEM in KVN
-//! form, or the attitude CSV `time,qw,qx,qy,qz` with `?frame=`), `GET` to list them.
+//! form, the attitude CSV `time,qw,qx,qy,qz` with `?frame=`, or one attitude topic of an MCAP
+//! recording with `?topic=&frame=`), `GET` to list them.
+//!
+//! An MCAP topic (`geometry_msgs/msg/QuaternionStamped` or the orientation of
+//! `sensor_msgs/msg/Imu`, [`crate::telemetry::mcap::attitude`]) is stored as the attitude CSV
+//! of its records (instants to the nanosecond, quaternions in shortest round-trip digits, so
+//! nothing is lost), kind `csv`: the SHA-256 a version records is that of this CSV.
 //!
 //! As for ephemerides ([`super::ephemerides`]): the text is parsed in full before anything is
 //! stored (an error names the line), so a stored history is known to be usable, and its usable
@@ -23,6 +29,8 @@ use crate::attitude::{AttitudeHistory, AttitudeKind, aem, csv, supported_frame};
 use crate::orbit::Frame;
 use crate::store::Role;
 use crate::store::{AttitudeRecordStored, AttitudeUploadKind, NewAttitude};
+use crate::telemetry::mcap::TimeSource;
+use crate::telemetry::mcap::attitude::{AttitudeMcapOptions, read_mcap_attitude};
 use crate::time::Epoch;
 use crate::timescale::TaiInstant;
 
@@ -48,6 +56,25 @@ pub struct AemText(pub String);
 #[derive(ToSchema)]
 #[schema(value_type = String, example = "time,qw,qx,qy,qz\n2026-06-01T00:00:00Z,1,0,0,0\n")]
 pub struct AttitudeCsv(pub String);
+
+/// An MCAP recording as `application/octet-stream`, its attitude on the topic `?topic=`.
+// Documentation type (never built): the schema of a body the handler reads as bytes.
+#[derive(ToSchema)]
+#[schema(value_type = String, format = Binary)]
+pub struct AttitudeMcap(pub Vec<u8>);
+
+/// What was read of an MCAP attitude topic.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct McapAttitudeView {
+    /// The topic.
+    pub topic: String,
+    /// Its message type: `geometry_msgs/msg/QuaternionStamped` or `sensor_msgs/msg/Imu`.
+    pub schema: String,
+    /// Messages on the topic.
+    pub messages: u64,
+    /// Imu messages without an orientation (`orientation_covariance[0] = -1`), skipped.
+    pub no_orientation: u64,
+}
 
 /// An attitude history as returned by the API.
 #[derive(Debug, Serialize, ToSchema)]
@@ -104,6 +131,9 @@ pub struct AttitudeUploadView {
     /// instants (samples there get no attitude).
     #[schema(value_type = Vec<Vec<String>>)]
     pub gaps: Vec<[String; 2]>,
+    /// For an MCAP upload: the topic read (absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mcap: Option<McapAttitudeView>,
 }
 
 /// Lists the attitude histories of a satellite, newest first.
@@ -143,21 +173,24 @@ async fn list_attitudes(
     tag = "attitude",
     params(
         ("sat" = String, Path, pattern = "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$", max_length = 64, description = "Satellite id."),
-        ("frame" = Option<String>, Query, pattern = "^(EME2000|GCRF|ICRF|ITRF)$", description = "The reference frame of an attitude CSV (required for it, refused for an AEM, which names its own): `EME2000`, `GCRF`, `ICRF` or `ITRF`."),
+        ("frame" = Option<String>, Query, pattern = "^(EME2000|GCRF|ICRF|ITRF)$", description = "The reference frame of an attitude CSV or of the MCAP orientations (required for them, refused for an AEM, which names its own): `EME2000`, `GCRF`, `ICRF` or `ITRF`."),
+        ("topic" = Option<String>, Query, description = "MCAP only (required): the topic carrying the attitude, exactly, e.g. `/star_tracker/attitude`."),
+        ("time_source" = Option<String>, Query, pattern = "^(header|log)$", description = "MCAP only: `header` (default, the message's header stamp) or `log` (the MCAP log time)."),
     ),
     request_body(
-        description = "UTF-8 text: a CCSDS AEM (KVN) or an attitude CSV as `text/plain` (told by the content), or an attitude CSV as `text/csv`.",
+        description = "UTF-8 text: a CCSDS AEM (KVN) or an attitude CSV as `text/plain` (told by the content), or an attitude CSV as `text/csv`; or an MCAP recording as `application/octet-stream` (`application/x-mcap` accepted) with `?topic=` and `?frame=`.",
         content(
             (AemText = "text/plain"),
             (AttitudeCsv = "text/csv"),
+            (AttitudeMcap = "application/octet-stream"),
         ),
     ),
     responses(
         (status = 201, description = "Stored: the history, its usable span, segments and gaps.", body = AttitudeUploadView),
-        (status = 400, description = "The text does not parse (the message names the line and the keyword or column), is not UTF-8, is neither an AEM nor an attitude CSV, or `frame` is missing (CSV), unknown or given for an AEM.", body = ErrorBody),
+        (status = 400, description = "The text does not parse (the message names the line and the keyword or column), is not UTF-8, is neither an AEM nor an attitude CSV, or `frame` is missing (CSV, MCAP), unknown or given for an AEM; an MCAP file that does not read, a missing `topic`, a topic absent or of another type, or a message that does not decode (the message starts with `MCAP:` and names the channel and message).", body = ErrorBody),
         (status = 404, description = "No such satellite.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
-        (status = 415, description = "Not `text/plain` or `text/csv`.", body = ErrorBody),
+        (status = 415, description = "Not `text/plain`, `text/csv` or `application/octet-stream`.", body = ErrorBody),
         (status = 422, description = "The usable span cannot be stated in UTC.", body = ErrorBody),
     )
 )]
@@ -183,9 +216,12 @@ async fn upload_attitude(
     let is_csv = match media_type(&headers).as_deref() {
         Some("text/csv") => true,
         Some("text/plain") => false,
+        Some("application/octet-stream" | "application/x-mcap") => {
+            return upload_mcap(&state, gate, &sat, &query, frame, &headers, body).await;
+        }
         other => {
             return Err(ApiError::UnsupportedMediaType(format!(
-                "an attitude history is text/plain (CCSDS AEM, or an attitude CSV) or text/csv (attitude CSV), not {}",
+                "an attitude history is text/plain (CCSDS AEM, or an attitude CSV), text/csv (attitude CSV) or application/octet-stream (MCAP), not {}",
                 other.unwrap_or("(none)")
             )));
         }
@@ -248,8 +284,107 @@ async fn upload_attitude(
         attitude: record.into(),
         segments: parsed.segments,
         gaps: parsed.gaps,
+        mcap: None,
     };
     Ok((StatusCode::CREATED, Json(view)))
+}
+
+/// The MCAP form of an upload: the attitude on `?topic=` in `frame`, stored as its attitude
+/// CSV (module docs). The file is read whole before anything is stored.
+async fn upload_mcap(
+    state: &AppState,
+    gate: Gate,
+    sat: &str,
+    query: &HashMap<String, String>,
+    frame: Option<Frame>,
+    headers: &HeaderMap,
+    body: Body,
+) -> Result<(StatusCode, Json<AttitudeUploadView>), ApiError> {
+    let topic = query.get("topic").cloned().ok_or_else(|| {
+        ApiError::BadRequest(
+            "an MCAP attitude upload needs ?topic=TOPIC (a geometry_msgs/msg/QuaternionStamped or sensor_msgs/msg/Imu topic)".into(),
+        )
+    })?;
+    let frame = frame.ok_or_else(|| {
+        ApiError::BadRequest(
+            "an MCAP attitude upload needs ?frame=EME2000|GCRF|ICRF|ITRF (the fixed frame of the orientations)".into(),
+        )
+    })?;
+    let mut options = AttitudeMcapOptions::new(&topic, frame);
+    if let Some(source) = query.get("time_source") {
+        options.time_source = match source.as_str() {
+            "header" => TimeSource::HeaderStamp,
+            "log" => TimeSource::LogTime,
+            other => {
+                return Err(ApiError::BadRequest(format!(
+                    "time_source must be header or log, not {other:?}"
+                )));
+            }
+        };
+    }
+    check_content_length(headers, state.config.max_body_bytes)?;
+    let bytes = read_body(body, state.config.max_body_bytes).await?;
+    let read = blocking(move || -> Result<_, ApiError> {
+        let m = read_mcap_attitude(std::io::Cursor::new(bytes), &options)
+            .map_err(|e| ApiError::BadRequest(format!("MCAP: {e}")))?;
+        let text = history_csv(&m.history)?;
+        // The stored text must read back as the history it came from.
+        let history = csv::parse(&text, frame)
+            .map_err(|e| ApiError::Internal(format!("the attitude CSV of the MCAP topic: {e}")))?;
+        let parsed = summary(&history, None, AttitudeUploadKind::Csv)?;
+        let view = McapAttitudeView {
+            topic: options.topic.clone(),
+            schema: m.schema,
+            messages: m.messages,
+            no_orientation: m.no_orientation,
+        };
+        Ok((text, parsed, view))
+    })
+    .await?;
+    let (text, parsed, view) = read?;
+    gate.commit()?;
+    let record = state
+        .store
+        .insert_attitude(&NewAttitude {
+            satellite_id: sat,
+            kind: parsed.kind,
+            frames: parsed.frames,
+            object_name: None,
+            start: parsed.start,
+            end: parsed.end,
+            records: parsed.records,
+            text: &text,
+        })
+        .await?;
+    let answer = AttitudeUploadView {
+        attitude: record.into(),
+        segments: parsed.segments,
+        gaps: parsed.gaps,
+        mcap: Some(view),
+    };
+    Ok((StatusCode::CREATED, Json(answer)))
+}
+
+/// The attitude CSV of a history: every record, instants RFC 3339 UTC to the nanosecond,
+/// quaternions (reference → body, scalar first) in shortest round-trip digits.
+fn history_csv(history: &AttitudeHistory) -> Result<String, ApiError> {
+    use std::fmt::Write as _;
+    let mut out = String::from("time,qw,qx,qy,qz\n");
+    for segment in history.segments() {
+        for r in &segment.records {
+            let q = r.ref_to_body;
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{}",
+                utc(r.tai)?.to_rfc3339(),
+                q.w,
+                q.x,
+                q.y,
+                q.z
+            );
+        }
+    }
+    Ok(out)
 }
 
 /// What an upload's parse gives the store and the answer.

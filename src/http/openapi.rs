@@ -58,7 +58,7 @@ states the role it needs. Every error is `{\"error\": {\"code\", \"message\"}}` 
         (name = "satellites", description = "Satellites and their magnetometers (sensors); ids are client-chosen slugs."),
         (name = "telemetry", description = "Magnetometer samples of a sensor: ingest (CSV, JSON, NDJSON, MCAP) and read-back."),
         (name = "ephemerides", description = "Orbits of a satellite: CCSDS OEM, TLE or state-vector CSV."),
-        (name = "attitude", description = "Attitude histories of a satellite for vector jobs: CCSDS AEM (KVN) or the attitude CSV."),
+        (name = "attitude", description = "Attitude histories of a satellite for vector jobs: CCSDS AEM (KVN), the attitude CSV, or an attitude topic of an MCAP recording."),
         (name = "indices", description = "Index series (Dst, a ring-current index; nT) for the external-field model of jobs: CSV upload and read-back."),
         (name = "earth-orientation", description = "Earth-orientation parameters (UT1 - UTC, polar motion, celestial-pole offsets) for the rotation to ITRF: IERS finals2000A or C04 upload, the newest in force."),
         (name = "field", description = "The IGRF-14 reference field at a point."),

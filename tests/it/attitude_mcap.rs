@@ -276,3 +276,62 @@ fn errors_name_the_topic_and_the_message() {
         Err(McapError::Mapping(_))
     ));
 }
+
+/// Over HTTP: `POST /satellites/{sat}/attitude` with an MCAP body and `?topic=&frame=` stores
+/// the topic's records as their attitude CSV (the instants to the nanosecond, the quaternions
+/// exactly); a missing topic or frame, or a topic not in the file, is a 400 with nothing stored.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_mcap_attitude_topic_is_uploaded_as_its_attitude_csv() {
+    let server = crate::support::TestServer::start(1, 64 << 20).await;
+    server.create_sensor("sat", "mag", None).await;
+    let bytes = file(stamped_channel("/att"), None, None);
+    let path = "/satellites/sat/attitude";
+    let mcap = "application/octet-stream";
+    let (s, r) = server
+        .post_body(&format!("{path}?frame=GCRF"), mcap, bytes.clone())
+        .await;
+    assert_eq!(s, 400, "{r}");
+    assert!(
+        r["error"]["message"].as_str().unwrap().contains("topic"),
+        "{r}"
+    );
+    let (s, r) = server
+        .post_body(&format!("{path}?topic=/att"), mcap, bytes.clone())
+        .await;
+    assert_eq!(s, 400, "{r}");
+    let (s, r) = server
+        .post_body(
+            &format!("{path}?topic=/none&frame=GCRF"),
+            mcap,
+            bytes.clone(),
+        )
+        .await;
+    assert_eq!(s, 400, "{r}");
+    assert!(
+        r["error"]["message"].as_str().unwrap().starts_with("MCAP:"),
+        "{r}"
+    );
+    let (s, list) = server.get(path).await;
+    assert_eq!((s, list), (200, serde_json::json!([])));
+
+    let (s, r) = server
+        .post_body(&format!("{path}?topic=/att&frame=GCRF"), mcap, bytes)
+        .await;
+    assert_eq!(s, 201, "{r}");
+    assert_eq!(r["kind"], "csv");
+    assert_eq!(r["frames"], serde_json::json!(["GCRF"]));
+    assert_eq!(r["records"], 11);
+    assert_eq!(r["mcap"]["topic"], "/att");
+    assert_eq!(r["mcap"]["schema"], "geometry_msgs/msg/QuaternionStamped");
+    assert_eq!(r["mcap"]["messages"], 11);
+    // Header stamps: 2 ms before the log times.
+    assert_eq!(r["start"], Epoch::from_unix_ns(T0 - 2_000_000).to_rfc3339());
+    assert_eq!(
+        r["end"],
+        Epoch::from_unix_ns(T0 + 10_000_000_000 - 2_000_000).to_rfc3339()
+    );
+    let (s, list) = server.get(path).await;
+    assert_eq!(s, 200);
+    assert_eq!(list[0]["sha256"], r["sha256"]);
+    server.stop().await;
+}

@@ -125,7 +125,15 @@ async fn create_list_delete_and_rejections(db: TestDb) {
         (with("window_s", json!(400 * 86400)), 422, "window_s"),
         (with("min_samples", json!(0)), 422, "min_samples"),
         (with("method", json!("magic")), 422, "magic"),
-        (with("method", json!("vector")), 422, "no attitude input"),
+        (
+            {
+                let mut b = with("method", json!("vector"));
+                b["model"] = json!({"aux": [{"name": "mtq_x_ma"}], "external": "constant"});
+                b
+            },
+            422,
+            "model.external: the vector fit takes model.aux only",
+        ),
         (with("fit", json!("full")), 422, "full"),
         (with("window", json!("PT24H")), 400, "window"),
     ] {

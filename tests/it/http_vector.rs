@@ -10,8 +10,6 @@
 use crate::on_both_backends;
 use crate::support::{TestServer, db::TestDb};
 
-use std::time::Duration;
-
 use magcal::simulation::vector::{self, VectorCase};
 use magcal::simulation::{AttitudeKind, Settings};
 use serde_json::{Value, json};
@@ -331,7 +329,12 @@ async fn vector_job_recovers_the_misalignment_and_exports_the_correction(db: Tes
         vector["misalignment"]["rotation_vector_deg"]
     );
     // The bias and couplings of the table are in the body frame: Q b, Q c_j.
-    let q: Vec<Vec<f64>> = vector["rotation"].as_array().unwrap().iter().map(nums).collect();
+    let q: Vec<Vec<f64>> = vector["rotation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(nums)
+        .collect();
     let rotate = |v: &[f64]| -> Vec<f64> {
         (0..3)
             .map(|i| q[i][0] * v[0] + q[i][1] * v[1] + q[i][2] * v[2])

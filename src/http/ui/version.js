@@ -55,6 +55,36 @@ function extraParameters(v) {
       { id: "extra-parameters", class: "parameters" }));
 }
 
+/** A vector version (method `vector`): the misalignment with its 3σ, the couplings, the
+ * residual RMS per body axis, the scalar check and the attitude histories used. */
+function vectorFit(v) {
+  const f = v.vector;
+  if (!f) return null;
+  const m = f.misalignment;
+  const axes = ["θ1", "θ2", "θ3"];
+  const theta = axes.map((name, i) => [name, num(m.rotation_vector_deg[i], 6), `± ${num(m.sigma3_deg[i], 3)}`, "deg"]);
+  theta.push(["|θ|", num(m.angle_deg, 6), "–", "deg"]);
+  const couplings = (f.aux || []).flatMap((a) => a.bias_nt_per_unit.map((c, i) =>
+    [`c ${a.name} ${i + 1}`, num(c, 6), `± ${num(a.sigma3[i], 3)}`, "nT per unit"]));
+  const check = f.scalar_check;
+  const disagree = check && check.max_abs_z > 4;
+  const checkLine = check
+    ? h("span", { id: "scalar-check", class: disagree ? "warn" : "ok", "data-max-abs-z": String(check.max_abs_z) },
+      `b and D differ from the consistent scalar fit by at most ${num(check.max_abs_z, 3)} σ (${check.parameter})${disagree ? ": suspect the attitude, the time tags or the frames" : ""}`)
+    : "–";
+  const rms = f.residual_rms_nt.map((r) => num(r, 4)).join(" / ");
+  const sources = (f.attitudes || []).map((a) => `${a.kind} ${a.id} (${a.frames.join(", ")}; ${a.samples} samples; SHA-256 ${a.sha256.slice(0, 12)}…)`);
+  return h("div", { id: "vector-fit" },
+    h("h3", {}, "Misalignment (sensor to body) and couplings"),
+    h("p", { class: "hint" }, "Correction C = Q·(I + D), Q = exp([θ]×); calibrated field in the body frame C·B − Q·b − Σ Q·c (x − reference)."),
+    table(["parameter", "value", "3σ", "unit"], theta.concat(couplings), { id: "misalignment", class: "parameters" }),
+    h("dl", { class: "facts" },
+      h("dt", {}, "scalar check"), h("dd", {}, checkLine),
+      h("dt", {}, "residual RMS per body axis"), h("dd", {}, `${rms} nT`),
+      h("dt", {}, "attitude"), h("dd", { id: "attitude-sources" }, sources.join("; ") || "–"),
+      h("dt", {}, "left out (attitude gap)"), h("dd", {}, `${f.excluded_attitude_gap} samples (farther than ${num(f.max_attitude_gap_s, 3)} s from a record)`)));
+}
+
 /** The split-window check as one line: the largest difference of the two halves in σ. */
 function windowCheck(v, id) {
   const halves = v.diagnostics && v.diagnostics.halves;
@@ -195,7 +225,7 @@ export async function render(root, { sat, sensor, version }, ctx) {
     : force ? "This is the version in force." : "No version in force to compare with.";
   root.append(h("section", { class: "card" }, h("h2", {}, "Parameters"),
     h("p", { class: "hint" }, `${v.method} / ${v.fit}. Calibrated = (I + D)·B − b. ${cmpNote}`),
-    parametersTable(v, force), extraParameters(v)));
+    parametersTable(v, force), extraParameters(v), vectorFit(v)));
   const residuals = h("section", { class: "card", id: "residuals" }, h("h2", {}, "Scalar residual |B| − |R|"), loading());
   root.append(residuals);
   root.append(diagnostics(v));

@@ -99,8 +99,12 @@ fn every_flipped_bit_is_detected_with_its_offset() {
             let err = uplink::from_binary(&b).unwrap_err();
             match i {
                 0..4 => assert!(matches!(err, UplinkError::BadMagic { .. }), "{i}: {err:?}"),
+                // Version 1 with bit 1 flipped is 3, a supported version whose length differs.
                 4..6 => assert!(
-                    matches!(err, UplinkError::UnsupportedVersion { .. }),
+                    matches!(err, UplinkError::UnsupportedVersion { .. })
+                        || (i == 4
+                            && bit == 1
+                            && matches!(err, UplinkError::BadField { offset: 6, .. })),
                     "{i}: {err:?}"
                 ),
                 6..8 => assert!(
@@ -179,8 +183,8 @@ fn wrong_magic_version_or_content_is_refused_even_with_a_valid_crc() {
         UplinkError::BadMagic { found: *b"MAGD" }
     );
     assert_eq!(
-        edit(&|b| b[4] = 3),
-        UplinkError::UnsupportedVersion { version: 3 }
+        edit(&|b| b[4] = 4),
+        UplinkError::UnsupportedVersion { version: 4 }
     );
     let offset_of = |e: UplinkError| match e {
         UplinkError::BadField { offset, .. } => offset,

@@ -54,7 +54,11 @@ fn binary_version_3_layout_and_round_trip() {
         assert_eq!(usize::from(bytes[288]), n);
         assert!(bytes[289..296].iter().all(|&b| b == 0));
         assert_eq!(
-            [f64_at(&bytes, 296), f64_at(&bytes, 304), f64_at(&bytes, 312)],
+            [
+                f64_at(&bytes, 296),
+                f64_at(&bytes, 304),
+                f64_at(&bytes, 312)
+            ],
             THETA
         );
         if n == 2 {
@@ -96,8 +100,7 @@ fn text_forms_carry_the_misalignment_and_the_channels() {
     assert_eq!(json["misalignment_deg"], serde_json::json!(THETA));
     assert_eq!(json["aux"][1]["name"], "mtq_y_ma");
     let none = vector_table(Vec::new()).unwrap();
-    let json: serde_json::Value =
-        serde_json::from_str(&uplink::to_canonical_json(&none)).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&uplink::to_canonical_json(&none)).unwrap();
     assert_eq!(json["aux"], serde_json::json!([]));
 
     let csv = uplink::to_csv(&t);
