@@ -81,7 +81,80 @@ async fn upload_telemetry_and_orbit(server: &TestServer, sat: &str, d: &vector::
 on_both_backends!(
     attitude_uploads_are_parsed_whole_listed_and_refused_naming_the_line,
     vector_job_recovers_the_misalignment_and_exports_the_correction,
+    a_window_spanning_two_attitude_uploads_is_stitched,
 );
+
+/// The AEM with only the records `from..to` (0-based), its START_TIME and STOP_TIME moved to
+/// their first and last epochs.
+fn aem_part(aem: &str, from: usize, to: usize) -> (String, String, String) {
+    let lines: Vec<&str> = aem.lines().collect();
+    let start = lines.iter().position(|l| *l == "DATA_START").unwrap() + 1;
+    let stop = lines.iter().position(|l| *l == "DATA_STOP").unwrap();
+    let records = &lines[start..stop][from..to];
+    let epoch = |l: &str| l.split(' ').next().unwrap().to_string();
+    let (first, last) = (epoch(records[0]), epoch(records[records.len() - 1]));
+    let mut out = String::new();
+    for l in &lines[..start] {
+        let l = if l.starts_with("START_TIME") {
+            format!("START_TIME = {first}")
+        } else if l.starts_with("STOP_TIME") {
+            format!("STOP_TIME = {last}")
+        } else {
+            l.to_string()
+        };
+        out.push_str(&l);
+        out.push('\n');
+    }
+    for l in records {
+        out.push_str(l);
+        out.push('\n');
+    }
+    out.push_str("DATA_STOP\n");
+    (out, format!("{first}Z"), format!("{last}Z"))
+}
+
+async fn a_window_spanning_two_attitude_uploads_is_stitched(db: TestDb) {
+    let d = dataset();
+    let truth: Value = serde_json::from_str(&d.truth_json).unwrap();
+    let server = TestServer::start_on(db, 1, 64 << 20).await;
+    upload_telemetry_and_orbit(&server, "sat", &d).await;
+    let k = d.samples / 3;
+    // Two AEMs that meet at record k: the later upload serves the record they share.
+    let (early, first, _) = aem_part(&d.attitude_aem, 0, k + 1);
+    let (late, boundary, last) = aem_part(&d.attitude_aem, k, d.samples);
+    let mut ids = Vec::new();
+    for text in [early, late] {
+        let (s, r) = server
+            .post_body("/satellites/sat/attitude", "text/plain", text)
+            .await;
+        assert_eq!(s, 201, "{r}");
+        ids.push(r["id"].clone());
+    }
+    let model = json!({"aux": [{"name": "mtq_x_ma"}, {"name": "mtq_y_ma"}]});
+    let done = server
+        .run_job(json!({"satellite": "sat", "sensor": "mag", "start": first, "end": after(&last), "method": "vector", "model": model}))
+        .await;
+    let v = server.job_version(&done).await;
+    let used = v["vector"]["attitudes"].as_array().unwrap();
+    assert_eq!(used.len(), 2, "{used:?}");
+    assert_eq!(used[0]["id"], ids[0]);
+    assert_eq!(used[0]["first"], first);
+    assert_eq!(used[0]["samples"], k);
+    assert_eq!(used[1]["id"], ids[1]);
+    assert_eq!(used[1]["first"], boundary);
+    assert_eq!(used[1]["last"], last);
+    assert_eq!(used[1]["samples"], d.samples - k);
+    let theta = nums(&v["vector"]["misalignment"]["rotation_vector_deg"]);
+    let theta_s3 = nums(&v["vector"]["misalignment"]["sigma3_deg"]);
+    let want = nums(&truth["misalignment"]["rotation_vector_deg"]);
+    for i in 0..3 {
+        assert!(
+            (theta[i] - want[i]).abs() <= theta_s3[i],
+            "theta {i}: {theta:?}"
+        );
+    }
+    server.stop().await;
+}
 
 async fn attitude_uploads_are_parsed_whole_listed_and_refused_naming_the_line(db: TestDb) {
     let d = dataset();
