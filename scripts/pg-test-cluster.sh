@@ -2,7 +2,8 @@
 # A throwaway PostgreSQL cluster for the test suite, on 127.0.0.1 with trust authentication.
 #
 #   scripts/pg-test-cluster.sh start [DIR] [PORT]   # prints the URL to set as MAGCAL_TEST_POSTGRES
-#   scripts/pg-test-cluster.sh stop [DIR]
+#   scripts/pg-test-cluster.sh stop [DIR]             # stops it and removes DIR
+#   scripts/pg-test-cluster.sh halt [DIR]             # stops it, keeps DIR (start again later)
 #
 # DIR defaults to /tmp/magcal-pg-test, PORT to 55432. The server refuses to run as root, so
 # as root the cluster is created and run as the `postgres` user. Byte-wise collation
@@ -41,8 +42,11 @@ case "$cmd" in
     as_pg "$bin/pg_ctl" -D "$dir" -m fast -w stop >/dev/null
     rm -rf "$dir" "$dir.initdb.log"
     ;;
+  halt)
+    as_pg "$bin/pg_ctl" -D "$dir" -m fast -w stop >/dev/null
+    ;;
   *)
-    echo "usage: $0 start|stop [DIR] [PORT]" >&2
+    echo "usage: $0 start|stop|halt [DIR] [PORT]" >&2
     exit 2
     ;;
 esac

@@ -1,29 +1,63 @@
 #!/usr/bin/env bash
 # Schemathesis 4.x against the OpenAPI document the service serves, with every check, on a
 # seeded database (a satellite, a sensor, telemetry, an ephemeris, a job and the version it
-# produced). Starts the service itself on a free port and stops it at the end.
+# produced). Starts the service itself on a free port and stops it at the end, once per
+# database given.
 #
 #   pip install 'schemathesis>=4,<5'
-#   scripts/schemathesis.sh [extra st run options, e.g. --max-examples 50]
+#   scripts/schemathesis.sh [--database sqlite|postgres://…]… [extra st run options, e.g. --max-examples 50]
+#
+# --database sqlite (the default) runs on a new SQLite file; --database postgres://USER@HOST:PORT/DB
+# on a new database created on that server (with psql; dropped at the end), for example the
+# URL `scripts/pg-test-cluster.sh start` prints. Give it twice to run on both backends:
+#   scripts/schemathesis.sh --database sqlite --database postgres://postgres@127.0.0.1:55432/postgres
 #
 # Environment: MAGCAL_BIN (default target/release/magcal, built when missing), SEED (default 1).
 # Configuration: scripts/schemathesis.toml and scripts/schemathesis-seeded.toml (what each
 # run covers, and why 422 answers schema-valid but unusable data); hooks: scripts/schemathesis_hooks.py (NDJSON bodies). The report (JUnit XML
-# and the NDJSON events) goes to schemathesis-report/. Not part of `cargo test`.
+# and the NDJSON events) goes to schemathesis-report/BACKEND/. Not part of `cargo test`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${MAGCAL_BIN:-target/release/magcal}
 [ -x "$BIN" ] || cargo build --release
 command -v st >/dev/null || { echo "schemathesis is not installed: pip install 'schemathesis>=4,<5'" >&2; exit 2; }
 
+DATABASES=()
+while [ $# -gt 0 ] && [ "$1" = --database ]; do
+  [ $# -ge 2 ] || { echo "--database needs a value: sqlite or postgres://…" >&2; exit 2; }
+  DATABASES+=("$2")
+  shift 2
+done
+[ ${#DATABASES[@]} -gt 0 ] || DATABASES=(sqlite)
+
+# One run of the whole procedure on database $1 (sqlite or a PostgreSQL server URL); the
+# remaining arguments go to `st run`.
+on_database() (
+local target=$1; shift
 WORK=$(mktemp -d)
 PID=
+PGDB=
 cleanup() {
   if [ -n "$PID" ]; then kill -TERM "$PID" 2>/dev/null || true; wait "$PID" 2>/dev/null || true; fi
+  if [ -n "$PGDB" ]; then psql -q "$target" -c "DROP DATABASE IF EXISTS $PGDB" || true; fi
   rm -rf "$WORK"
 }
 trap cleanup EXIT
-DB=$WORK/magcal.db
+case "$target" in
+  sqlite)
+    BACKEND=sqlite
+    DB=$WORK/magcal.db
+    ;;
+  postgres://*|postgresql://*)
+    BACKEND=postgres
+    command -v psql >/dev/null || { echo "psql is needed to create the database on $target" >&2; exit 2; }
+    PGDB=magcal_schemathesis_$$_$RANDOM
+    psql -q "$target" -c "CREATE DATABASE $PGDB"
+    DB=${target%/*}/$PGDB
+    ;;
+  *) echo "--database $target: sqlite or a postgres:// URL" >&2; exit 2 ;;
+esac
+echo "== schemathesis on $BACKEND"
 TOKEN=$("$BIN" token create --name schemathesis --role admin --database "$DB" 2>/dev/null)
 RUST_LOG=warn "$BIN" serve --listen 127.0.0.1:0 --database "$DB" --workers 1 2>"$WORK/serve.log" &
 PID=$!
@@ -69,12 +103,19 @@ run() {
     --workers 1 \
     --request-timeout 60 \
     --report junit,ndjson \
-    --report-dir schemathesis-report \
+    --report-dir "schemathesis-report/$BACKEND" \
     "$@"
 }
 STATUS=0
-echo "== run 1: all modes, generated ids (scripts/schemathesis.toml)"
+echo "== $BACKEND run 1: all modes, generated ids (scripts/schemathesis.toml)"
 run scripts/schemathesis.toml "$@" || STATUS=1
-echo "== run 2: positive data on the seeded sensor (scripts/schemathesis-seeded.toml)"
+echo "== $BACKEND run 2: positive data on the seeded sensor (scripts/schemathesis-seeded.toml)"
 run scripts/schemathesis-seeded.toml --mode positive "$@" || STATUS=1
+exit $STATUS
+)
+
+STATUS=0
+for target in "${DATABASES[@]}"; do
+  on_database "$target" "$@" || STATUS=1
+done
 exit $STATUS

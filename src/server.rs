@@ -46,6 +46,9 @@ pub struct ServiceConfig {
     /// The whole shutdown's deadline, from the signal: requests still running are cut and the
     /// service returns within it.
     pub shutdown_timeout: Duration,
+    /// How long an operation waits for a PostgreSQL connection before it fails (a request
+    /// then answers 503); see [`Store::connect_waiting`].
+    pub database_wait: Duration,
 }
 
 /// Why the service stopped with an error.
@@ -67,7 +70,8 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send + 'static,
     on_ready: impl FnOnce(SocketAddr) + Send,
 ) -> Result<(), ServiceError> {
-    let store = Store::connect(&config.database.to_string_lossy()).await?;
+    let store =
+        Store::connect_waiting(&config.database.to_string_lossy(), config.database_wait).await?;
     bootstrap_admin_token(&store).await?;
     let queue = JobQueue::new();
     let metrics = Arc::new(Metrics::new());

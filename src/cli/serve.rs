@@ -62,6 +62,10 @@ pub struct Args {
     /// Seconds between two retention sweeps (the first runs at start-up).
     #[arg(long, env = "MAGCAL_RETENTION_SWEEP_S", default_value_t = 3600)]
     pub retention_sweep_s: u64,
+    /// Seconds an operation waits for a PostgreSQL connection (the server down or restarting,
+    /// or every connection busy) before the request answers 503 (ignored on SQLite).
+    #[arg(long, env = "MAGCAL_DATABASE_WAIT_S", default_value_t = 10)]
+    pub database_wait_s: u64,
     /// Log format: `text` or `json` (level from RUST_LOG, default info).
     #[arg(long, env = "MAGCAL_LOG_FORMAT", default_value = "text")]
     pub log_format: String,
@@ -82,6 +86,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         ("--max-attempts", u64::from(args.max_attempts)),
         ("--max-job-samples", args.max_job_samples),
         ("--retention-sweep-s", args.retention_sweep_s),
+        ("--database-wait-s", args.database_wait_s),
     ] {
         if value == 0 {
             return Err(CliError::BadInput(format!("{flag} must be at least 1")));
@@ -130,6 +135,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         retention,
         shutdown_grace: Duration::from_secs(30),
         shutdown_timeout: Duration::from_secs(args.shutdown_timeout_s.max(1)),
+        database_wait: Duration::from_secs(args.database_wait_s),
     };
     if args.max_readback_samples == 0 {
         return Err(CliError::BadInput(

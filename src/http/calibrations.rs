@@ -398,9 +398,11 @@ async fn transition(
     let request: Transition = if body.iter().all(u8::is_ascii_whitespace) {
         Transition::default()
     } else {
-        serde_json::from_slice::<Option<Transition>>(&body)
+        let request = serde_json::from_slice::<Option<Transition>>(&body)
             .map_err(|e| ApiError::BadRequest(format!("transition body: {e}")))?
-            .unwrap_or_default()
+            .unwrap_or_default();
+        super::nul::check_json(&body)?;
+        request
     };
     let sensor = state.store.sensor(&sat, &sensor).await?;
     gate.commit()?;

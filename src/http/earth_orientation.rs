@@ -145,6 +145,7 @@ async fn put_earth_orientation(
             e.utf8_error().valid_up_to()
         ))
     })?;
+    super::nul::check_text("Earth-orientation file", &text)?;
     let (text, parsed) = blocking(move || {
         let parsed = parse_iers(&text);
         (text, parsed)

@@ -321,10 +321,12 @@ async fn upload_ephemeris(
 }
 
 async fn read_text(body: Body, limit: u64) -> Result<String, ApiError> {
-    String::from_utf8(read_body(body, limit).await?).map_err(|e| {
+    let text = String::from_utf8(read_body(body, limit).await?).map_err(|e| {
         ApiError::BadRequest(format!(
             "ephemeris text is not UTF-8 (byte {})",
             e.utf8_error().valid_up_to()
         ))
-    })
+    })?;
+    super::nul::check_text("ephemeris text", &text)?;
+    Ok(text)
 }

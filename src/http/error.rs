@@ -145,6 +145,11 @@ impl IntoResponse for ApiError {
             other => other.to_string(),
         };
         let mut response = (status, Json(error_body(self.code(), &message))).into_response();
+        if status == StatusCode::SERVICE_UNAVAILABLE {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        }
         if status == StatusCode::UNAUTHORIZED {
             response
                 .headers_mut()
@@ -175,13 +180,22 @@ impl From<StoreError> for ApiError {
             ),
             StoreError::NotFound(what) => ApiError::NotFound(format!("{what} not found")),
             StoreError::Conflict(msg) => ApiError::Conflict(msg),
+            e if e.is_nul_in_text() => {
+                ApiError::Unprocessable(crate::http::nul::NUL_REFUSED.to_string())
+            }
             StoreError::Database(sqlx::Error::PoolTimedOut) => {
-                ApiError::Unavailable("database busy, retry".into())
+                tracing::warn!("no database connection in time");
+                ApiError::Unavailable(
+                    "no database connection in time: the database is unreachable, restarting \
+                     or overloaded; nothing was stored, retry"
+                        .into(),
+                )
             }
             e if e.is_connection_lost() => {
-                tracing::warn!(error = %e, "the database is unreachable");
+                tracing::warn!(error = %e, "the database connection was lost");
                 ApiError::Unavailable(format!(
-                    "the database is unreachable ({e}); nothing was stored, retry"
+                    "the database connection was lost ({e}); the request's uncommitted work \
+                     was not stored, retry"
                 ))
             }
             other => ApiError::Internal(other.to_string()),

@@ -194,6 +194,7 @@ async fn put_index(
             e.utf8_error().valid_up_to()
         ))
     })?;
+    super::nul::check_text("index CSV", &text)?;
     let (text, parsed) = blocking(move || {
         let parsed = parse_index_csv(&text);
         (text, parsed)

@@ -26,6 +26,7 @@ pub mod fleet;
 pub mod indices;
 pub mod jobs;
 pub mod mcap;
+pub mod nul;
 pub mod openapi;
 pub mod ops;
 pub mod residuals;
@@ -186,6 +187,7 @@ fn serve(routes: OpenApiRouter<AppState>, state: AppState) -> Router {
         ))
         .layer(DefaultBodyLimit::max(body_limit));
     routes
+        .route_layer(middleware::from_fn(nul::reject_nul_in_url))
         .route_layer(middleware::from_fn_with_state(authorizer, auth::authorize))
         .route_layer(middleware::from_fn_with_state(
             state.clone(),
@@ -273,8 +275,25 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
 
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
         use axum::extract::rejection::JsonRejection;
+        let (parts, body) = req.into_parts();
+        let bytes =
+            match axum::body::Bytes::from_request(Request::from_parts(parts.clone(), body), state)
+                .await
+            {
+                Ok(bytes) => bytes,
+                Err(e) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => {
+                    return Err(ApiError::PayloadTooLarge(
+                        "request body exceeds the configured limit".into(),
+                    ));
+                }
+                Err(e) => return Err(ApiError::BadRequest(e.body_text())),
+            };
+        let req = Request::from_parts(parts, axum::body::Body::from(bytes.clone()));
         match axum::Json::<T>::from_request(req, state).await {
-            Ok(axum::Json(v)) => Ok(ApiJson(v)),
+            Ok(axum::Json(v)) => {
+                nul::check_json(&bytes)?;
+                Ok(ApiJson(v))
+            }
             Err(JsonRejection::MissingJsonContentType(_)) => Err(ApiError::UnsupportedMediaType(
                 "expected Content-Type: application/json".into(),
             )),

@@ -138,9 +138,19 @@ const SHARED_RESPONSES: &[(&str, &str)] = &[
     ),
     (
         "Unavailable",
-        "The database is busy or unreachable; retry later.",
+        "The database is unreachable, restarting or busy (the message says which); what the \
+         request had not committed is not stored. Retry later (`Retry-After`).",
+    ),
+    (
+        "NulInText",
+        "A text of the request (a path or query parameter, a string of the JSON body, a line \
+         of an uploaded text) holds a NUL character (U+0000), which no stored text may hold; \
+         nothing was stored.",
     ),
 ];
+
+/// What an operation's own 422 description gains: the NUL refusal every route gives.
+const NUL_SENTENCE: &str = " Or a text of the request holds a NUL character (U+0000).";
 
 /// The operations of a path item with their methods.
 pub(crate) fn operations_mut(
@@ -162,8 +172,9 @@ pub(crate) fn operations_mut(
 
 /// Documents access on every operation from `table` (taken from `doc` by
 /// [`AccessTable::take`]), the table the authorization middleware enforces: the bearer security requirement, the role in the description and the
-/// 401 (and, above `viewer`, 403) responses; and the responses every route can give (408, 500,
-/// 503; 507 for the writing methods), unless the operation describes them itself.
+/// 401 (and, above `viewer`, 403) responses; and the responses every route can give (408, 422
+/// for a NUL in a text, 500, 503; 507 for the writing methods), unless the operation
+/// describes them itself (an own 422 gains the NUL sentence).
 pub fn document_access(doc: &mut utoipa::openapi::OpenApi, table: &AccessTable) {
     for (path, item) in doc.paths.paths.iter_mut() {
         for (method, op) in operations_mut(item) {
@@ -175,8 +186,15 @@ pub fn document_access(doc: &mut utoipa::openapi::OpenApi, table: &AccessTable) 
                 Access::Role(role) => Some(role),
                 Access::Public => None,
             };
+            match op.responses.responses.get_mut("422") {
+                Some(RefOr::T(own)) if !own.description.ends_with(NUL_SENTENCE) => {
+                    own.description.push_str(NUL_SENTENCE);
+                }
+                _ => {}
+            }
             let mut shared = vec![
                 ("408", "RequestTimeout"),
+                ("422", "NulInText"),
                 ("500", "Internal"),
                 ("503", "Unavailable"),
             ];

@@ -160,6 +160,16 @@ impl StoreError {
         }
     }
 
+    /// Whether PostgreSQL refused a text holding a NUL character (SQLSTATE 22021,
+    /// `character_not_in_repertoire`: `TEXT` cannot hold U+0000). Nothing was stored.
+    pub fn is_nul_in_text(&self) -> bool {
+        let StoreError::Database(sqlx::Error::Database(db)) = self else {
+            return false;
+        };
+        db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+            .is_some_and(|pg| pg.code() == "22021")
+    }
+
     /// Whether PostgreSQL aborted the transaction to break a deadlock or a serialization
     /// conflict (SQLSTATE 40P01, 40001): retrying it is safe.
     pub fn is_retryable_conflict(&self) -> bool {
@@ -237,6 +247,10 @@ pub(crate) struct BulkTurn {
     _bulk: Option<tokio::sync::OwnedMutexGuard<()>>,
 }
 
+/// How long an operation waits for a PostgreSQL connection by default (see
+/// [`Store::connect_waiting`]).
+pub const DEFAULT_DATABASE_WAIT: Duration = Duration::from_secs(10);
+
 /// Below this many free bytes on the database's file system, [`Store::check_writable`]
 /// reports the database as not writable (1 MiB).
 pub const MIN_FREE_BYTES: u64 = 1024 * 1024;
@@ -273,8 +287,16 @@ impl Store {
     /// database (which must exist), `sqlite://PATH` or a plain path the SQLite file; then
     /// applies the backend's pending migrations.
     pub async fn connect(database: &str) -> Result<Self, StoreError> {
+        Self::connect_waiting(database, DEFAULT_DATABASE_WAIT).await
+    }
+
+    /// As [`Store::connect`], with `wait` the longest an operation waits for a PostgreSQL
+    /// connection (a server that is down or restarting, or every connection busy) before it
+    /// fails with [`sqlx::Error::PoolTimedOut`], which the HTTP layer answers 503. SQLite
+    /// ignores it.
+    pub async fn connect_waiting(database: &str, wait: Duration) -> Result<Self, StoreError> {
         if database.starts_with("postgres://") || database.starts_with("postgresql://") {
-            return Self::open_postgres(database).await;
+            return Self::open_postgres_waiting(database, wait).await;
         }
         let path = database.strip_prefix("sqlite://").unwrap_or(database);
         let path = path.split('?').next().unwrap_or(path);
@@ -284,10 +306,14 @@ impl Store {
     /// Connects to the PostgreSQL database at `url` and applies pending migrations. Several
     /// service instances may share the database.
     pub async fn open_postgres(url: &str) -> Result<Self, StoreError> {
+        Self::open_postgres_waiting(url, DEFAULT_DATABASE_WAIT).await
+    }
+
+    async fn open_postgres_waiting(url: &str, wait: Duration) -> Result<Self, StoreError> {
         install_drivers();
         let pool = AnyPoolOptions::new()
             .max_connections(16)
-            .acquire_timeout(Duration::from_secs(10))
+            .acquire_timeout(wait.max(Duration::from_millis(100)))
             .connect(url)
             .await?;
         // Instances starting together take turns at the migrations (sqlx's own lock).
@@ -381,13 +407,19 @@ impl Store {
     /// [`MIN_FREE_BYTES`] free on the file system of the database (a full disk fails it even
     /// when SQLite could still reuse space it already holds). The error says which.
     pub async fn check_writable(&self) -> Result<(), StoreError> {
-        query(
+        let probe = query(
             "INSERT INTO health_probe (id, checked_ns) VALUES (1, ?) \
              ON CONFLICT (id) DO UPDATE SET checked_ns = excluded.checked_ns",
         )
         .bind(now().unix_ns())
         .execute(&self.pool)
-        .await?;
+        .await;
+        if let Err(sqlx::Error::PoolTimedOut) = probe
+            && self.backend == Backend::Postgres
+        {
+            return Err(self.why_no_connection().await);
+        }
+        probe?;
         if let Some(free) = self.free_bytes()
             && free < MIN_FREE_BYTES
         {
@@ -402,6 +434,26 @@ impl Store {
             ))));
         }
         Ok(())
+    }
+
+    /// Why no pooled connection came in time: one direct connection attempt (at most 2 s)
+    /// gives the server's or the network's own error (refused, shutting down, starting up);
+    /// if it connects, every pooled connection was busy ([`sqlx::Error::PoolTimedOut`]).
+    async fn why_no_connection(&self) -> StoreError {
+        use sqlx::ConnectOptions as _;
+        use sqlx::Connection as _;
+        let options = self.pool.connect_options();
+        match tokio::time::timeout(Duration::from_secs(2), options.connect()).await {
+            Ok(Err(e)) => StoreError::Database(e),
+            Ok(Ok(conn)) => {
+                let _ = conn.close().await;
+                StoreError::Database(sqlx::Error::PoolTimedOut)
+            }
+            Err(_) => StoreError::Database(sqlx::Error::Io(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "no answer from the PostgreSQL server within 2 s",
+            ))),
+        }
     }
 
     /// Free bytes (for unprivileged users) on the file system that holds the database, when

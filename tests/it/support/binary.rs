@@ -80,19 +80,18 @@ impl Binary {
         stdout.trim().to_string()
     }
 
-    /// Starts `magcal serve` on `database` with `token` for the client.
-    fn spawn(database: &Path, token: String, extra: &[&str], env: &[(&str, &str)]) -> Self {
+    /// Starts `magcal serve` on `database` with `token` for the client (one worker unless
+    /// `extra` says `--workers`).
+    pub fn spawn(database: &Path, token: String, extra: &[&str], env: &[(&str, &str)]) -> Self {
         let db = database.to_str().expect("UTF-8 path");
+        let workers: &[&str] = if extra.contains(&"--workers") {
+            &[]
+        } else {
+            &["--workers", "1"]
+        };
         let mut child = Command::new(env!("CARGO_BIN_EXE_magcal"))
-            .args([
-                "serve",
-                "--listen",
-                "127.0.0.1:0",
-                "--workers",
-                "1",
-                "--database",
-                db,
-            ])
+            .args(["serve", "--listen", "127.0.0.1:0", "--database", db])
+            .args(workers)
             .args(extra)
             .envs(env.iter().copied())
             .env("RUST_LOG", "info")

@@ -46,19 +46,7 @@ impl TestDb {
     /// A new, empty PostgreSQL database; `None` (with a message) when `MAGCAL_TEST_POSTGRES`
     /// is unset outside CI.
     pub async fn postgres() -> Option<Self> {
-        let Some(server) = server_url() else {
-            let ci = std::env::var_os("CI").is_some() || std::env::var_os("MAGCAL_CI").is_some();
-            assert!(
-                !ci,
-                "MAGCAL_TEST_POSTGRES is not set: CI must run the PostgreSQL tests \
-                 (scripts/pg-test-cluster.sh start prints the URL)"
-            );
-            eprintln!(
-                "SKIPPED on PostgreSQL: set MAGCAL_TEST_POSTGRES=postgres://… (see \
-                 scripts/pg-test-cluster.sh) to run this test on PostgreSQL too"
-            );
-            return None;
-        };
+        let server = postgres_server()?;
         static SEQ: AtomicUsize = AtomicUsize::new(0);
         let name = format!(
             "magcal_test_{}_{}_{}",
@@ -98,6 +86,25 @@ impl TestDb {
     pub async fn open(&self) -> Store {
         Store::connect(&self.url).await.unwrap()
     }
+}
+
+/// The URL of `MAGCAL_TEST_POSTGRES`; `None`, with a message that the PostgreSQL variant was
+/// skipped, when it is unset outside CI (in CI, `CI` or `MAGCAL_CI` set, a failure).
+pub fn postgres_server() -> Option<String> {
+    let server = server_url();
+    if server.is_none() {
+        let ci = std::env::var_os("CI").is_some() || std::env::var_os("MAGCAL_CI").is_some();
+        assert!(
+            !ci,
+            "MAGCAL_TEST_POSTGRES is not set: CI must run the PostgreSQL tests \
+             (scripts/pg-test-cluster.sh start prints the URL)"
+        );
+        eprintln!(
+            "SKIPPED on PostgreSQL: set MAGCAL_TEST_POSTGRES=postgres://… (see \
+             scripts/pg-test-cluster.sh) to run this test on PostgreSQL too"
+        );
+    }
+    server
 }
 
 /// `MAGCAL_TEST_POSTGRES`, without a query string.

@@ -270,6 +270,7 @@ impl TestServer {
             retention,
             shutdown_grace: Duration::from_secs(20),
             shutdown_timeout: Duration::from_secs(30),
+            database_wait: magcal::store::DEFAULT_DATABASE_WAIT,
         };
         let (tx, rx) = oneshot::channel::<()>();
         let shutdown = async {
