@@ -7,7 +7,8 @@
 //!   20 000 samples into 32 sensors, on each backend;
 //! - `drain`: 100 queued jobs of 10⁵ samples drained by one instance with 3 workers and by
 //!   three instances with one worker each, on one PostgreSQL database (the same workers and
-//!   cores: the difference is what coordination across instances costs).
+//!   cores: the difference is what coordination across instances costs), after one warm-up
+//!   job per instance, twice each, alternated.
 //!
 //! Run: `MAGCAL_TEST_POSTGRES=postgres://… cargo bench --bench postgres` (a server as
 //! `scripts/pg-test-cluster.sh start` makes one; each part takes a fresh database of it).
@@ -243,6 +244,11 @@ async fn drain(instances: usize, workers: usize, data: &Dataset) -> f64 {
         ));
     }
     let store = Store::connect(&db.url).await.unwrap();
+    // One job through each instance first, so that no process's first-job costs (its heap,
+    // the field model's tables) are timed.
+    for server in &servers {
+        job(server, "mag", data).await;
+    }
     let t = Instant::now();
     for k in 0..100 {
         let (s, v) = servers[k % instances]
@@ -257,7 +263,7 @@ async fn drain(instances: usize, workers: usize, data: &Dataset) -> f64 {
             .all(|j| !matches!(j.status, JobStatus::Queued | JobStatus::Running))
         {
             assert!(jobs.iter().all(|j| j.status == JobStatus::Succeeded));
-            assert_eq!(jobs.len(), 100);
+            assert_eq!(jobs.len(), 100 + instances);
             break;
         }
         tokio::time::sleep(Duration::from_millis(20)).await;
@@ -297,12 +303,18 @@ fn main() {
         }
         if part("drain") {
             let data = dataset(100_000, 0.1, 13);
-            let one = drain(1, 3, &data).await;
-            let three = drain(3, 1, &data).await;
+            let (mut one, mut three) = (Vec::new(), Vec::new());
+            // Alternated, so that a change of the machine's load affects both alike.
+            for _ in 0..2 {
+                one.push(drain(1, 3, &data).await);
+                three.push(drain(3, 1, &data).await);
+            }
             println!(
-                "postgres/drain_100_jobs_of_100000: one instance x 3 workers {one:.2} s, \
-                 three instances x 1 worker {three:.2} s ({:.2}x)",
-                three / one
+                "postgres/drain_100_jobs_of_100000: one instance x 3 workers best {:.2} s \
+                 {one:.2?}, three instances x 1 worker best {:.2} s {three:.2?} ({:.2}x)",
+                best(&one, false),
+                best(&three, false),
+                best(&three, false) / best(&one, false)
             );
         }
     });

@@ -238,6 +238,9 @@ pub struct Store {
     writes: Arc<tokio::sync::Mutex<()>>,
     /// The queue of its bulk writers (see [`Store::queued_bulk_write`]).
     bulk_writes: Arc<tokio::sync::Mutex<()>>,
+    /// On PostgreSQL, the bulk writes that may hold a connection at once (see
+    /// [`Store::queued_bulk_write`]).
+    bulk_permits: Arc<tokio::sync::Semaphore>,
 }
 
 /// The turn of a bulk writer: the write turn, released first (fields drop in order), then the
@@ -245,7 +248,16 @@ pub struct Store {
 pub(crate) struct BulkTurn {
     _write: Option<tokio::sync::OwnedMutexGuard<()>>,
     _bulk: Option<tokio::sync::OwnedMutexGuard<()>>,
+    _permit: Option<tokio::sync::OwnedSemaphorePermit>,
 }
+
+/// Connections of a PostgreSQL store's pool.
+const POSTGRES_CONNECTIONS: u32 = 16;
+
+/// How many of them bulk writes (telemetry ingests, retention sweeps) of one instance may hold
+/// at once: the rest stay free for the short requests (a job submission, a token check), so
+/// that 32 concurrent ingests do not make a job submission queue for a connection behind them.
+const POSTGRES_BULK_WRITERS: usize = 4;
 
 /// How long an operation waits for a PostgreSQL connection by default (see
 /// [`Store::connect_waiting`]).
@@ -312,7 +324,7 @@ impl Store {
     async fn open_postgres_waiting(url: &str, wait: Duration) -> Result<Self, StoreError> {
         install_drivers();
         let pool = AnyPoolOptions::new()
-            .max_connections(16)
+            .max_connections(POSTGRES_CONNECTIONS)
             .acquire_timeout(wait.max(Duration::from_millis(100)))
             .connect(url)
             .await?;
@@ -329,6 +341,7 @@ impl Store {
             gate: None,
             writes: Arc::new(tokio::sync::Mutex::new(())),
             bulk_writes: Arc::new(tokio::sync::Mutex::new(())),
+            bulk_permits: Arc::new(tokio::sync::Semaphore::new(POSTGRES_BULK_WRITERS)),
         }
     }
 
@@ -372,15 +385,20 @@ impl Store {
     /// The turn of a bulk write (a telemetry ingest): bulk writes queue among themselves
     /// first, then for the write turn of [`Store::queued_write`], so a short write waits for
     /// at most the one bulk write in progress, never for the whole queue of ingests.
+    ///
+    /// On PostgreSQL bulk writes run in parallel, at most [`POSTGRES_BULK_WRITERS`] at once
+    /// per instance.
     pub(crate) async fn queued_bulk_write(&self) -> BulkTurn {
-        let bulk = match self.backend {
-            Backend::Sqlite => Some(self.bulk_writes.clone().lock_owned().await),
-            Backend::Postgres => None,
+        let (bulk, permit) = match self.backend {
+            Backend::Sqlite => (Some(self.bulk_writes.clone().lock_owned().await), None),
+            // The semaphore is never closed.
+            Backend::Postgres => (None, self.bulk_permits.clone().acquire_owned().await.ok()),
         };
         let write = self.queued_write().await;
         BulkTurn {
             _write: write,
             _bulk: bulk,
+            _permit: permit,
         }
     }
 
