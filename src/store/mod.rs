@@ -162,6 +162,16 @@ impl StoreError {
         }
     }
 
+    /// Whether PostgreSQL refused a text holding a NUL character (SQLSTATE 22021,
+    /// `character_not_in_repertoire`: `TEXT` cannot hold U+0000). Nothing was stored.
+    pub fn is_nul_in_text(&self) -> bool {
+        let StoreError::Database(sqlx::Error::Database(db)) = self else {
+            return false;
+        };
+        db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+            .is_some_and(|pg| pg.code() == "22021")
+    }
+
     /// Whether PostgreSQL aborted the transaction to break a deadlock or a serialization
     /// conflict (SQLSTATE 40P01, 40001): retrying it is safe.
     pub fn is_retryable_conflict(&self) -> bool {
@@ -230,6 +240,9 @@ pub struct Store {
     writes: Arc<tokio::sync::Mutex<()>>,
     /// The queue of its bulk writers (see [`Store::queued_bulk_write`]).
     bulk_writes: Arc<tokio::sync::Mutex<()>>,
+    /// On PostgreSQL, the bulk writes that may hold a connection at once (see
+    /// [`Store::queued_bulk_write`]).
+    bulk_permits: Arc<tokio::sync::Semaphore>,
 }
 
 /// The turn of a bulk writer: the write turn, released first (fields drop in order), then the
@@ -237,7 +250,20 @@ pub struct Store {
 pub(crate) struct BulkTurn {
     _write: Option<tokio::sync::OwnedMutexGuard<()>>,
     _bulk: Option<tokio::sync::OwnedMutexGuard<()>>,
+    _permit: Option<tokio::sync::OwnedSemaphorePermit>,
 }
+
+/// Connections of a PostgreSQL store's pool.
+const POSTGRES_CONNECTIONS: u32 = 16;
+
+/// How many of them bulk writes (telemetry ingests, retention sweeps) of one instance may hold
+/// at once: the rest stay free for the short requests (a job submission, a token check), so
+/// that 32 concurrent ingests do not make a job submission queue for a connection behind them.
+const POSTGRES_BULK_WRITERS: usize = 4;
+
+/// How long an operation waits for a PostgreSQL connection by default (see
+/// [`Store::connect_waiting`]).
+pub const DEFAULT_DATABASE_WAIT: Duration = Duration::from_secs(10);
 
 /// Below this many free bytes on the database's file system, [`Store::check_writable`]
 /// reports the database as not writable (1 MiB).
@@ -275,8 +301,16 @@ impl Store {
     /// database (which must exist), `sqlite://PATH` or a plain path the SQLite file; then
     /// applies the backend's pending migrations.
     pub async fn connect(database: &str) -> Result<Self, StoreError> {
+        Self::connect_waiting(database, DEFAULT_DATABASE_WAIT).await
+    }
+
+    /// As [`Store::connect`], with `wait` the longest an operation waits for a PostgreSQL
+    /// connection (a server that is down or restarting, or every connection busy) before it
+    /// fails with [`sqlx::Error::PoolTimedOut`], which the HTTP layer answers 503. SQLite
+    /// ignores it.
+    pub async fn connect_waiting(database: &str, wait: Duration) -> Result<Self, StoreError> {
         if database.starts_with("postgres://") || database.starts_with("postgresql://") {
-            return Self::open_postgres(database).await;
+            return Self::open_postgres_waiting(database, wait).await;
         }
         let path = database.strip_prefix("sqlite://").unwrap_or(database);
         let path = path.split('?').next().unwrap_or(path);
@@ -286,10 +320,14 @@ impl Store {
     /// Connects to the PostgreSQL database at `url` and applies pending migrations. Several
     /// service instances may share the database.
     pub async fn open_postgres(url: &str) -> Result<Self, StoreError> {
+        Self::open_postgres_waiting(url, DEFAULT_DATABASE_WAIT).await
+    }
+
+    async fn open_postgres_waiting(url: &str, wait: Duration) -> Result<Self, StoreError> {
         install_drivers();
         let pool = AnyPoolOptions::new()
-            .max_connections(16)
-            .acquire_timeout(Duration::from_secs(10))
+            .max_connections(POSTGRES_CONNECTIONS)
+            .acquire_timeout(wait.max(Duration::from_millis(100)))
             .connect(url)
             .await?;
         // Instances starting together take turns at the migrations (sqlx's own lock).
@@ -305,6 +343,7 @@ impl Store {
             gate: None,
             writes: Arc::new(tokio::sync::Mutex::new(())),
             bulk_writes: Arc::new(tokio::sync::Mutex::new(())),
+            bulk_permits: Arc::new(tokio::sync::Semaphore::new(POSTGRES_BULK_WRITERS)),
         }
     }
 
@@ -348,15 +387,20 @@ impl Store {
     /// The turn of a bulk write (a telemetry ingest): bulk writes queue among themselves
     /// first, then for the write turn of [`Store::queued_write`], so a short write waits for
     /// at most the one bulk write in progress, never for the whole queue of ingests.
+    ///
+    /// On PostgreSQL bulk writes run in parallel, at most [`POSTGRES_BULK_WRITERS`] at once
+    /// per instance.
     pub(crate) async fn queued_bulk_write(&self) -> BulkTurn {
-        let bulk = match self.backend {
-            Backend::Sqlite => Some(self.bulk_writes.clone().lock_owned().await),
-            Backend::Postgres => None,
+        let (bulk, permit) = match self.backend {
+            Backend::Sqlite => (Some(self.bulk_writes.clone().lock_owned().await), None),
+            // The semaphore is never closed.
+            Backend::Postgres => (None, self.bulk_permits.clone().acquire_owned().await.ok()),
         };
         let write = self.queued_write().await;
         BulkTurn {
             _write: write,
             _bulk: bulk,
+            _permit: permit,
         }
     }
 
@@ -383,13 +427,19 @@ impl Store {
     /// [`MIN_FREE_BYTES`] free on the file system of the database (a full disk fails it even
     /// when SQLite could still reuse space it already holds). The error says which.
     pub async fn check_writable(&self) -> Result<(), StoreError> {
-        query(
+        let probe = query(
             "INSERT INTO health_probe (id, checked_ns) VALUES (1, ?) \
              ON CONFLICT (id) DO UPDATE SET checked_ns = excluded.checked_ns",
         )
         .bind(now().unix_ns())
         .execute(&self.pool)
-        .await?;
+        .await;
+        if let Err(sqlx::Error::PoolTimedOut) = probe
+            && self.backend == Backend::Postgres
+        {
+            return Err(self.why_no_connection().await);
+        }
+        probe?;
         if let Some(free) = self.free_bytes()
             && free < MIN_FREE_BYTES
         {
@@ -404,6 +454,26 @@ impl Store {
             ))));
         }
         Ok(())
+    }
+
+    /// Why no pooled connection came in time: one direct connection attempt (at most 2 s)
+    /// gives the server's or the network's own error (refused, shutting down, starting up);
+    /// if it connects, every pooled connection was busy ([`sqlx::Error::PoolTimedOut`]).
+    async fn why_no_connection(&self) -> StoreError {
+        use sqlx::ConnectOptions as _;
+        use sqlx::Connection as _;
+        let options = self.pool.connect_options();
+        match tokio::time::timeout(Duration::from_secs(2), options.connect()).await {
+            Ok(Err(e)) => StoreError::Database(e),
+            Ok(Ok(conn)) => {
+                let _ = conn.close().await;
+                StoreError::Database(sqlx::Error::PoolTimedOut)
+            }
+            Err(_) => StoreError::Database(sqlx::Error::Io(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "no answer from the PostgreSQL server within 2 s",
+            ))),
+        }
     }
 
     /// Free bytes (for unprivileged users) on the file system that holds the database, when
