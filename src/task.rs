@@ -76,7 +76,11 @@ mod tests {
         let t = std::time::Instant::now();
         // Three threads were all started at once, so the wait never ran to its timeout.
         reserve_blocking_threads(3).await;
-        assert!(t.elapsed() < Duration::from_millis(900), "{:?}", t.elapsed());
+        assert!(
+            t.elapsed() < Duration::from_millis(900),
+            "{:?}",
+            t.elapsed()
+        );
         assert_eq!(blocking(|| 1 + 1).await, Ok(2));
     }
 

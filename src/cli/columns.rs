@@ -144,7 +144,10 @@ pub fn read_stream<E>(
             None => *declined = Some((line, blocks.concat())),
         }
     };
-    take(&[first.get(body_start..).unwrap_or_default()], &mut declined);
+    take(
+        &[first.get(body_start..).unwrap_or_default()],
+        &mut declined,
+    );
     for batch in rest {
         let batch = batch.map_err(Err)?;
         let blocks: Vec<&str> = batch.iter().map(String::as_str).collect();
@@ -498,7 +501,7 @@ mod tests {
         let (h, start) = header(refs[0]).unwrap();
         let rest = vec![Ok(vec![refs[1].to_string()]), Err("gone")];
         let e = read_stream(refs[0], &h, start, rest.into_iter(), s).unwrap_err();
-        assert_eq!(e, Err("gone"));
+        assert!(matches!(e, Err("gone")), "{e:?}");
     }
 
     #[test]

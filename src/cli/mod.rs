@@ -298,7 +298,8 @@ impl StdinBlocks {
         let (send, blocks) = std::sync::mpsc::sync_channel(STDIN_BLOCKS_AHEAD);
         std::thread::spawn(move || {
             let stdin = std::io::stdin().lock();
-            let result = read_blocks_into(stdin, STDIN_NAME, &mut |block| send.send(Ok(block)).is_ok());
+            let result =
+                read_blocks_into(stdin, STDIN_NAME, &mut |block| send.send(Ok(block)).is_ok());
             if let Err(e) = result {
                 let _ = send.send(Err(e));
             }
@@ -332,7 +333,10 @@ impl StdinBlocks {
 
 impl StdinBlocks {
     /// The bookkeeping of one item received (`None`: the sender is gone, the input ended).
-    fn take(&mut self, received: Option<Result<String, CliError>>) -> Option<Result<String, CliError>> {
+    fn take(
+        &mut self,
+        received: Option<Result<String, CliError>>,
+    ) -> Option<Result<String, CliError>> {
         if self.done {
             return None;
         }

@@ -193,10 +193,11 @@ pub fn run(args: &Args) -> Result<(), CliError> {
 /// The CSV header line: the times file's columns, then the output columns.
 fn csv_head(header: &crate::tabular::Header, with_body: bool) -> String {
     let mut head = header.names().join(",");
-    for c in OUTPUT_COLUMNS
-        .iter()
-        .chain(if with_body { &BODY_COLUMNS[..] } else { &[][..] })
-    {
+    for c in OUTPUT_COLUMNS.iter().chain(if with_body {
+        &BODY_COLUMNS[..]
+    } else {
+        &[][..]
+    }) {
         head.push(',');
         head.push_str(c);
     }
@@ -244,14 +245,17 @@ fn stream_csv(
             .map(|&start| {
                 let end = (start + PIECE_ROWS).min(track.len());
                 let points = track.points(start..end)?;
-                track_rows(&rows[start..end], &track.times()[start..end], &points, start)
+                track_rows(
+                    &rows[start..end],
+                    &track.times()[start..end],
+                    &points,
+                    start,
+                )
             })
             .collect();
         for piece in pieces {
             match piece {
-                Ok(text) => stdout
-                    .write_all(&text)
-                    .map_err(StreamError::Output)?,
+                Ok(text) => stdout.write_all(&text).map_err(StreamError::Output)?,
                 Err(e) => {
                     stdout
                         .write_all(b"incomplete")
@@ -273,8 +277,7 @@ fn track_rows(
     points: &[reference::track::TrackPoint],
     first: usize,
 ) -> Result<Vec<u8>, ReferenceError> {
-    let mut out =
-        Vec::with_capacity(points.len() * (150 + rows.first().map_or(0, |r| r.len())));
+    let mut out = Vec::with_capacity(points.len() * (150 + rows.first().map_or(0, |r| r.len())));
     for (k, ((row, p), &instant)) in rows.iter().zip(points).zip(times).enumerate() {
         let geodetic = crate::geodesy::ecef_to_geodetic(p.position_itrf_km).map_err(|source| {
             ReferenceError::Geodesy {
@@ -449,8 +452,7 @@ fn csv_rows(
     samples: &[ReferenceSample],
     body: Option<&[[f64; 3]]>,
 ) -> Vec<u8> {
-    let mut out =
-        Vec::with_capacity(samples.len() * (180 + rows.first().map_or(0, |r| r.len())));
+    let mut out = Vec::with_capacity(samples.len() * (180 + rows.first().map_or(0, |r| r.len())));
     for (k, (row, s)) in rows.iter().zip(samples).enumerate() {
         push_row(
             &mut out,

@@ -150,7 +150,9 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     // parse uploads). A job that exhausts the memory cannot then leave the service without a
     // thread to run the next stage on (a new thread's stack needs memory too).
     if let Err(e) = rayon::ThreadPoolBuilder::new().build_global() {
-        return Err(CliError::Failed(format!("cannot start the compute threads: {e}")));
+        return Err(CliError::Failed(format!(
+            "cannot start the compute threads: {e}"
+        )));
     }
     let blocking_threads = config.workers.workers + RESERVED_REQUEST_THREADS;
     let runtime = tokio::runtime::Builder::new_multi_thread()

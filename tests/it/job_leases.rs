@@ -189,9 +189,7 @@ fn thread_states(pid: u32) -> String {
     };
     let mut lines = Vec::new();
     for task in tasks.flatten() {
-        let read = |name: &str| {
-            std::fs::read_to_string(task.path().join(name)).unwrap_or_default()
-        };
+        let read = |name: &str| std::fs::read_to_string(task.path().join(name)).unwrap_or_default();
         let stat = read("stat");
         let state = stat.rsplit(") ").next().and_then(|s| s.split(' ').next());
         lines.push(format!(

@@ -216,7 +216,9 @@ fn read<'c>(
     for (j, (_, name)) in channel_cols.iter().enumerate() {
         data.channels.push(Channel {
             name: name.clone(),
-            values: joined(&mut parts, |p| std::mem::take(&mut p.numbers[channels_at + j])),
+            values: joined(&mut parts, |p| {
+                std::mem::take(&mut p.numbers[channels_at + j])
+            }),
         });
     }
     let times = time.map(|_| joined(&mut parts, |p| std::mem::take(&mut p.times)));
@@ -235,11 +237,7 @@ fn read<'c>(
         }
     }
     data.reference_direction = dirs;
-    Ok(Input {
-        data,
-        times,
-        lines,
-    })
+    Ok(Input { data, times, lines })
 }
 
 /// Runs the flight calibration of `magcal calibrate`.
@@ -311,7 +309,10 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
 
 /// One column of every part, taken out by `take` and joined in order (the one part's own
 /// vector when there is one).
-fn joined<T: Clone>(parts: &mut [Columns<'_>], take: impl Fn(&mut Columns<'_>) -> Vec<T>) -> Vec<T> {
+fn joined<T: Clone>(
+    parts: &mut [Columns<'_>],
+    take: impl Fn(&mut Columns<'_>) -> Vec<T>,
+) -> Vec<T> {
     match parts {
         [one] => take(one),
         _ => {
@@ -409,7 +410,8 @@ mod tests {
         let head: Vec<&str> = ASTROPI.lines().take(301).collect();
         let points = head.join("\n") + "\n";
         let field = field_table(&points, "astropi.csv", CsvOrJson::Csv).unwrap();
-        let input = read_whole(&field, &ModelOptions::default()).unwrap_or_else(|e| panic!("{e:?}"));
+        let input =
+            read_whole(&field, &ModelOptions::default()).unwrap_or_else(|e| panic!("{e:?}"));
         let names: Vec<&str> = input
             .data
             .channels

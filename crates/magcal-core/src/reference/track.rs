@@ -539,12 +539,19 @@ mod tests {
         let start = t("2026-03-01T00:00:00Z");
         let eph = leo(start, 2);
         let times: Vec<Epoch> = (0..30_000)
-            .map(|k| start.checked_add_ns(60_000_000_000 + k * 100_000_000).unwrap())
+            .map(|k| {
+                start
+                    .checked_add_ns(60_000_000_000 + k * 100_000_000)
+                    .unwrap()
+            })
             .collect();
         let mut walked = Vec::new();
         along_track(&eph, Igrf14::get(), &times, |_, p| walked.push(*p)).unwrap();
         let track = Track::new(&eph, Igrf14::get(), &times);
-        assert!(matches!(track.evaluation(), Evaluation::Interpolated { .. }));
+        assert!(matches!(
+            track.evaluation(),
+            Evaluation::Interpolated { .. }
+        ));
         assert_eq!(track.len(), times.len());
         // Pieces out of order, of uneven sizes, one of them empty.
         for range in [20_000..30_000, 0..1, 1..7_777, 7_777..7_777, 7_777..20_000] {
