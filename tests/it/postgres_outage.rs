@@ -191,6 +191,9 @@ async fn postgres_stopped_under_load_answers_503_stores_every_2xx_and_recovers()
     cluster.run("halt");
     let halted = Instant::now();
     tokio::time::sleep(Duration::from_secs(4)).await;
+    // The server accepts connections before `pg_ctl start -w` returns (it polls): an answer
+    // counts as given during the outage only when it came before the start began.
+    let restarting = Instant::now();
     cluster.run("start");
     let restarted = Instant::now();
     // Load goes on until /healthz has said 200 again, then for another second.
@@ -227,7 +230,7 @@ async fn postgres_stopped_under_load_answers_503_stores_every_2xx_and_recovers()
             assert_unavailable(a);
         }
     }
-    let during = |a: &&Answer| a.sent > halted && a.answered < restarted;
+    let during = |a: &&Answer| a.sent > halted && a.answered < restarting;
     let after = |a: &&Answer| a.sent > restarted && a.answered > restarted;
     for (name, answers, ok) in [
         ("ingest", &ingests, 200),
