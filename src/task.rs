@@ -22,13 +22,109 @@ where
     T: Send + 'static,
     F: FnOnce() -> T + Send + 'static,
 {
-    tokio::task::spawn_blocking(f).await.map_err(|e| {
-        if e.is_panic() {
-            BlockingError::Panicked(panic_message(e.into_panic()))
-        } else {
-            BlockingError::Cancelled
-        }
+    tokio::task::spawn_blocking(f).await.map_err(join_error)
+}
+
+/// A blocking task's failure as a [`BlockingError`].
+fn join_error(e: tokio::task::JoinError) -> BlockingError {
+    if e.is_panic() {
+        BlockingError::Panicked(panic_message(e.into_panic()))
+    } else {
+        BlockingError::Cancelled
+    }
+}
+
+/// How much lower than the rest of the service the ingest threads are scheduled: a nice
+/// value of +4 gives a thread about 40% of the CPU share of one at 0 when both want it.
+const INGEST_NICE: i32 = 4;
+
+/// The threads that parse and pack ingested telemetry: one per core, each at nice
+/// [`INGEST_NICE`]. Many clients uploading at once then queue their CPU work here instead of
+/// each taking a blocking thread of normal priority, so the runtime's threads (short requests
+/// such as a job submission or `/healthz`) find a core at once. `None` when the threads
+/// cannot be made; [`ingest_cpu`] then uses the blocking pool.
+fn ingest_pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .thread_name(|i| format!("magcal-ingest-{i}"))
+            .start_handler(|_| lower_this_threads_priority(INGEST_NICE))
+            .build()
+            .ok()
     })
+    .as_ref()
+}
+
+/// Raises the calling thread's nice value by `by` (on Linux the nice value is per thread);
+/// a refusal leaves the priority as it was, which changes only the latency of others.
+fn lower_this_threads_priority(by: i32) {
+    #[cfg(target_os = "linux")]
+    // SAFETY: `setpriority` with `who = 0` acts on the calling thread and reads no memory.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, 0, by);
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = by;
+}
+
+/// Ingest work started on the ingest threads (see [`spawn_ingest`]).
+pub struct IngestTask<T>(IngestInner<T>);
+
+/// Where the work of an [`IngestTask`] runs.
+enum IngestInner<T> {
+    /// On the ingest threads; the answer comes on the channel.
+    Pool(tokio::sync::oneshot::Receiver<Result<T, String>>),
+    /// On the blocking pool, when the ingest threads could not be made.
+    Blocking(tokio::task::JoinHandle<T>),
+}
+
+impl<T> IngestTask<T> {
+    /// Whether the work has ended (its value can be taken without waiting).
+    pub fn is_finished(&self) -> bool {
+        match &self.0 {
+            IngestInner::Pool(answer) => !answer.is_empty(),
+            IngestInner::Blocking(task) => task.is_finished(),
+        }
+    }
+
+    /// Waits for the work's value; a panic inside it is [`BlockingError::Panicked`].
+    pub async fn join(self) -> Result<T, BlockingError> {
+        match self.0 {
+            IngestInner::Pool(answer) => match answer.await {
+                Ok(result) => result.map_err(BlockingError::Panicked),
+                Err(_) => Err(BlockingError::Cancelled),
+            },
+            IngestInner::Blocking(task) => task.await.map_err(join_error),
+        }
+    }
+}
+
+/// Starts ingest work (parsing, deduplication, block packing) on the ingest threads at a
+/// lower priority at once (pieces of one body run side by side); a panic inside `f` becomes
+/// [`BlockingError::Panicked`] when the task is joined.
+pub fn spawn_ingest<T, F>(f: F) -> IngestTask<T>
+where
+    T: Send + 'static,
+    F: FnOnce() -> T + Send + 'static,
+{
+    let Some(pool) = ingest_pool() else {
+        return IngestTask(IngestInner::Blocking(tokio::task::spawn_blocking(f)));
+    };
+    let (answer, answered) = tokio::sync::oneshot::channel();
+    pool.spawn(move || {
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+        let _ = answer.send(result.map_err(panic_message));
+    });
+    IngestTask(IngestInner::Pool(answered))
+}
+
+/// Runs ingest work on the ingest threads (see [`spawn_ingest`]) and waits for it.
+pub async fn ingest_cpu<T, F>(f: F) -> Result<T, BlockingError>
+where
+    T: Send + 'static,
+    F: FnOnce() -> T + Send + 'static,
+{
+    spawn_ingest(f).join().await
 }
 
 /// Makes tokio's blocking pool start `n` threads now, which then stay idle for the runtime's
@@ -93,5 +189,20 @@ mod tests {
         assert_eq!(err, Err(BlockingError::Panicked("static text".into())));
         let err = blocking(|| -> u8 { std::panic::panic_any(7_u32) }).await;
         assert_eq!(err, Err(BlockingError::Panicked("(no message)".into())));
+    }
+
+    #[cfg(target_os = "linux")]
+    #[tokio::test]
+    async fn ingest_work_runs_at_a_lower_priority_and_maps_a_panic() {
+        // SAFETY: `getpriority` with `who = 0` reads the calling thread's nice value.
+        let nice = || unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+        let ours = nice();
+        let theirs = ingest_cpu(nice).await.unwrap();
+        assert_eq!(theirs, (ours + INGEST_NICE).min(19));
+        assert_eq!(nice(), ours, "the caller's priority is unchanged");
+        assert_eq!(ingest_cpu(|| 6 * 7).await, Ok(42));
+        let err = ingest_cpu(|| -> u8 { panic!("bad piece {}", 4) }).await;
+        assert_eq!(err, Err(BlockingError::Panicked("bad piece 4".into())));
+        assert_eq!(ingest_cpu(|| 1).await, Ok(1), "the pool survives a panic");
     }
 }

@@ -186,8 +186,8 @@ async fn ingest_telemetry(
 /// [`PIECE_BYTES`](crate::telemetry::csv_chunks::PIECE_BYTES).
 const CSV_PIECES_IN_FLIGHT: usize = 3;
 
-/// A piece of a CSV body being parsed on the blocking pool.
-type Parsing = tokio::task::JoinHandle<Result<CsvChunk, TelemetryError>>;
+/// A piece of a CSV body being parsed on the ingest threads.
+type Parsing = crate::task::IngestTask<Result<CsvChunk, TelemetryError>>;
 
 /// Takes the result of the oldest piece in flight (the order they were cut in).
 async fn accept_oldest(
@@ -197,11 +197,12 @@ async fn accept_oldest(
     let Some(task) = in_flight.pop_front() else {
         return Ok(());
     };
-    let parsed = task.await.map_err(|e| {
-        ApiError::from(if e.is_panic() {
-            BlockingError::Panicked("parsing a CSV piece".into())
-        } else {
-            BlockingError::Cancelled
+    let parsed = task.join().await.map_err(|e| {
+        ApiError::from(match e {
+            BlockingError::Panicked(m) => {
+                BlockingError::Panicked(format!("parsing a CSV piece: {m}"))
+            }
+            cancelled => cancelled,
         })
     })?;
     ingest
@@ -275,9 +276,9 @@ async fn read_csv(body: Body, limit: u64) -> Result<TelemetryBatch, ApiError> {
     ingest.into_batch().map_err(bad)
 }
 
-/// Starts parsing a piece on the blocking pool.
+/// Starts parsing a piece on the ingest threads (at a lower priority than requests).
 fn spawn_piece(piece: CsvPiece) -> Parsing {
-    tokio::task::spawn_blocking(move || piece.parse())
+    crate::task::spawn_ingest(move || piece.parse())
 }
 
 /// Parses an NDJSON body line by line as it streams in.

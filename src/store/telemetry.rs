@@ -342,7 +342,7 @@ impl Store {
     }
 
     /// [`Self::insert_telemetry_with_aux`] for a batch the caller hands over: the sorting,
-    /// deduplication and block encoding run on the blocking pool (they are CPU work of the
+    /// deduplication and block encoding run on the ingest threads (`task::spawn_ingest`: CPU work of the
     /// order of the parsing), and the batch is freed there; then the write as there.
     pub async fn insert_telemetry_batch(
         &self,
@@ -355,15 +355,16 @@ impl Store {
             let mut conn = self.pool().acquire().await?;
             Some(Dictionary::load(&mut conn, sensor_key).await?)
         };
-        let task = tokio::task::spawn_blocking(move || {
-            prepare_owned(sensor_key, batch, dictionary.as_ref())
-        });
+        let task =
+            crate::task::ingest_cpu(move || prepare_owned(sensor_key, batch, dictionary.as_ref()));
         let prepared = match task.await {
             Ok(prepared) => prepared?,
             // As if `prepare` had run here: its panic is this task's.
-            Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+            Err(crate::task::BlockingError::Panicked(m)) => panic!("{m}"),
             // Cancelled: only when the runtime shuts down, the pool with it.
-            Err(_) => return Err(StoreError::Database(sqlx::Error::PoolClosed)),
+            Err(crate::task::BlockingError::Cancelled) => {
+                return Err(StoreError::Database(sqlx::Error::PoolClosed));
+            }
         };
         let counts = self.write_prepared(std::slice::from_ref(&prepared)).await?;
         counts
