@@ -6,6 +6,10 @@
 //! this route re-bins it to at most N entries per array (default [`DEFAULT_POINTS`], 1 to
 //! [`TIME_BINS`]). A version without a stored series (stored before series existed, or whose
 //! series could not be computed) is a 404.
+//!
+//! A vector version (method `vector`) also has the residual along each body axis against
+//! time ([`crate::calibration::axis_residuals`], member `body_axes`, re-binned the same way;
+//! `null` for other versions and for vector versions stored before the per-axis series).
 
 use axum::Json;
 use axum::extract::{Path, Query, State};
@@ -17,6 +21,7 @@ use utoipa_axum::routes;
 use super::auth;
 use super::error::ErrorBody;
 use super::{ApiError, AppState};
+use crate::calibration::axis_residuals::{AxisResidualSeries, AxisStats};
 use crate::calibration::residuals::{
     Bin, Histogram, HistogramBin, ResidualError, ResidualSeries, Stats, TIME_BINS,
 };
@@ -131,6 +136,65 @@ pub struct ResidualHistograms {
     pub after: ResidualHistogram,
 }
 
+/// Mean, min, max and RMS of one body axis' residual over the samples of a bin, nT.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct AxisResidualStats {
+    /// Mean, nT (weighted by the samples).
+    pub mean: f64,
+    /// Smallest value, nT.
+    pub min: f64,
+    /// Largest value, nT.
+    pub max: f64,
+    /// Root mean square, nT: over all bins, sqrt(Σ samples·rms² / Σ samples) is the RMS over
+    /// every sample (the version's `vector.residual_rms_nt`).
+    pub rms: f64,
+}
+
+impl From<AxisStats> for AxisResidualStats {
+    fn from(s: AxisStats) -> Self {
+        Self {
+            mean: s.mean,
+            min: s.min,
+            max: s.max,
+            rms: s.rms,
+        }
+    }
+}
+
+/// A time bin of the per-axis residuals: the samples with `start <= time < end`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct AxisResidualTimeBin {
+    /// Start of the bin (inclusive), RFC 3339 UTC.
+    #[schema(format = DateTime)]
+    pub start: String,
+    /// End of the bin (exclusive), RFC 3339 UTC.
+    #[schema(format = DateTime)]
+    pub end: String,
+    /// Samples in the bin (at least 1: empty bins are left out).
+    pub samples: u64,
+    /// Residual along the body x axis, nT.
+    pub x: AxisResidualStats,
+    /// Residual along the body y axis, nT.
+    pub y: AxisResidualStats,
+    /// Residual along the body z axis, nT.
+    pub z: AxisResidualStats,
+}
+
+/// The residual of a vector version along each body axis against time: the calibrated field
+/// in the body frame minus the reference, `C E − Q b − Σ_j Q c_j (x_j − reference_j) −
+/// (R + δt Ṙ)` (the version's `vector` member), over the samples the fit used (its rejected
+/// outliers left out).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct BodyAxisResiduals {
+    /// Samples binned.
+    pub samples: u64,
+    /// Samples left out because a value was not finite.
+    pub skipped: u64,
+    /// The time bins, in time order (the same bin edges as `bins` when no sample is an
+    /// outlier).
+    pub bins: Vec<AxisResidualTimeBin>,
+}
+
 /// The scalar residuals of a version before and after calibration, binned by time, by dipole
 /// latitude and as histograms; every array has at most `points` entries.
 #[derive(Debug, Serialize, ToSchema)]
@@ -153,6 +217,9 @@ pub struct ResidualSeriesView {
     pub latitude_bins: Vec<ResidualLatitudeBin>,
     /// Histograms of both residuals over all samples.
     pub histogram: ResidualHistograms,
+    /// A vector version's residual along each body axis against time; `null` for other
+    /// methods (and vector versions stored before the per-axis series).
+    pub body_axes: Option<BodyAxisResiduals>,
 }
 
 /// The residual series of a version, re-binned to at most `points` entries per array.
@@ -162,6 +229,9 @@ pub struct ResidualSeriesView {
 /// (b, D) alone (b0 at the channels' reference values and D0: the channel terms and the
 /// external field are not applied). Re-binning merges consecutive stored bins: the mean is
 /// weighted by the samples, min and max are those of the merged bins, samples are summed.
+/// A vector version also has `body_axes`: the residual along each body axis against time
+/// (mean, min, max and RMS per bin; the RMS over the bins is its `vector.residual_rms_nt`),
+/// `null` for every other version.
 #[utoipa::path(
     get,
     path = "/satellites/{sat}/sensors/{sensor}/calibrations/{version}/residuals",
@@ -173,7 +243,7 @@ pub struct ResidualSeriesView {
         ResidualQuery,
     ),
     responses(
-        (status = 200, description = "The binned residuals.", body = ResidualSeriesView),
+        (status = 200, description = "The binned residuals (with `body_axes` for a vector version).", body = ResidualSeriesView),
         (status = 400, description = "`version` or `points` is not an integer.", body = ErrorBody),
         (status = 404, description = "No such satellite, sensor or version, or the version has no residual series (stored before series were computed).", body = ErrorBody),
         (status = 422, description = "`points` is below 1 or above 2000.", body = ErrorBody),
@@ -196,7 +266,7 @@ async fn get_residuals(
     let sensor = state.store.sensor(&sat, &sensor).await?;
     // A stored series implies its version (foreign key): the version document is read only
     // to tell "no such version" from "no series".
-    let Some(bytes) = state
+    let Some(stored) = state
         .store
         .calibration_residuals(sensor.key, version)
         .await?
@@ -208,11 +278,50 @@ async fn get_residuals(
             sensor.satellite_id, sensor.id
         )));
     };
-    let series = ResidualSeries::from_bytes(&bytes)
-        .map_err(|e| StoreError::Corrupt(format!("version {version}: {e}")))?;
-    let view = build(&series, points, (sensor.satellite_id, sensor.id, version))
-        .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
+    let corrupt = |e: ResidualError| StoreError::Corrupt(format!("version {version}: {e}"));
+    let series = ResidualSeries::from_bytes(&stored.series).map_err(corrupt)?;
+    let axes = stored
+        .axes
+        .as_deref()
+        .map(AxisResidualSeries::from_bytes)
+        .transpose()
+        .map_err(corrupt)?;
+    let unprocessable = |e: ResidualError| ApiError::Unprocessable(e.to_string());
+    let mut view =
+        build(&series, points, (sensor.satellite_id, sensor.id, version)).map_err(unprocessable)?;
+    view.body_axes = axes
+        .map(|a| body_axes(&a, points))
+        .transpose()
+        .map_err(unprocessable)?;
     Ok(Json(view))
+}
+
+/// The per-axis answer from its stored series.
+fn body_axes(
+    series: &AxisResidualSeries,
+    points: usize,
+) -> Result<BodyAxisResiduals, ResidualError> {
+    let rfc3339 = |ns: i64| Epoch::from_unix_ns(ns).to_rfc3339();
+    let bins = series
+        .time_bins(points)?
+        .into_iter()
+        .map(|t| {
+            let [x, y, z] = t.bin.axes.map(AxisResidualStats::from);
+            AxisResidualTimeBin {
+                start: rfc3339(t.start_ns),
+                end: rfc3339(t.end_ns),
+                samples: t.bin.samples,
+                x,
+                y,
+                z,
+            }
+        })
+        .collect();
+    Ok(BodyAxisResiduals {
+        samples: series.samples(),
+        skipped: series.skipped,
+        bins,
+    })
 }
 
 /// The answer for version `version` of `satellite`/`sensor` from its stored series.
@@ -281,5 +390,6 @@ fn build(
             before: histogram(before, &series.histogram_before),
             after: histogram(after, &series.histogram_after),
         },
+        body_axes: None,
     })
 }

@@ -304,7 +304,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         ..Options::default()
     };
     let sample_count = times.len();
-    let (calibration, flight_result, vector_result, residuals) =
+    let (calibration, flight_result, vector_result, (residuals, axis_residuals)) =
         blocking(move || -> Result<_, String> {
             faults.blocking_stage();
             faults.calibration_stage();
@@ -322,13 +322,13 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                         latitudes.values(),
                         &r.calibration,
                     );
-                    (r.calibration.clone(), Some(r), None, residuals)
+                    (r.calibration.clone(), Some(r), None, (residuals, None))
                 }
                 Input::Plain(samples) => {
                     let c = calibration::calibrate(samples, noise, &options)
                         .map_err(|e| e.to_string())?;
                     let residuals = residuals::series(&times, samples, latitudes.values(), &c);
-                    (c, None, None, residuals)
+                    (c, None, None, (residuals, None))
                 }
                 Input::Vector(prepared) => {
                     let r = vector::fit(prepared, noise, &options)?;
@@ -338,7 +338,8 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                         &prepared.latitudes,
                         &r.calibration,
                     );
-                    (r.calibration.clone(), None, Some(r), residuals)
+                    let axes = vector::axis_series(prepared, &r);
+                    (r.calibration.clone(), None, Some(r), (residuals, axes))
                 }
             };
             Ok((calibration, flight_result, vector_result, residuals))
@@ -381,6 +382,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
         end: job.end,
         body,
         residuals,
+        axis_residuals,
     };
     let version = complete(ctx, &new).await?;
     timer.lap("store");

@@ -4,9 +4,13 @@
 //!
 //! The residual series stored with the version is that of its (b, D) on the samples used
 //! (as for the flight model, [`super::residuals`]): |(I + D) E − b| − |R|, which the rotation
-//! does not change.
+//! does not change. Beside it, [`axis_series`]: the residual along each body axis
+//! ([`VectorCalibration::body_residual`]) on the samples the fit used (its outliers left out),
+//! binned by time ([`crate::calibration::axis_residuals`]).
 
+use crate::calibration::axis_residuals::AxisAccumulator;
 use crate::calibration::flight::Channel;
+use crate::calibration::vector::reference_rate;
 use crate::calibration::{
     Noise, Options, Sample, VectorCalibration, VectorData, VectorOptions, VectorSample,
     calibrate_vector,
@@ -104,4 +108,64 @@ pub(super) fn fit(
 ) -> Result<VectorCalibration, String> {
     calibrate_vector(&prepared.data, noise, options, &prepared.options)
         .map_err(|e| format!("vector fit: {e}"))
+}
+
+/// The stored form of the per-axis residual series of `result` over the samples of
+/// `prepared` that the fit used (its rejected outliers left out: the RMS of each axis over the
+/// series is then the version's `residual_rms_nt`); `None` (logged) when there are none.
+pub(super) fn axis_series(prepared: &Prepared, result: &VectorCalibration) -> Option<Vec<u8>> {
+    let data = &prepared.data;
+    let n = data.samples.len();
+    let (Some(first), Some(last)) = (prepared.times.first(), prepared.times.last()) else {
+        return None;
+    };
+    if prepared.times.len() != n {
+        tracing::warn!(
+            samples = n,
+            times = prepared.times.len(),
+            "per-axis residual series not computed: the inputs do not line up"
+        );
+        return None;
+    }
+    let mut used = vec![true; n];
+    for &k in &result.calibration.rejected_indices {
+        if let Some(u) = used.get_mut(k) {
+            *u = false;
+        }
+    }
+    // The channels in the order of the estimates.
+    let channels: Vec<Option<&Channel>> = result
+        .aux
+        .iter()
+        .map(|a| data.channels.iter().find(|c| c.name == a.name))
+        .collect();
+    let rates = if result.time_shift_s.is_some() && data.time_s.len() == n {
+        let body: Vec<[f64; 3]> = data.samples.iter().map(|s| s.reference_body).collect();
+        reference_rate(&body, &data.time_s)
+    } else {
+        Vec::new()
+    };
+    let mut acc = AxisAccumulator::new(first.unix_ns(), last.unix_ns());
+    let mut aux = vec![0.0; channels.len()];
+    for (k, s) in data.samples.iter().enumerate() {
+        if !used[k] {
+            continue;
+        }
+        for (value, (c, term)) in aux.iter_mut().zip(channels.iter().zip(&result.aux)) {
+            *value = c
+                .and_then(|c| c.values.get(k).copied())
+                .unwrap_or(term.reference);
+        }
+        let rate = rates.get(k).copied().unwrap_or([0.0; 3]);
+        let r = result.body_residual(&s.measured, &s.reference_body, &rate, &aux);
+        acc.push(prepared.times[k].unix_ns(), r);
+    }
+    let series = acc.finish();
+    if series.skipped > 0 {
+        tracing::warn!(
+            skipped = series.skipped,
+            "per-axis residual series: samples with a value that is not finite left out"
+        );
+    }
+    Some(series.to_bytes())
 }

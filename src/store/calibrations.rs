@@ -119,6 +119,10 @@ pub struct NewCalibration {
     /// The stored form of its residual series
     /// ([`crate::calibration::residuals::ResidualSeries::to_bytes`]), if computed.
     pub residuals: Option<Vec<u8>>,
+    /// The stored form of the per-axis residual series of a vector version
+    /// ([`crate::calibration::axis_residuals::AxisResidualSeries::to_bytes`]), stored with
+    /// `residuals` (not without it).
+    pub axis_residuals: Option<Vec<u8>>,
 }
 
 /// A stored version.
@@ -365,7 +369,14 @@ pub(crate) async fn insert_version(
     .execute(&mut **tx)
     .await?;
     if let Some(series) = &c.residuals {
-        super::residuals::insert(tx, c.sensor_key, version, series).await?;
+        super::residuals::insert(
+            tx,
+            c.sensor_key,
+            version,
+            series,
+            c.axis_residuals.as_deref(),
+        )
+        .await?;
     }
     record_event(
         tx,

@@ -45,6 +45,7 @@ use sqlx::any::AnyPoolOptions;
 use sqlx::migrate::{Migration, MigrationType, Migrator};
 use sqlx::{AnyPool, SqlSafeStr};
 
+pub use residuals::StoredResiduals;
 pub use sql::Backend;
 pub(crate) use sql::{Lock, lock_named, query, query_as, query_scalar};
 
@@ -564,6 +565,11 @@ const POSTGRES_MIGRATIONS: &[(i64, &str, &str)] = &[
         "attitudes",
         include_str!("../../migrations/postgres/0002_attitudes.sql"),
     ),
+    (
+        3,
+        "axis residuals",
+        include_str!("../../migrations/postgres/0003_axis_residuals.sql"),
+    ),
 ];
 
 /// The SQLite schema migrations, embedded from `migrations/sqlite/` (numbered, applied in
@@ -643,6 +649,11 @@ const SQLITE_MIGRATIONS: &[(i64, &str, &str)] = &[
         18,
         "attitudes",
         include_str!("../../migrations/sqlite/0018_attitudes.sql"),
+    ),
+    (
+        19,
+        "axis residuals",
+        include_str!("../../migrations/sqlite/0019_axis_residuals.sql"),
     ),
 ];
 

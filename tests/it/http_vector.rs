@@ -16,7 +16,7 @@ use serde_json::{Value, json};
 
 /// The simulated vector data set: 1 h at 2 s, tumbling, 20 nT of sensor noise, 2 arcsec of
 /// star-tracker noise.
-fn dataset() -> vector::VectorDataset {
+pub(crate) fn dataset() -> vector::VectorDataset {
     let mut s = Settings::default();
     s.orbit.duration_s = 3600.0;
     s.orbit.step_s = 2.0;
@@ -29,7 +29,7 @@ fn dataset() -> vector::VectorDataset {
     vector::pass(&s, &case).unwrap()
 }
 
-fn nums(v: &Value) -> Vec<f64> {
+pub(crate) fn nums(v: &Value) -> Vec<f64> {
     v.as_array()
         .unwrap_or_else(|| panic!("not an array: {v}"))
         .iter()
@@ -38,7 +38,7 @@ fn nums(v: &Value) -> Vec<f64> {
 }
 
 /// The first and last sample instants of the telemetry CSV.
-fn span(telemetry: &str) -> (String, String) {
+pub(crate) fn span(telemetry: &str) -> (String, String) {
     let times: Vec<&str> = telemetry
         .lines()
         .skip(1)
@@ -48,7 +48,7 @@ fn span(telemetry: &str) -> (String, String) {
 }
 
 /// The end of a window that includes `last` (1 ns after it).
-fn after(last: &str) -> String {
+pub(crate) fn after(last: &str) -> String {
     magcal::time::Epoch::parse_rfc3339(last)
         .unwrap()
         .checked_add_ns(1)
@@ -57,7 +57,11 @@ fn after(last: &str) -> String {
 }
 
 /// Creates `sat/mag` (σ 20 nT) and uploads the telemetry and the OEM.
-async fn upload_telemetry_and_orbit(server: &TestServer, sat: &str, d: &vector::VectorDataset) {
+pub(crate) async fn upload_telemetry_and_orbit(
+    server: &TestServer,
+    sat: &str,
+    d: &vector::VectorDataset,
+) {
     server.create_sensor(sat, "mag", Some(20.0)).await;
     let (s, r) = server
         .post_body(

@@ -37,6 +37,7 @@ fn calibration(sensor_key: i64) -> NewCalibration {
         end: Epoch::from_unix_ns(1_000_000_000),
         body,
         residuals: None,
+        axis_residuals: None,
     }
 }
 

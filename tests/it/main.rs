@@ -36,6 +36,7 @@ mod http_ops;
 mod http_schedules;
 mod http_telemetry_aux;
 mod http_vector;
+mod http_vector_residuals;
 mod igrf;
 mod job_claims;
 mod job_leases;

@@ -1,11 +1,13 @@
 // The residual plots of a version: the scalar residual |B| − |R| before and after calibration
 // against time and against magnetic latitude (bin means with min–max bands), and the
-// distribution of each as a histogram panel of its own.
+// distribution of each as a histogram panel of its own; for a vector version, the residual
+// along each body axis against time (`body_axes` of the series).
 
 import { h, num, errorBox } from "./dom.js";
 import { linePlot, histogram } from "./plot.js";
 
 const SERIES = [["before", "before calibration", 0], ["after", "after calibration", 1]];
+const AXES = [["x", "body x", 0], ["y", "body y", 1], ["z", "body z", 2]];
 
 /**
  * One histogram panel per residual, each over its own range: the service bins each residual
@@ -82,4 +84,59 @@ function rms(bins, key) {
     n += w;
   }
   return Math.sqrt(s / n);
+}
+
+/**
+ * Draws the per-axis residuals of a vector version into `section` (three series against time:
+ * the bin means of body x, y and z) once `series` resolves; `series` as for residualPlots.
+ */
+export async function axisPlots(section, series, ctx) {
+  const empty = (text) => {
+    section.lastChild.remove();
+    section.append(h("p", { class: "empty", id: "no-axis-residuals" }, text));
+  };
+  if (series === null) {
+    empty("No residual series for this version (it was stored before the service kept them, or they could not be computed).");
+    return;
+  }
+  let data;
+  try {
+    data = await series;
+  } catch (e) {
+    if (!ctx.alive()) return;
+    section.lastChild.remove();
+    section.append(errorBox(e.message));
+    return;
+  }
+  if (!ctx.alive()) return;
+  const axes = data.body_axes;
+  if (!axes) {
+    empty("No per-axis residual series for this version (it was stored before the service kept them).");
+    return;
+  }
+  if (axes.bins.length === 0) {
+    empty("The per-axis residual series is empty.");
+    return;
+  }
+  section.lastChild.remove();
+  const t = (b) => (Date.parse(b.start) + Date.parse(b.end)) / 2;
+  const lines = AXES.map(([key, name, index]) => ({
+    name, index, points: axes.bins.map((b) => ({ x: t(b), y: b[key].mean })),
+  }));
+  const rms = AXES.map(([key]) => {
+    let s = 0;
+    let n = 0;
+    for (const b of axes.bins) {
+      s += b.samples * b[key].rms * b[key].rms;
+      n += b.samples;
+    }
+    return Math.sqrt(s / n);
+  });
+  section.append(
+    h("p", { class: "hint" }, `${axes.bins.length} bins of ${axes.samples} samples (the outliers the fit rejected left out); lines are the bin means of calibrated − reference along each body axis.`),
+    h("div", { class: "plots" },
+      h("figure", { id: "axis-residual-plot", "data-axes": "x y z" },
+        linePlot({ title: "Residual per body axis against time", xLabel: "time (UTC)", yLabel: "calibrated − reference (nT)", time: true }, lines))),
+    h("p", { class: "hint", id: "axis-rms", "data-rms": rms.join(" ") },
+      `RMS over the samples: x ${num(rms[0], 4)} nT, y ${num(rms[1], 4)} nT, z ${num(rms[2], 4)} nT.`));
 }

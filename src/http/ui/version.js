@@ -4,7 +4,7 @@
 import * as api from "./api.js";
 import { h, badge, num, when, loading, table, errorBox, rendered } from "./dom.js";
 import { NAMES, UNITS, values, compare } from "./params.js";
-import { residualPlots } from "./residuals.js";
+import { residualPlots, axisPlots } from "./residuals.js";
 
 export const NAV = "fleet";
 
@@ -228,9 +228,14 @@ export async function render(root, { sat, sensor, version }, ctx) {
     parametersTable(v, force), extraParameters(v), vectorFit(v)));
   const residuals = h("section", { class: "card", id: "residuals" }, h("h2", {}, "Scalar residual |B| − |R|"), loading());
   root.append(residuals);
+  // A vector version: the residual along each body axis against time.
+  const axes = v.vector
+    ? h("section", { class: "card", id: "axis-residuals" }, h("h2", {}, "Residual per body axis"), loading())
+    : null;
+  if (axes) root.append(axes);
   root.append(diagnostics(v));
   root.append(history(v));
   root.append(exportsSection(v, base));
-  await residualPlots(residuals, series, ctx);
+  await Promise.all([residualPlots(residuals, series, ctx), axes ? axisPlots(axes, series, ctx) : null]);
   if (ctx.alive()) rendered(root, "version");
 }

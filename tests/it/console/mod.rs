@@ -3,8 +3,11 @@
 //! the console (`quick_start`), what a role is offered and what a revoked token gets (`roles`).
 //! The browser tests write the screenshots of `docs/screenshots/`. On a loaded database (1000
 //! versions, [`seed`]): the list's summary form and paging, and every page rendered (`loaded`).
+//! Without a browser, [`node`] renders a page's own modules in Node on a minimal DOM (the
+//! vector version page, `http_vector_residuals`).
 
 mod browser;
+pub mod node;
 mod loaded;
 mod quick_start;
 mod roles;

@@ -26,6 +26,7 @@ use std::fmt;
 use std::str::FromStr;
 
 pub mod auto;
+pub mod axis_residuals;
 pub mod diagnostics;
 pub mod flight;
 pub mod halves;

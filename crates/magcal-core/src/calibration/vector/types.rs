@@ -116,6 +116,35 @@ impl VectorCalibration {
         }
         p
     }
+
+    /// The residual of one sample along the body axes, nT: the calibrated field in the body
+    /// frame minus the reference, `C E − Q b − Σ_j Q c_j (x_j − x_j,ref) − (R + δt Ṙ)`, whose
+    /// RMS over the samples the fit used is `residual_rms_nt`. `aux_values[j]` is the value of
+    /// channel `aux[j]` at the sample (missing values count as the reference), `rate_body` is
+    /// Ṙ (nT/s, [`super::reference_rate`]; not used without a time shift).
+    pub fn body_residual(
+        &self,
+        measured: &[f64; 3],
+        reference_body: &[f64; 3],
+        rate_body: &[f64; 3],
+        aux_values: &[f64],
+    ) -> [f64; 3] {
+        let d = &self.calibration.d;
+        let b = &self.calibration.bias;
+        let mut a: [f64; 3] = std::array::from_fn(|i| {
+            measured[i] + (0..3).map(|j| d[i][j] * measured[j]).sum::<f64>() - b[i]
+        });
+        for (term, x) in self.aux.iter().zip(aux_values) {
+            for i in 0..3 {
+                a[i] -= term.bias_nt_per_unit[i] * (x - term.reference);
+            }
+        }
+        let dt = self.time_shift_s.unwrap_or(0.0);
+        let q = &self.rotation;
+        std::array::from_fn(|i| {
+            (0..3).map(|j| q[i][j] * a[j]).sum::<f64>() - reference_body[i] - dt * rate_body[i]
+        })
+    }
 }
 
 /// Why a vector calibration cannot be computed.

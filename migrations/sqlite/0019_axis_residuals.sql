@@ -1,0 +1,6 @@
+-- magcal store, version 19: the per-axis residual series of a vector version (method
+-- `vector`), beside its scalar series: the residual along each body axis against time, for the
+-- console's plot (`GET .../calibrations/{version}/residuals`, member `body_axes`). NULL for
+-- every other version and for vector versions stored before this migration.
+-- Little-endian bytes, "MCAR" format 1 (see `crates/magcal-core/src/calibration/axis_residuals.rs`).
+ALTER TABLE calibration_residuals ADD COLUMN axes BLOB;
