@@ -62,6 +62,12 @@ pub struct SubmitJob {
     /// (`serve --tle-max-age-days`, 3).
     #[schema(minimum = 0, maximum = 365, example = 3)]
     pub tle_max_age_days: Option<f64>,
+    /// Estimate the time shift δt of the magnetometer's time tags (the sample tagged t was
+    /// taken at t + δt) with the vector fit; the version's `vector` member then has
+    /// `time_shift_s` and `time_shift_sigma3_s`. Needs `method` `vector` (422 otherwise).
+    /// Absent: `false`.
+    #[schema(example = false)]
+    pub time_shift: Option<bool>,
 }
 
 /// A job as returned by the API.
@@ -89,6 +95,8 @@ pub struct JobView {
     pub model: Option<JobModel>,
     /// Days on either side of a TLE's epoch that a TLE serves (`null`: the service default).
     pub tle_max_age_days: Option<f64>,
+    /// Whether the vector fit estimates the time shift of the time tags.
+    pub time_shift: bool,
     /// `queued`, `running`, `succeeded`, `failed` or `cancelled`.
     pub status: JobStatus,
     /// Fraction done, 0 to 1.
@@ -131,6 +139,7 @@ impl From<Job> for JobView {
             fit: j.fit,
             model: j.model,
             tle_max_age_days: j.tle_max_age_days,
+            time_shift: j.time_shift,
             status: j.status,
             progress: j.progress,
             stage: j.stage,
@@ -153,6 +162,17 @@ pub(super) fn check_tle_max_age(days: Option<f64>) -> Result<(), ApiError> {
             "tle_max_age_days: {d} is not in (0, 365] days"
         ))),
         _ => Ok(()),
+    }
+}
+
+/// Checks a job's or schedule's `time_shift` (422 when asked for with a method other than
+/// `vector`); returns it.
+pub(super) fn check_time_shift(method: Method, time_shift: Option<bool>) -> Result<bool, ApiError> {
+    match time_shift {
+        Some(true) if method != Method::Vector => Err(ApiError::Unprocessable(format!(
+            "time_shift: the time shift is estimated by the vector fit only (method vector, not {method})"
+        ))),
+        t => Ok(t.unwrap_or(false)),
     }
 }
 
@@ -204,7 +224,7 @@ pub(super) async fn check_model(
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "`end` is not after `start`, an unknown `method` or `fit`, or an invalid `model`: a name twice, `max_magnetic_latitude_deg` not in (0, 90], an `index:NAME` with no stored index NAME, a method other than `consistent` (or, for `vector`, a member other than `aux`).", body = ErrorBody),
+        (status = 422, description = "`end` is not after `start`, an unknown `method` or `fit`, or an invalid `model`: a name twice, `max_magnetic_latitude_deg` not in (0, 90], an `index:NAME` with no stored index NAME, a method other than `consistent` (or, for `vector`, a member other than `aux`); `time_shift: true` with a method other than `vector`.", body = ErrorBody),
     )
 )]
 async fn submit_job(
@@ -223,6 +243,7 @@ async fn submit_job(
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
     check_model(&state, method, body.model.as_ref()).await?;
     check_tle_max_age(body.tle_max_age_days)?;
+    let time_shift = check_time_shift(method, body.time_shift)?;
     gate.commit()?;
     let job = state
         .store
@@ -234,6 +255,7 @@ async fn submit_job(
             fit: fit.as_str().into(),
             model: body.model,
             tle_max_age_days: body.tle_max_age_days,
+            time_shift,
         })
         .await?;
     state.jobs.wake();

@@ -80,6 +80,9 @@ pub struct CreateSchedule {
     /// As `tle_max_age_days` of `POST /jobs`, for the jobs it queues.
     #[schema(minimum = 0, maximum = 365, example = 3)]
     pub tle_max_age_days: Option<f64>,
+    /// As `time_shift` of `POST /jobs` (needs `method` `vector`), for the jobs it queues.
+    #[schema(example = false)]
+    pub time_shift: Option<bool>,
 }
 
 /// One due time of a schedule as returned by the API.
@@ -130,6 +133,8 @@ pub struct ScheduleView {
     /// Days on either side of a TLE's epoch that a TLE serves its jobs (`null`: the service
     /// default).
     pub tle_max_age_days: Option<f64>,
+    /// Whether its (vector) jobs estimate the time shift of the time tags.
+    pub time_shift: bool,
     /// The next due time after now, RFC 3339 (`null` if the expression matches no later
     /// instant).
     #[schema(format = DateTime)]
@@ -185,6 +190,7 @@ fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView 
         min_samples: schedule.min_samples,
         model: schedule.model,
         tle_max_age_days: schedule.tle_max_age_days,
+        time_shift: schedule.time_shift,
     }
 }
 
@@ -202,7 +208,7 @@ fn view(schedule: Schedule, runs: Vec<ScheduleRun>, now: Epoch) -> ScheduleView 
         (status = 404, description = "No such satellite or sensor.", body = ErrorBody),
         (status = 413, description = "The body exceeds the configured limit.", body = ErrorBody),
         (status = 415, description = "Not `Content-Type: application/json`.", body = ErrorBody),
-        (status = 422, description = "An invalid cron expression or one that never fires again, `window_s` out of range, `min_samples` below 1, an unknown `method` or `fit`, or an invalid `model` (as for `POST /jobs`).", body = ErrorBody),
+        (status = 422, description = "An invalid cron expression or one that never fires again, `window_s` out of range, `min_samples` below 1, an unknown `method` or `fit`, or an invalid `model` or `time_shift` (as for `POST /jobs`).", body = ErrorBody),
     )
 )]
 async fn create_schedule(
@@ -237,6 +243,7 @@ async fn create_schedule(
     let sensor = state.store.sensor(&body.satellite, &body.sensor).await?;
     super::jobs::check_model(&state, method, body.model.as_ref()).await?;
     super::jobs::check_tle_max_age(body.tle_max_age_days)?;
+    let time_shift = super::jobs::check_time_shift(method, body.time_shift)?;
     gate.commit()?;
     let schedule = state
         .store
@@ -250,6 +257,7 @@ async fn create_schedule(
                 min_samples: body.min_samples,
                 model: body.model,
                 tle_max_age_days: body.tle_max_age_days,
+                time_shift,
             },
             now,
         )

@@ -157,6 +157,12 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
     };
 
     let model = job.model.clone();
+    if job.time_shift && !is_vector {
+        return Err(Stop::Failed(format!(
+            "time_shift needs method vector, not {method}"
+        )));
+    }
+    let time_shift = job.time_shift;
     if let (true, Some(m)) = (is_vector, &model) {
         m.check_vector().map_err(Stop::Failed)?;
     }
@@ -273,7 +279,7 @@ pub(crate) async fn run(ctx: &JobContext<'_>, job: &Job) -> Result<i64, Stop> {
                 latitudes.values(),
                 &flight_channels,
                 &body,
-                vector_model.as_ref(),
+                (vector_model.as_ref(), time_shift),
             )?;
             Ok((
                 Input::Vector(Box::new(prepared)),

@@ -12,8 +12,8 @@ use crate::calibration::axis_residuals::AxisAccumulator;
 use crate::calibration::flight::Channel;
 use crate::calibration::vector::reference_rate;
 use crate::calibration::{
-    Noise, Options, Sample, VectorCalibration, VectorData, VectorOptions, VectorSample,
-    calibrate_vector,
+    Noise, Options, Sample, VectorCalibration, VectorData, VectorError, VectorOptions,
+    VectorSample, calibrate_vector,
 };
 use crate::store::JobModel;
 use crate::time::Epoch;
@@ -36,14 +36,16 @@ pub(super) struct Prepared {
 }
 
 /// The samples of the window (`samples[k]` at `times[k]`, dipole latitude `latitudes[k]`,
-/// channel values `channels[c].values[k]`) that have a body-frame reference in `body`.
+/// channel values `channels[c].values[k]`) that have a body-frame reference in `body`; with
+/// `time_shift`, the fit estimates the time shift of the time tags (and gets the samples'
+/// instants, in seconds from the first one used).
 pub(super) fn prepare(
     samples: &[Sample],
     times: &[Epoch],
     latitudes: &[f32],
     channels: &[Channel],
     body: &BodyField,
-    model: Option<&JobModel>,
+    (model, time_shift): (Option<&JobModel>, bool),
 ) -> Result<Prepared, String> {
     let n = samples.len();
     if times.len() != n || latitudes.len() != n || body.field_body_nt.len() != n {
@@ -56,7 +58,7 @@ pub(super) fn prepare(
     }
     let options = VectorOptions {
         aux: model.map(|m| m.options().aux).unwrap_or_default(),
-        time_shift: false,
+        time_shift,
     };
     let kept: Vec<usize> = (0..n)
         .filter(|&k| body.field_body_nt[k].is_some())
@@ -87,10 +89,17 @@ pub(super) fn prepare(
             })
         })
         .collect::<Result<Vec<_>, String>>()?;
+    let time_s = match (time_shift, kept.first()) {
+        (true, Some(&k0)) => kept
+            .iter()
+            .map(|&k| times[k].seconds_since(times[k0]))
+            .collect(),
+        _ => Vec::new(),
+    };
     Ok(Prepared {
         data: VectorData {
             samples: vector_samples,
-            time_s: Vec::new(),
+            time_s,
             channels,
         },
         options,
@@ -106,8 +115,16 @@ pub(super) fn fit(
     noise: Noise<'_>,
     options: &Options,
 ) -> Result<VectorCalibration, String> {
-    calibrate_vector(&prepared.data, noise, options, &prepared.options)
-        .map_err(|e| format!("vector fit: {e}"))
+    calibrate_vector(&prepared.data, noise, options, &prepared.options).map_err(|e| match e {
+        VectorError::TimeNotIncreasing { index } => format!(
+            "vector fit: two samples at {} (the time shift needs increasing time tags)",
+            prepared
+                .times
+                .get(index)
+                .map_or_else(|| format!("sample {index}"), ToString::to_string)
+        ),
+        e => format!("vector fit: {e}"),
+    })
 }
 
 /// The stored form of the per-axis residual series of `result` over the samples of

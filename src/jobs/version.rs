@@ -60,6 +60,8 @@ pub fn version_vector(v: &VectorContext<'_>) -> VersionVector {
         misalignment: r.misalignment.clone(),
         aux: r.aux.clone(),
         residual_rms_nt: r.residual_rms_nt,
+        time_shift_s: r.time_shift_s,
+        time_shift_sigma3_s: r.time_shift_sigma3_s,
         scalar_check: r.scalar_check.clone(),
         parameter_names: r.parameter_names.clone(),
         covariance_full: r.covariance_full.clone(),

@@ -78,6 +78,8 @@ pub struct NewJob {
     pub model: Option<JobModel>,
     /// Days on either side of a TLE's epoch that it serves (`None`: the service default).
     pub tle_max_age_days: Option<f64>,
+    /// Estimate the time shift of the magnetometer's time tags (method `vector` only).
+    pub time_shift: bool,
 }
 
 /// A stored job.
@@ -103,6 +105,8 @@ pub struct Job {
     pub model: Option<JobModel>,
     /// Days on either side of a TLE's epoch that it serves (`None`: the service default).
     pub tle_max_age_days: Option<f64>,
+    /// Estimate the time shift of the magnetometer's time tags (method `vector` only).
+    pub time_shift: bool,
     /// Status.
     pub status: JobStatus,
     /// Progress 0..1.
@@ -132,7 +136,7 @@ pub struct Job {
     pub finished: Option<Epoch>,
 }
 
-const SELECT: &str = "SELECT j.id, s.satellite_id, s.id AS sensor_id, j.sensor_key, j.start_ns, j.end_ns, j.method, j.fit, j.model, j.tle_max_age_days, \
+const SELECT: &str = "SELECT j.id, s.satellite_id, s.id AS sensor_id, j.sensor_key, j.start_ns, j.end_ns, j.method, j.fit, j.model, j.tle_max_age_days, j.time_shift, \
     j.status, j.progress, j.stage, j.error, c.version AS calibration_version, j.attempts, j.claims, j.claimed_by, j.lease_until_ns, j.not_before_ns, \
     j.created_ns, j.started_ns, j.finished_ns \
     FROM jobs j JOIN sensors s ON s.key = j.sensor_key LEFT JOIN calibrations c ON c.job_id = j.id";
@@ -150,6 +154,7 @@ struct JobRow {
     fit: String,
     model: Option<String>,
     tle_max_age_days: Option<f64>,
+    time_shift: i64,
     status: String,
     progress: f64,
     stage: Option<String>,
@@ -179,6 +184,7 @@ impl TryFrom<JobRow> for Job {
             fit: row.fit,
             model: JobModel::from_column(row.model, "job")?,
             tle_max_age_days: row.tle_max_age_days,
+            time_shift: row.time_shift != 0,
             status: decode(&row.status, "job status")?,
             progress: row.progress,
             stage: row.stage,
@@ -205,7 +211,7 @@ pub(super) async fn insert_job_row<'e>(
 ) -> Result<String, StoreError> {
     let id = uuid::Uuid::new_v4().to_string();
     query(
-        "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, model, tle_max_age_days, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
+        "INSERT INTO jobs (id, sensor_key, start_ns, end_ns, method, fit, model, tle_max_age_days, time_shift, status, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
     )
     .bind(&id)
     .bind(job.sensor_key)
@@ -215,6 +221,7 @@ pub(super) async fn insert_job_row<'e>(
     .bind(&job.fit)
     .bind(job.model.as_ref().map(JobModel::to_column).transpose()?)
     .bind(job.tle_max_age_days)
+    .bind(i64::from(job.time_shift))
     .bind(created.unix_ns())
     .execute(executor)
     .await?;

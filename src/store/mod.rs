@@ -570,6 +570,11 @@ const POSTGRES_MIGRATIONS: &[(i64, &str, &str)] = &[
         "axis residuals",
         include_str!("../../migrations/postgres/0003_axis_residuals.sql"),
     ),
+    (
+        4,
+        "time shift",
+        include_str!("../../migrations/postgres/0004_time_shift.sql"),
+    ),
 ];
 
 /// The SQLite schema migrations, embedded from `migrations/sqlite/` (numbered, applied in
@@ -654,6 +659,11 @@ const SQLITE_MIGRATIONS: &[(i64, &str, &str)] = &[
         19,
         "axis residuals",
         include_str!("../../migrations/sqlite/0019_axis_residuals.sql"),
+    ),
+    (
+        20,
+        "time shift",
+        include_str!("../../migrations/sqlite/0020_time_shift.sql"),
     ),
 ];
 

@@ -35,6 +35,8 @@ pub struct NewSchedule {
     /// Days on either side of a TLE's epoch that it serves, for its jobs (`None`: the
     /// service default).
     pub tle_max_age_days: Option<f64>,
+    /// Its jobs estimate the time shift of the magnetometer's time tags (method `vector`).
+    pub time_shift: bool,
 }
 
 /// A stored schedule (not deleted).
@@ -63,6 +65,8 @@ pub struct Schedule {
     /// Days on either side of a TLE's epoch that it serves, for its jobs (`None`: the
     /// service default).
     pub tle_max_age_days: Option<f64>,
+    /// Its jobs estimate the time shift of the magnetometer's time tags (method `vector`).
+    pub time_shift: bool,
     /// Creation instant: due times are counted from here.
     pub created: Epoch,
     /// The latest due time that has a run (the scheduler resumes after it).
@@ -164,7 +168,7 @@ pub enum RunOutcome {
 }
 
 const SELECT: &str = "SELECT sc.id, s.satellite_id, s.id AS sensor_id, sc.sensor_key, sc.cron, sc.window_s, \
-    sc.method, sc.fit, sc.min_samples, sc.model, sc.tle_max_age_days, sc.created_ns, \
+    sc.method, sc.fit, sc.min_samples, sc.model, sc.tle_max_age_days, sc.time_shift, sc.created_ns, \
     (SELECT MAX(r.due_ns) FROM schedule_runs r WHERE r.schedule_id = sc.id) AS last_due_ns \
     FROM schedules sc JOIN sensors s ON s.key = sc.sensor_key WHERE sc.deleted_ns IS NULL";
 
@@ -182,6 +186,7 @@ struct ScheduleRow {
     min_samples: Option<i64>,
     model: Option<String>,
     tle_max_age_days: Option<f64>,
+    time_shift: i64,
     created_ns: i64,
     last_due_ns: Option<i64>,
 }
@@ -201,6 +206,7 @@ impl TryFrom<ScheduleRow> for Schedule {
             min_samples: row.min_samples,
             model: JobModel::from_column(row.model, "schedule")?,
             tle_max_age_days: row.tle_max_age_days,
+            time_shift: row.time_shift != 0,
             created: Epoch::from_unix_ns(row.created_ns),
             last_due: row.last_due_ns.map(Epoch::from_unix_ns),
         })
@@ -275,7 +281,7 @@ impl Store {
     ) -> Result<Schedule, StoreError> {
         let id = uuid::Uuid::new_v4().to_string();
         query(
-            "INSERT INTO schedules (id, sensor_key, cron, window_s, method, fit, min_samples, model, tle_max_age_days, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO schedules (id, sensor_key, cron, window_s, method, fit, min_samples, model, tle_max_age_days, time_shift, created_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(schedule.sensor_key)
@@ -286,6 +292,7 @@ impl Store {
         .bind(schedule.min_samples)
         .bind(schedule.model.as_ref().map(JobModel::to_column).transpose()?)
         .bind(schedule.tle_max_age_days)
+        .bind(i64::from(schedule.time_shift))
         .bind(created.unix_ns())
         .execute(self.pool())
         .await?;
@@ -391,6 +398,7 @@ impl Store {
             fit: schedule.fit.clone(),
             model: schedule.model.clone(),
             tle_max_age_days: schedule.tle_max_age_days,
+            time_shift: schedule.time_shift,
         };
         let job_id = insert_job_row(&mut *tx, &job, now).await?;
         if !insert_run(&mut *tx, &schedule.id, due, Some(&job_id), None, now).await? {

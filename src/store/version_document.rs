@@ -119,7 +119,8 @@ pub struct StoredVersion {
 }
 
 /// The vector fit of a version: calibrated field in the body frame
-/// `C E − Q b − Σ_j Q c_j (x_j − reference_j)`, with C = Q (I + D) the version's `correction`.
+/// `C E − Q b − Σ_j Q c_j (x_j − reference_j)`, with C = Q (I + D) the version's `correction`,
+/// compared with the reference `R + δt Ṙ` (δt: the time shift, when the job estimated it).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct VersionVector {
     /// The rotation Q from the sensor to the body frame, row-major.
@@ -131,13 +132,20 @@ pub struct VersionVector {
     pub aux: Vec<AuxEstimate>,
     /// RMS of the residual along each body axis, nT.
     pub residual_rms_nt: [f64; 3],
+    /// The time shift δt of the magnetometer's time tags, s: the sample tagged t was taken at
+    /// t + δt (only when the job asked for it, `time_shift: true`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_shift_s: Option<f64>,
+    /// 3σ of δt, s (with `time_shift_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_shift_sigma3_s: Option<f64>,
     /// The comparison with the consistent scalar fit of the same samples (the warning
     /// `vector_scalar_disagree` above 4σ).
     pub scalar_check: Option<ScalarCheck>,
-    /// Names of the full parameter vector: the nine of (b, D), then `theta_1..3` (rad) and
-    /// `c_<channel>_1..3`.
+    /// Names of the full parameter vector: the nine of (b, D), then `theta_1..3` (rad),
+    /// `c_<channel>_1..3` and, with the time shift, `dt_s` (s).
     pub parameter_names: Vec<String>,
-    /// Reported covariance of the full parameter vector (nT, rad).
+    /// Reported covariance of the full parameter vector (nT, rad, s).
     pub covariance_full: Vec<Vec<f64>>,
     /// Newey–West covariance of the full parameter vector.
     pub covariance_full_newey_west: Vec<Vec<f64>>,

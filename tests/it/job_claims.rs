@@ -21,6 +21,7 @@ async fn store_with_job(dir: TestDb) -> (TestDb, Store, String, i64) {
             fit: "symmetric".into(),
             model: None,
             tle_max_age_days: None,
+            time_shift: false,
         })
         .await
         .unwrap();

@@ -166,6 +166,7 @@ async fn queue_in_order(
                 fit: "symmetric".into(),
                 model: None,
                 tle_max_age_days: None,
+                time_shift: false,
             })
             .await
             .unwrap();
@@ -189,9 +190,7 @@ fn thread_states(pid: u32) -> String {
     };
     let mut lines = Vec::new();
     for task in tasks.flatten() {
-        let read = |name: &str| {
-            std::fs::read_to_string(task.path().join(name)).unwrap_or_default()
-        };
+        let read = |name: &str| std::fs::read_to_string(task.path().join(name)).unwrap_or_default();
         let stat = read("stat");
         let state = stat.rsplit(") ").next().and_then(|s| s.split(' ').next());
         lines.push(format!(

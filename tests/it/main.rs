@@ -37,6 +37,7 @@ mod http_schedules;
 mod http_telemetry_aux;
 mod http_vector;
 mod http_vector_residuals;
+mod http_vector_time_shift;
 mod igrf;
 mod job_claims;
 mod job_leases;

@@ -72,6 +72,7 @@ async fn schedule(
                 min_samples,
                 model: None,
                 tle_max_age_days: None,
+                time_shift: false,
             },
             created,
         )

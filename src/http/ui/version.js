@@ -56,7 +56,8 @@ function extraParameters(v) {
 }
 
 /** A vector version (method `vector`): the misalignment with its 3σ, the couplings, the
- * residual RMS per body axis, the scalar check and the attitude histories used. */
+ * residual RMS per body axis, the time shift (when estimated), the scalar check and the
+ * attitude histories used. */
 function vectorFit(v) {
   const f = v.vector;
   if (!f) return null;
@@ -81,6 +82,9 @@ function vectorFit(v) {
     h("dl", { class: "facts" },
       h("dt", {}, "scalar check"), h("dd", {}, checkLine),
       h("dt", {}, "residual RMS per body axis"), h("dd", {}, `${rms} nT`),
+      f.time_shift_s !== undefined && f.time_shift_s !== null
+        ? [h("dt", {}, "time shift δt"), h("dd", { id: "time-shift" }, `${num(f.time_shift_s, 6)} s ± ${num(f.time_shift_sigma3_s, 3)} s (3σ; the sample tagged t was taken at t + δt)`)]
+        : null,
       h("dt", {}, "attitude"), h("dd", { id: "attitude-sources" }, sources.join("; ") || "–"),
       h("dt", {}, "left out (attitude gap)"), h("dd", {}, `${f.excluded_attitude_gap} samples (farther than ${num(f.max_attitude_gap_s, 3)} s from a record)`)));
 }

@@ -7,8 +7,8 @@
 //! vector version page, `http_vector_residuals`).
 
 mod browser;
-pub mod node;
 mod loaded;
+pub mod node;
 mod quick_start;
 mod roles;
 mod routes;
