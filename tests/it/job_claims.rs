@@ -21,6 +21,7 @@ async fn store_with_job(dir: TestDb) -> (TestDb, Store, String, i64) {
             fit: "symmetric".into(),
             model: None,
             tle_max_age_days: None,
+            time_shift: false,
         })
         .await
         .unwrap();
@@ -37,6 +38,7 @@ fn calibration(sensor_key: i64) -> NewCalibration {
         end: Epoch::from_unix_ns(1_000_000_000),
         body,
         residuals: None,
+        axis_residuals: None,
     }
 }
 

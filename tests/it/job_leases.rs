@@ -166,6 +166,7 @@ async fn queue_in_order(
                 fit: "symmetric".into(),
                 model: None,
                 tle_max_age_days: None,
+                time_shift: false,
             })
             .await
             .unwrap();
