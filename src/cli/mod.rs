@@ -289,6 +289,21 @@ pub struct StdinBlocks {
     stashed: Option<CliError>,
 }
 
+/// Gives the pipe on file descriptor `fd`, if it is one, a buffer of 1 MiB (Linux's default
+/// upper limit for unprivileged processes) instead of 64 KiB: a writer and a reader at its two
+/// ends then hand over about a block at a time instead of waking each other every 64 KiB.
+/// Anything else (a file, a terminal, another system) is left as it is.
+pub fn widen_pipe(fd: i32) {
+    #[cfg(target_os = "linux")]
+    // SAFETY: `fcntl(F_SETPIPE_SZ)` takes an integer and touches no memory of ours; on a
+    // descriptor that is not a pipe it fails, and the failure is ignored.
+    unsafe {
+        libc::fcntl(fd, libc::F_SETPIPE_SZ, 1 << 20);
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = fd;
+}
+
 /// Blocks standard input may be ahead of the parser (bounds the memory held, 64 MiB).
 const STDIN_BLOCKS_AHEAD: usize = 64;
 
@@ -296,6 +311,7 @@ impl StdinBlocks {
     /// Starts reading standard input.
     pub fn start() -> Self {
         let (send, blocks) = std::sync::mpsc::sync_channel(STDIN_BLOCKS_AHEAD);
+        widen_pipe(libc::STDIN_FILENO);
         std::thread::spawn(move || {
             let stdin = std::io::stdin().lock();
             let result =

@@ -234,10 +234,46 @@ fn stream_csv(
     rows: &[std::borrow::Cow<'_, str>],
     track: &reference::track::Track<'_>,
 ) -> Result<(), StreamError> {
-    let mut stdout = std::io::stdout().lock();
-    stdout
-        .write_all(head.as_bytes())
-        .map_err(StreamError::Output)?;
+    super::widen_pipe(libc::STDOUT_FILENO);
+    let (send, pieces) = std::sync::mpsc::sync_channel::<Vec<u8>>(PIECES_AHEAD);
+    std::thread::scope(|scope| {
+        // The writer empties the channel while the next window is computed, so the reader at
+        // the other end of a pipe is never kept waiting for a whole window.
+        let writer = scope.spawn(move || -> std::io::Result<()> {
+            let mut stdout = std::io::stdout().lock();
+            for piece in pieces {
+                stdout.write_all(&piece)?;
+            }
+            stdout.flush()
+        });
+        let computed = compute_pieces(head, rows, track, &send);
+        drop(send);
+        let written = writer
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the output thread panicked")));
+        match (written, computed) {
+            (Err(e), _) => Err(StreamError::Output(e)),
+            (Ok(()), Err(e)) => Err(StreamError::Reference(e)),
+            (Ok(()), Ok(())) => Ok(()),
+        }
+    })
+}
+
+/// Pieces the computation may be ahead of the output (about 1.4 MB each).
+const PIECES_AHEAD: usize = 16;
+
+/// Computes the pieces of [`stream_csv`] window by window and hands them to the output in
+/// order; stops when the output has stopped (its error is the writer's to tell). A failed
+/// point ends the output with `incomplete` and is the error.
+fn compute_pieces(
+    head: &str,
+    rows: &[std::borrow::Cow<'_, str>],
+    track: &reference::track::Track<'_>,
+    output: &std::sync::mpsc::SyncSender<Vec<u8>>,
+) -> Result<(), ReferenceError> {
+    if output.send(head.as_bytes().to_vec()).is_err() {
+        return Ok(());
+    }
     let starts: Vec<usize> = (0..track.len()).step_by(PIECE_ROWS).collect();
     for window in starts.chunks(4 * rayon::current_num_threads()) {
         let pieces: Vec<Result<Vec<u8>, ReferenceError>> = window
@@ -254,19 +290,19 @@ fn stream_csv(
             })
             .collect();
         for piece in pieces {
-            match piece {
-                Ok(text) => stdout.write_all(&text).map_err(StreamError::Output)?,
+            let sent = match piece {
+                Ok(text) => output.send(text),
                 Err(e) => {
-                    stdout
-                        .write_all(b"incomplete")
-                        .and_then(|()| stdout.flush())
-                        .map_err(StreamError::Output)?;
-                    return Err(StreamError::Reference(e));
+                    let _ = output.send(b"incomplete".to_vec());
+                    return Err(e);
                 }
+            };
+            if sent.is_err() {
+                return Ok(());
             }
         }
     }
-    stdout.flush().map_err(StreamError::Output)
+    Ok(())
 }
 
 /// The CSV lines of the track points of the instants from `first` on: the rows of the times
