@@ -113,6 +113,7 @@ pub fn read_stream<E>(
     body_start: usize,
     rest: impl Iterator<Item = Result<Vec<String>, E>>,
     selection: Selection<'_>,
+    mut give_back: impl FnMut(Vec<String>),
 ) -> Result<Vec<Columns<'static>>, Result<CsvError, E>> {
     let selection = Selection {
         keep_rows: false,
@@ -152,6 +153,7 @@ pub fn read_stream<E>(
         let batch = batch.map_err(Err)?;
         let blocks: Vec<&str> = batch.iter().map(String::as_str).collect();
         take(&blocks, &mut declined);
+        give_back(batch);
     }
     if let Some((from_line, kept)) = declined {
         // The general reader on the header and the kept blocks; its line 2 is `from_line`.
@@ -468,7 +470,7 @@ mod tests {
             .chunks(per)
             .map(|c| Ok(c.iter().map(|b| b.to_string()).collect()))
             .collect();
-        read_stream(blocks[0], &h, start, rest.into_iter(), s).map_err(|e| e.unwrap())
+        read_stream(blocks[0], &h, start, rest.into_iter(), s, drop).map_err(|e| e.unwrap())
     }
 
     #[test]
@@ -500,7 +502,7 @@ mod tests {
         // A failed read ends the stream with its error.
         let (h, start) = header(refs[0]).unwrap();
         let rest = vec![Ok(vec![refs[1].to_string()]), Err("gone")];
-        let e = read_stream(refs[0], &h, start, rest.into_iter(), s).unwrap_err();
+        let e = read_stream(refs[0], &h, start, rest.into_iter(), s, drop).unwrap_err();
         assert!(matches!(e, Err("gone")), "{e:?}");
     }
 

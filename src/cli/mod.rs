@@ -204,7 +204,8 @@ impl Text {
     /// Reads `reader` to its end in blocks of whole lines; `name` names it in errors.
     fn read_blocks(reader: impl std::io::Read, name: &str) -> Result<Self, CliError> {
         let mut blocks = Vec::new();
-        read_blocks_into(reader, name, &mut |block| {
+        let fresh = |len: usize| vec![0_u8; len];
+        read_blocks_into(reader, name, &fresh, &mut |block| {
             blocks.push(block);
             true
         })?;
@@ -214,16 +215,18 @@ impl Text {
 
 /// Reads `reader` to its end in blocks of about [`BLOCK_BYTES`] of whole lines (only the last
 /// may end without a line end) and hands each to `sink`, which returns `false` to stop early;
-/// `name` names the input in errors (a read error, or a line that is not UTF-8).
+/// `name` names the input in errors (a read error, or a line that is not UTF-8). `buffer_of`
+/// gives a zeroed buffer of the length asked (fresh, or one handed back by the consumer).
 fn read_blocks_into(
     mut reader: impl std::io::Read,
     name: &str,
+    buffer_of: &dyn Fn(usize) -> Vec<u8>,
     sink: &mut dyn FnMut(String) -> bool,
 ) -> Result<(), CliError> {
     let failed = |e: std::io::Error| CliError::BadInput(format!("{name}: cannot read: {e}"));
     // Line ends in the blocks so far (for the line of a UTF-8 error).
     let mut lines_before = 0;
-    let mut buffer = vec![0_u8; BLOCK_BYTES];
+    let mut buffer = buffer_of(BLOCK_BYTES);
     let mut len = 0;
     loop {
         let n = loop {
@@ -249,7 +252,7 @@ fn read_blocks_into(
             continue;
         };
         let rest = len - cut;
-        let mut next = vec![0_u8; BLOCK_BYTES.max(2 * rest)];
+        let mut next = buffer_of(BLOCK_BYTES.max(2 * rest));
         next[..rest].copy_from_slice(&buffer[cut..len]);
         buffer.truncate(cut);
         if !buffer.is_empty() {
@@ -279,6 +282,8 @@ fn read_blocks_into(
 /// the last item of the iteration.
 pub struct StdinBlocks {
     blocks: std::sync::mpsc::Receiver<Result<String, CliError>>,
+    /// Blocks the consumer has parsed and handed back, for the reader to fill again.
+    spare: SpareBuffers,
     /// Line ends seen so far.
     lines: usize,
     /// Whether the last block seen ended with a line end.
@@ -304,6 +309,41 @@ pub fn widen_pipe(fd: i32) {
     let _ = fd;
 }
 
+/// Buffers of parsed blocks, handed back by the consumer of [`StdinBlocks`] and filled again
+/// by its reader: memory already faulted in, where a fresh 1 MiB buffer per block costs the
+/// zeroing of its pages (on this kind of machine the largest cost of reading a pipe).
+#[derive(Debug, Clone, Default)]
+pub struct SpareBuffers(std::sync::Arc<std::sync::Mutex<Vec<Vec<u8>>>>);
+
+impl SpareBuffers {
+    /// At most this many buffers are kept (beyond it, handed-back blocks are freed).
+    const KEPT: usize = STDIN_BLOCKS_AHEAD + 8;
+
+    /// Hands the blocks of a parsed batch back.
+    pub fn give_back(&self, blocks: Vec<String>) {
+        if let Ok(mut spare) = self.0.lock() {
+            for block in blocks {
+                if spare.len() < Self::KEPT {
+                    spare.push(block.into_bytes());
+                }
+            }
+        }
+    }
+
+    /// A zeroed buffer of `len` bytes: a handed-back one when there is one.
+    fn take(&self, len: usize) -> Vec<u8> {
+        let reused = self.0.lock().ok().and_then(|mut spare| spare.pop());
+        match reused {
+            Some(mut buffer) => {
+                buffer.clear();
+                buffer.resize(len, 0);
+                buffer
+            }
+            None => vec![0_u8; len],
+        }
+    }
+}
+
 /// Blocks standard input may be ahead of the parser (bounds the memory held, 64 MiB).
 const STDIN_BLOCKS_AHEAD: usize = 64;
 
@@ -312,21 +352,31 @@ impl StdinBlocks {
     pub fn start() -> Self {
         let (send, blocks) = std::sync::mpsc::sync_channel(STDIN_BLOCKS_AHEAD);
         widen_pipe(libc::STDIN_FILENO);
+        let spare = SpareBuffers::default();
+        let buffers = spare.clone();
         std::thread::spawn(move || {
             let stdin = std::io::stdin().lock();
-            let result =
-                read_blocks_into(stdin, STDIN_NAME, &mut |block| send.send(Ok(block)).is_ok());
+            let buffer_of = |len: usize| buffers.take(len);
+            let result = read_blocks_into(stdin, STDIN_NAME, &buffer_of, &mut |block| {
+                send.send(Ok(block)).is_ok()
+            });
             if let Err(e) = result {
                 let _ = send.send(Err(e));
             }
         });
         Self {
             blocks,
+            spare,
             lines: 0,
             ends_line: true,
             done: false,
             stashed: None,
         }
+    }
+
+    /// Where the consumer hands parsed blocks back (see [`SpareBuffers`]).
+    pub fn spare(&self) -> SpareBuffers {
+        self.spare.clone()
     }
 
     /// The first block holding a line of content (blocks of only comments before it are
@@ -500,6 +550,35 @@ mod tests {
             self.data = &self.data[n..];
             Ok(n)
         }
+    }
+
+    #[test]
+    fn handed_back_buffers_are_reused_zeroed_and_bounded() {
+        let spare = SpareBuffers::default();
+        let fresh = spare.take(16);
+        assert_eq!(fresh, vec![0; 16]);
+        spare.give_back(vec!["abc\n".repeat(100)]);
+        let address = spare.0.lock().unwrap()[0].as_ptr();
+        let reused = spare.take(64);
+        assert_eq!(reused.as_ptr(), address, "the handed-back buffer");
+        assert_eq!(reused, vec![0; 64], "zeroed to the length asked");
+        spare.give_back(vec![String::from("x"); SpareBuffers::KEPT + 5]);
+        assert_eq!(spare.0.lock().unwrap().len(), SpareBuffers::KEPT);
+        // Blocks read through handed-back buffers are the same blocks.
+        let text: String = (0..50_000).map(|k| format!("{k},{}\n", k * 3)).collect();
+        let buffer_of = |len: usize| spare.take(len);
+        let mut blocks = Vec::new();
+        let trickle = Trickle {
+            data: text.as_bytes(),
+            step: 4096,
+        };
+        read_blocks_into(trickle, "-", &buffer_of, &mut |b| {
+            blocks.push(b);
+            true
+        })
+        .unwrap();
+        assert_eq!(blocks.concat(), text);
+        assert!(blocks.iter().all(|b| b.ends_with('\n')));
     }
 
     #[test]

@@ -250,8 +250,10 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
         read(
             &first,
             |header, body, selection| {
+                let spare = blocks.spare();
                 let batches = std::iter::from_fn(|| blocks.next_batch());
-                columns::read_stream(&first, header, body, batches, selection)
+                let give_back = |batch| spare.give_back(batch);
+                columns::read_stream(&first, header, body, batches, selection, give_back)
             },
             model,
         )
