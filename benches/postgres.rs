@@ -269,6 +269,22 @@ async fn drain(instances: usize, workers: usize, data: &Dataset) -> f64 {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let secs = t.elapsed().as_secs_f64();
+    // Where the time went: the timed jobs' own run time (claim to end) against the span, so
+    // that a difference between the configurations shows as slower jobs or as idle workers.
+    let jobs = store.jobs(None, 1000).await.unwrap();
+    let runs: Vec<f64> = jobs
+        .iter()
+        .rev()
+        .skip(instances)
+        .filter_map(|j| Some(j.finished?.seconds_since(j.started?)))
+        .collect();
+    let mean_ms = 1e3 * runs.iter().sum::<f64>() / runs.len().max(1) as f64;
+    let slots = (instances * workers.parse::<usize>().unwrap_or(1)) as f64;
+    eprintln!(
+        "drain: {instances} instance(s) x {workers} worker(s): {secs:.2} s, mean job run \
+         {mean_ms:.1} ms, workers busy {:.0} %",
+        100.0 * runs.iter().sum::<f64>() / (slots * secs)
+    );
     store.close().await;
     secs
 }
