@@ -19,7 +19,7 @@
 //! Single precision keeps a full series under 125 kB; re-binning ([`AxisResidualSeries::time_bins`])
 //! merges consecutive fine bins in groups of ⌈TIME_BINS/N⌉ as the scalar series does.
 
-use super::residuals::{ResidualError, TIME_BINS};
+use super::residuals::{Indexed, MergeInto, ResidualError, TIME_BINS, TimeGrid, merge_groups};
 
 const MAGIC: &[u8; 4] = b"MCAR";
 const FORMAT: u16 = 1;
@@ -119,7 +119,7 @@ struct BinAcc {
     axes: [AxisAcc; 3],
 }
 
-impl BinAcc {
+impl MergeInto<AxisBin> for BinAcc {
     const EMPTY: BinAcc = BinAcc {
         samples: 0,
         axes: [AxisAcc::EMPTY; 3],
@@ -142,6 +142,12 @@ impl BinAcc {
     }
 }
 
+impl Indexed for AxisBin {
+    fn index(&self) -> u32 {
+        self.index
+    }
+}
+
 /// Bins per-axis residuals one sample at a time; memory is fixed, whatever the number of
 /// samples.
 #[derive(Debug, Clone)]
@@ -156,12 +162,10 @@ impl AxisAccumulator {
     /// An accumulator for samples from `first_ns` to `last_ns` (Unix ns, inclusive); the bins
     /// are those of [`super::residuals::Accumulator::new`] for the same span.
     pub fn new(first_ns: i64, last_ns: i64) -> Self {
-        let span = (i128::from(last_ns) - i128::from(first_ns)).max(0) + 1;
-        let bins = TIME_BINS as i128;
-        let bin_ns = ((span + bins - 1) / bins).clamp(1, i128::from(i64::MAX));
+        let grid = TimeGrid::spanning(first_ns, last_ns);
         Self {
-            start_ns: first_ns,
-            bin_ns: bin_ns as i64,
+            start_ns: grid.start_ns,
+            bin_ns: grid.bin_ns,
             time: vec![BinAcc::EMPTY; TIME_BINS],
             skipped: 0,
         }
@@ -175,10 +179,11 @@ impl AxisAccumulator {
             self.skipped += 1;
             return;
         }
-        let offset = (i128::from(time_ns) - i128::from(self.start_ns)).max(0);
-        let t = usize::try_from(offset / i128::from(self.bin_ns))
-            .unwrap_or(usize::MAX)
-            .min(TIME_BINS - 1);
+        let grid = TimeGrid {
+            start_ns: self.start_ns,
+            bin_ns: self.bin_ns,
+        };
+        let t = grid.bin_of(time_ns);
         let sample = AxisBin {
             index: 0,
             samples: 1,
@@ -208,32 +213,6 @@ impl AxisAccumulator {
     }
 }
 
-/// Merges consecutive fine bins (ascending index) in groups of `group`; the result's indices
-/// are the group numbers.
-fn rebin(bins: &[AxisBin], group: usize) -> Vec<AxisBin> {
-    let group = group.max(1) as u32;
-    let mut out = Vec::new();
-    let mut current: Option<(u32, BinAcc)> = None;
-    for b in bins {
-        let g = b.index / group;
-        match &mut current {
-            Some((cg, acc)) if *cg == g => acc.merge(b),
-            _ => {
-                if let Some((cg, acc)) = current.take() {
-                    out.extend(acc.bin(cg));
-                }
-                let mut acc = BinAcc::EMPTY;
-                acc.merge(b);
-                current = Some((g, acc));
-            }
-        }
-    }
-    if let Some((cg, acc)) = current {
-        out.extend(acc.bin(cg));
-    }
-    out
-}
-
 impl AxisResidualSeries {
     /// Samples binned (skipped ones excluded).
     pub fn samples(&self) -> u64 {
@@ -255,26 +234,18 @@ impl AxisResidualSeries {
 
     /// The series in at most `points` bins (1 to [`TIME_BINS`]), empty bins left out.
     pub fn time_bins(&self, points: usize) -> Result<Vec<AxisTimeBin>, ResidualError> {
-        if points == 0 {
-            return Err(ResidualError::ZeroPoints);
-        }
-        if points > TIME_BINS {
-            return Err(ResidualError::TooManyPoints {
-                points,
-                max: TIME_BINS,
-            });
-        }
-        let group = TIME_BINS.div_ceil(points).max(1);
-        let width = i128::from(self.bin_ns) * group as i128;
-        let end_all = i128::from(self.start_ns) + i128::from(self.bin_ns) * TIME_BINS as i128;
-        let clamp = |v: i128| v.clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
-        Ok(rebin(&self.time, group)
+        let grid = TimeGrid {
+            start_ns: self.start_ns,
+            bin_ns: self.bin_ns,
+        };
+        let (group, edges) = grid.groups(points)?;
+        Ok(merge_groups::<AxisBin, BinAcc>(&self.time, group)
             .into_iter()
             .map(|bin| {
-                let start = i128::from(self.start_ns) + width * i128::from(bin.index);
+                let (start_ns, end_ns) = edges(bin.index);
                 AxisTimeBin {
-                    start_ns: clamp(start),
-                    end_ns: clamp((start + width).min(end_all)),
+                    start_ns,
+                    end_ns,
                     bin,
                 }
             })

@@ -199,7 +199,7 @@ impl StatsAcc {
     }
 }
 
-impl Acc {
+impl MergeInto<Bin> for Acc {
     const EMPTY: Acc = Acc {
         samples: 0,
         latitude_sum: 0.0,
@@ -227,6 +227,12 @@ impl Acc {
             before: self.before.stats(self.samples),
             after: self.after.stats(self.samples),
         })
+    }
+}
+
+impl Indexed for Bin {
+    fn index(&self) -> u32 {
+        self.index
     }
 }
 
@@ -281,13 +287,10 @@ impl Accumulator {
     /// histogram ranges from the calibration's residual RMS before and after (nT; ±1 nT when
     /// not positive and finite).
     pub fn new(first_ns: i64, last_ns: i64, before_rms_nt: f64, after_rms_nt: f64) -> Self {
-        let span = (i128::from(last_ns) - i128::from(first_ns)).max(0) + 1;
-        // ⌈span / TIME_BINS⌉ (span ≥ 1).
-        let bins = TIME_BINS as i128;
-        let bin_ns = ((span + bins - 1) / bins).clamp(1, i128::from(i64::MAX));
+        let grid = TimeGrid::spanning(first_ns, last_ns);
         Self {
-            start_ns: first_ns,
-            bin_ns: bin_ns as i64,
+            start_ns: grid.start_ns,
+            bin_ns: grid.bin_ns,
             time: vec![Acc::EMPTY; TIME_BINS],
             latitude: vec![Acc::EMPTY; LATITUDE_BINS],
             histogram_before: HistogramAcc::new(before_rms_nt),
@@ -304,10 +307,11 @@ impl Accumulator {
             self.skipped += 1;
             return;
         }
-        let offset = (i128::from(time_ns) - i128::from(self.start_ns)).max(0);
-        let t = usize::try_from(offset / i128::from(self.bin_ns))
-            .unwrap_or(usize::MAX)
-            .min(TIME_BINS - 1);
+        let grid = TimeGrid {
+            start_ns: self.start_ns,
+            bin_ns: self.bin_ns,
+        };
+        let t = grid.bin_of(time_ns);
         let latitude_deg = latitude_deg.clamp(-90.0, 90.0);
         let l = (((latitude_deg + 90.0) / LATITUDE_BIN_DEG) as usize).min(LATITUDE_BINS - 1);
         let sample = Bin {
@@ -368,18 +372,39 @@ fn group_size(points: usize, fine: usize) -> Result<usize, ResidualError> {
 /// Merges consecutive fine bins (ascending index) in groups of `group`; the result's indices
 /// are the group numbers.
 pub fn rebin(bins: &[Bin], group: usize) -> Vec<Bin> {
+    merge_groups::<Bin, Acc>(bins, group)
+}
+
+/// A bin of a binned series: its index on the fine grid.
+pub(super) trait Indexed {
+    /// The bin's index.
+    fn index(&self) -> u32;
+}
+
+/// The running sums that bins of type `B` merge into.
+pub(super) trait MergeInto<B>: Sized {
+    /// No samples.
+    const EMPTY: Self;
+    /// Adds bin `b`.
+    fn merge(&mut self, b: &B);
+    /// The merged bin at `index`; `None` without samples.
+    fn bin(&self, index: u32) -> Option<B>;
+}
+
+/// [`rebin`] for any bin type with its running sums `A`.
+pub(super) fn merge_groups<B: Indexed, A: MergeInto<B>>(bins: &[B], group: usize) -> Vec<B> {
     let group = group.max(1) as u32;
     let mut out = Vec::new();
-    let mut current: Option<(u32, Acc)> = None;
+    let mut current: Option<(u32, A)> = None;
     for b in bins {
-        let g = b.index / group;
+        let g = b.index() / group;
         match &mut current {
             Some((cg, acc)) if *cg == g => acc.merge(b),
             _ => {
                 if let Some((cg, acc)) = current.take() {
                     out.extend(acc.bin(cg));
                 }
-                let mut acc = Acc::EMPTY;
+                let mut acc = A::EMPTY;
                 acc.merge(b);
                 current = Some((g, acc));
             }
@@ -391,6 +416,53 @@ pub fn rebin(bins: &[Bin], group: usize) -> Vec<Bin> {
     out
 }
 
+/// The time grid of a series: [`TIME_BINS`] bins of `bin_ns` from `start_ns` (Unix ns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct TimeGrid {
+    pub start_ns: i64,
+    pub bin_ns: i64,
+}
+
+impl TimeGrid {
+    /// The grid for samples from `first_ns` to `last_ns` (inclusive): bins of
+    /// ⌈span / TIME_BINS⌉ ns (span ≥ 1).
+    pub fn spanning(first_ns: i64, last_ns: i64) -> Self {
+        let span = (i128::from(last_ns) - i128::from(first_ns)).max(0) + 1;
+        let bins = TIME_BINS as i128;
+        let bin_ns = ((span + bins - 1) / bins).clamp(1, i128::from(i64::MAX));
+        Self {
+            start_ns: first_ns,
+            bin_ns: bin_ns as i64,
+        }
+    }
+
+    /// The bin of instant `time_ns`; outside the span, the first or the last.
+    pub fn bin_of(&self, time_ns: i64) -> usize {
+        let offset = (i128::from(time_ns) - i128::from(self.start_ns)).max(0);
+        usize::try_from(offset / i128::from(self.bin_ns))
+            .unwrap_or(usize::MAX)
+            .min(TIME_BINS - 1)
+    }
+
+    /// The group size for at most `points` bins and the edges (start, end in Unix ns) of
+    /// group `index`, as a function.
+    pub fn groups(
+        &self,
+        points: usize,
+    ) -> Result<(usize, impl Fn(u32) -> (i64, i64)), ResidualError> {
+        let group = group_size(points, TIME_BINS)?;
+        let width = i128::from(self.bin_ns) * group as i128;
+        let start_all = i128::from(self.start_ns);
+        let end_all = start_all + i128::from(self.bin_ns) * TIME_BINS as i128;
+        let clamp = |v: i128| v.clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
+        let edges = move |index: u32| {
+            let start = start_all + width * i128::from(index);
+            (clamp(start), clamp((start + width).min(end_all)))
+        };
+        Ok((group, edges))
+    }
+}
+
 impl ResidualSeries {
     /// Samples binned (skipped ones excluded).
     pub fn samples(&self) -> u64 {
@@ -399,17 +471,18 @@ impl ResidualSeries {
 
     /// The time series in at most `points` bins (1 to [`TIME_BINS`]), empty bins left out.
     pub fn time_bins(&self, points: usize) -> Result<Vec<TimeBin>, ResidualError> {
-        let group = group_size(points, TIME_BINS)?;
-        let width = i128::from(self.bin_ns) * group as i128;
-        let end_all = i128::from(self.start_ns) + i128::from(self.bin_ns) * TIME_BINS as i128;
-        let clamp = |v: i128| v.clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
+        let grid = TimeGrid {
+            start_ns: self.start_ns,
+            bin_ns: self.bin_ns,
+        };
+        let (group, edges) = grid.groups(points)?;
         Ok(rebin(&self.time, group)
             .into_iter()
             .map(|bin| {
-                let start = i128::from(self.start_ns) + width * i128::from(bin.index);
+                let (start_ns, end_ns) = edges(bin.index);
                 TimeBin {
-                    start_ns: clamp(start),
-                    end_ns: clamp((start + width).min(end_all)),
+                    start_ns,
+                    end_ns,
                     bin,
                 }
             })
