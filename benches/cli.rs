@@ -17,6 +17,9 @@
 #[path = "../tests/it/support/mod.rs"]
 mod support;
 
+#[path = "common/pass.rs"]
+mod pass;
+
 use std::fmt::Write as _;
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
@@ -28,29 +31,10 @@ use magcal::geomag::igrf::Igrf14;
 use magcal::orbit::Ephemeris;
 use magcal::reference::reference_field;
 use magcal::time::Epoch;
+use pass::quantized;
 use support::{Dataset, dataset};
 
 const BIN: &str = env!("CARGO_BIN_EXE_magcal");
-
-/// The dataset's telemetry rounded to 0.001 nT (as `benches/scale.rs` ingests it).
-fn quantized(csv: &str) -> String {
-    let mut out = String::with_capacity(csv.len() / 2);
-    for (k, line) in csv.lines().enumerate() {
-        if k == 0 {
-            out.push_str(line);
-            out.push('\n');
-            continue;
-        }
-        let mut fields = line.split(',');
-        out.push_str(fields.next().unwrap());
-        for f in fields {
-            let v: f64 = f.parse().unwrap();
-            let _ = write!(out, ",{v:.3}");
-        }
-        out.push('\n');
-    }
-    out
-}
 
 /// The pass's reference field at its samples.
 fn reference(data: &Dataset) -> Vec<magcal::reference::ReferenceSample> {

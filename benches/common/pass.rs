@@ -1,4 +1,4 @@
-//! The benchmarks' telemetry bodies, shared by `scale` and `postgres`: the simulated pass
+//! The benchmarks' telemetry bodies, shared by `scale`, `postgres` and `cli`: the simulated pass
 //! rounded to an instrument resolution, and split into bodies.
 #![allow(dead_code)]
 
