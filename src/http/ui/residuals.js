@@ -34,25 +34,35 @@ function histogramPanels(data) {
 }
 
 /**
+ * The residual series of `section` once `series` resolves, or null when there is nothing to
+ * draw: `series` null (shown as an empty note with id `emptyId`), a failed request (shown as
+ * an error) or a page left meanwhile. The section's placeholder stays for the caller to replace.
+ */
+async function settled(section, series, ctx, emptyId) {
+  if (series === null) {
+    section.lastChild.remove();
+    section.append(h("p", { class: "empty", id: emptyId }, "No residual series for this version (it was stored before the service kept them, or they could not be computed)."));
+    return null;
+  }
+  try {
+    const data = await series;
+    return ctx.alive() ? data : null;
+  } catch (e) {
+    if (ctx.alive()) {
+      section.lastChild.remove();
+      section.append(errorBox(e.message));
+    }
+    return null;
+  }
+}
+
+/**
  * Draws the residual series into `section` once `series` (the pending `GET …/residuals`, or
  * null when the version has none stored) resolves.
  */
 export async function residualPlots(section, series, ctx) {
-  if (series === null) {
-    section.lastChild.remove();
-    section.append(h("p", { class: "empty", id: "no-residuals" }, "No residual series for this version (it was stored before the service kept them, or they could not be computed)."));
-    return;
-  }
-  let data;
-  try {
-    data = await series;
-  } catch (e) {
-    if (!ctx.alive()) return;
-    section.lastChild.remove();
-    section.append(errorBox(e.message));
-    return;
-  }
-  if (!ctx.alive()) return;
+  const data = await settled(section, series, ctx, "no-residuals");
+  if (data === null) return;
   section.lastChild.remove();
   const bins = data.bins;
   if (bins.length === 0) {
@@ -95,20 +105,8 @@ export async function axisPlots(section, series, ctx) {
     section.lastChild.remove();
     section.append(h("p", { class: "empty", id: "no-axis-residuals" }, text));
   };
-  if (series === null) {
-    empty("No residual series for this version (it was stored before the service kept them, or they could not be computed).");
-    return;
-  }
-  let data;
-  try {
-    data = await series;
-  } catch (e) {
-    if (!ctx.alive()) return;
-    section.lastChild.remove();
-    section.append(errorBox(e.message));
-    return;
-  }
-  if (!ctx.alive()) return;
+  const data = await settled(section, series, ctx, "no-axis-residuals");
+  if (data === null) return;
   const axes = data.body_axes;
   if (!axes) {
     empty("No per-axis residual series for this version (it was stored before the service kept them).");
