@@ -238,11 +238,11 @@ impl AxisResidualSeries {
             start_ns: self.start_ns,
             bin_ns: self.bin_ns,
         };
-        let (group, edges) = grid.groups(points)?;
-        Ok(merge_groups::<AxisBin, BinAcc>(&self.time, group)
+        let groups = grid.groups(points)?;
+        Ok(merge_groups::<AxisBin, BinAcc>(&self.time, groups.group)
             .into_iter()
             .map(|bin| {
-                let (start_ns, end_ns) = edges(bin.index);
+                let (start_ns, end_ns) = groups.edges(bin.index);
                 AxisTimeBin {
                     start_ns,
                     end_ns,

@@ -444,22 +444,34 @@ impl TimeGrid {
             .min(TIME_BINS - 1)
     }
 
-    /// The group size for at most `points` bins and the edges (start, end in Unix ns) of
-    /// group `index`, as a function.
-    pub fn groups(
-        &self,
-        points: usize,
-    ) -> Result<(usize, impl Fn(u32) -> (i64, i64)), ResidualError> {
+    /// The grouping of the grid into at most `points` bins.
+    pub fn groups(&self, points: usize) -> Result<TimeGroups, ResidualError> {
         let group = group_size(points, TIME_BINS)?;
-        let width = i128::from(self.bin_ns) * group as i128;
-        let start_all = i128::from(self.start_ns);
-        let end_all = start_all + i128::from(self.bin_ns) * TIME_BINS as i128;
+        Ok(TimeGroups {
+            group,
+            width: i128::from(self.bin_ns) * group as i128,
+            start: i128::from(self.start_ns),
+            end: i128::from(self.start_ns) + i128::from(self.bin_ns) * TIME_BINS as i128,
+        })
+    }
+}
+
+/// A [`TimeGrid`] grouped `group` fine bins at a time.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct TimeGroups {
+    /// Fine bins per group.
+    pub group: usize,
+    width: i128,
+    start: i128,
+    end: i128,
+}
+
+impl TimeGroups {
+    /// The edges (start, end; Unix ns) of group `index`.
+    pub fn edges(&self, index: u32) -> (i64, i64) {
         let clamp = |v: i128| v.clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
-        let edges = move |index: u32| {
-            let start = start_all + width * i128::from(index);
-            (clamp(start), clamp((start + width).min(end_all)))
-        };
-        Ok((group, edges))
+        let start = self.start + self.width * i128::from(index);
+        (clamp(start), clamp((start + self.width).min(self.end)))
     }
 }
 
@@ -475,11 +487,11 @@ impl ResidualSeries {
             start_ns: self.start_ns,
             bin_ns: self.bin_ns,
         };
-        let (group, edges) = grid.groups(points)?;
-        Ok(rebin(&self.time, group)
+        let groups = grid.groups(points)?;
+        Ok(rebin(&self.time, groups.group)
             .into_iter()
             .map(|bin| {
-                let (start_ns, end_ns) = edges(bin.index);
+                let (start_ns, end_ns) = groups.edges(bin.index);
                 TimeBin {
                     start_ns,
                     end_ns,
