@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use crate::tabular::{
     CsvError, Header, Table, content_lines, is_trimmed_ascii, parse_short_decimal,
+    parse_short_decimal_prefix,
 };
 use crate::time::Epoch;
 
@@ -101,12 +102,12 @@ pub fn read<'a>(
 /// Reads the selected columns of a text arriving in blocks of whole lines: `first` holds the
 /// header `header` with its body at `body_start`, `rest` yields batches of the following
 /// blocks (an item that is an error ends the read with it). Each batch is parsed by the fast
-/// reader as it comes (its blocks in parallel) and its text let go, so the whole text is never
-/// held; from the first batch the fast reader declines on, the blocks are kept and read at the
-/// end by the general reader (with the header before them and their true line numbers), which
-/// accepts them or names the line of the first problem. The result is the rows in
-/// consecutive parts (one per batch), not joined; rows are not kept ([`Selection::keep_rows`]
-/// is ignored).
+/// reader as it comes (its blocks in parallel), its text handed back (`give_back`) and its
+/// rows handed to `consume` (an error from it ends the read), so neither the whole text nor
+/// the columns of the whole text are ever held. From the first batch the fast reader declines
+/// on, the blocks are kept and read at the end by the general reader (with the header before
+/// them and their true line numbers), which accepts them (one last part) or names the line of
+/// the first problem. Rows are not kept ([`Selection::keep_rows`] is ignored).
 pub fn read_stream<E>(
     first: &str,
     header: &Header,
@@ -114,14 +115,14 @@ pub fn read_stream<E>(
     rest: impl Iterator<Item = Result<Vec<String>, E>>,
     selection: Selection<'_>,
     mut give_back: impl FnMut(Vec<String>),
-) -> Result<Vec<Columns<'static>>, Result<CsvError, E>> {
+    consume: &mut dyn FnMut(Columns<'static>) -> Result<(), Result<CsvError, E>>,
+) -> Result<(), Result<CsvError, E>> {
     let selection = Selection {
         keep_rows: false,
         ..selection
     };
     let (header_line, header_text) = content_lines(first).next().unwrap_or((1, ""));
     let fields = header.names().len();
-    let mut parts: Vec<Columns<'static>> = Vec::new();
     // The line number of the next block's first line.
     let mut line = header_line + 1;
     // Blocks from the first batch the fast reader declined, and that batch's first line.
@@ -129,31 +130,35 @@ pub fn read_stream<E>(
     let mut take = |blocks: &[&str], declined: &mut Option<(usize, String)>| {
         if let Some((_, kept)) = declined.as_mut() {
             blocks.iter().for_each(|b| kept.push_str(b));
-            return;
+            return Ok(());
         }
         match fast(blocks, line, fields, selection) {
             // Every line of an accepted batch is a row.
             Some(c) => {
                 line += c.len();
-                parts.push(Columns {
+                consume(Columns {
                     numbers: c.numbers,
                     times: c.times,
                     lines: c.lines,
                     rows: Vec::new(),
-                });
+                })
             }
-            None => *declined = Some((line, blocks.concat())),
+            None => {
+                *declined = Some((line, blocks.concat()));
+                Ok(())
+            }
         }
     };
     take(
         &[first.get(body_start..).unwrap_or_default()],
         &mut declined,
-    );
+    )?;
     for batch in rest {
         let batch = batch.map_err(Err)?;
         let blocks: Vec<&str> = batch.iter().map(String::as_str).collect();
-        take(&blocks, &mut declined);
+        let taken = take(&blocks, &mut declined);
         give_back(batch);
+        taken?;
     }
     if let Some((from_line, kept)) = declined {
         // The general reader on the header and the kept blocks; its line 2 is `from_line`.
@@ -166,9 +171,9 @@ pub fn read_stream<E>(
         for l in &mut tail.lines {
             *l = shift(*l);
         }
-        parts.push(tail);
+        consume(tail)?;
     }
-    Ok(parts)
+    Ok(())
 }
 
 /// The general reader: the table's rules and its errors (its rows are owned, so the result
@@ -354,18 +359,31 @@ fn parse_piece<'a>(
         if line.len() > crate::tabular::MAX_LINE_BYTES {
             return None;
         }
-        let mut cells = line;
+        // Each cell begins at `at`; a number cell is parsed and its end found in one pass
+        // when it is a short plain decimal, every other cell is found first.
+        let mut at = 0;
         for (c, role) in roles.iter().enumerate() {
-            let cell = if c < last {
-                let comma = memchr::memchr(b',', cells)?;
-                let cell = cells.get(..comma)?;
-                cells = cells.get(comma + 1..)?;
-                cell
-            } else if memchr::memchr(b',', cells).is_some() {
-                return None;
+            let is_last = c == last;
+            let rest = line.get(at..)?;
+            if let Role::Number(slot) = *role
+                && let Some((value, len)) = parse_short_decimal_prefix(rest)
+                && (if is_last {
+                    len == rest.len()
+                } else {
+                    rest.get(len) == Some(&b',')
+                })
+            {
+                *slots.numbers.get_mut(slot)?.get_mut(k)? = value;
+                at += len + 1;
+                continue;
+            }
+            let len = if is_last {
+                (!rest.contains(&b',')).then_some(rest.len())?
             } else {
-                cells
+                rest.iter().position(|&b| b == b',')?
             };
+            let cell = rest.get(..len)?;
+            at += len + 1;
             let (&first, &end) = (cell.first()?, cell.last()?);
             if is_trimmed_ascii(first) || is_trimmed_ascii(end) || first == b'#' && c == 0 {
                 return None;
@@ -470,7 +488,13 @@ mod tests {
             .chunks(per)
             .map(|c| Ok(c.iter().map(|b| b.to_string()).collect()))
             .collect();
-        read_stream(blocks[0], &h, start, rest.into_iter(), s, drop).map_err(|e| e.unwrap())
+        let mut parts = Vec::new();
+        read_stream(blocks[0], &h, start, rest.into_iter(), s, drop, &mut |c| {
+            parts.push(c);
+            Ok(())
+        })
+        .map_err(|e| e.unwrap())?;
+        Ok(parts)
     }
 
     #[test]
@@ -502,7 +526,10 @@ mod tests {
         // A failed read ends the stream with its error.
         let (h, start) = header(refs[0]).unwrap();
         let rest = vec![Ok(vec![refs[1].to_string()]), Err("gone")];
-        let e = read_stream(refs[0], &h, start, rest.into_iter(), s, drop).unwrap_err();
+        let e = read_stream(refs[0], &h, start, rest.into_iter(), s, drop, &mut |_| {
+            Ok(())
+        })
+        .unwrap_err();
         assert!(matches!(e, Err("gone")), "{e:?}");
     }
 

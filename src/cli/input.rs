@@ -7,6 +7,7 @@ use std::io::Read as _;
 use std::path::Path;
 
 use super::CliError;
+use super::mapped::Mapped;
 
 /// The path that names standard input on the command line (`--input -`).
 pub const STDIN_PATH: &str = "-";
@@ -62,9 +63,14 @@ pub fn read_input(path: &Path) -> Result<String, CliError> {
 /// [`BLOCK_BYTES`], so that a large input is never copied into one string (fresh memory the
 /// size of the input, zeroed and then copied into; for a pipe, a growing one, each doubling
 /// of which copies what was read).
+///
+/// A regular file is mapped instead ([`Mapped`]): one block, the file itself, read where the
+/// page cache holds it.
 #[derive(Debug, Default)]
 pub struct Text {
     blocks: Vec<String>,
+    /// The mapped file, checked to be UTF-8 (then `blocks` is empty).
+    mapped: Option<Mapped>,
 }
 
 /// The size standard input is read in, bytes.
@@ -73,17 +79,52 @@ pub const BLOCK_BYTES: usize = 1 << 20;
 impl Text {
     /// The text of one string.
     pub fn from_string(text: String) -> Self {
-        Self { blocks: vec![text] }
+        Self {
+            blocks: vec![text],
+            mapped: None,
+        }
+    }
+
+    /// A mapped file as text, or the error naming the line of its first byte that is not
+    /// UTF-8.
+    fn from_mapped(mapped: Mapped, name: &str) -> Result<Self, CliError> {
+        if let Err(e) = std::str::from_utf8(mapped.bytes()) {
+            let at = e.valid_up_to();
+            let line = memchr::memchr_iter(b'\n', &mapped.bytes()[..at]).count() + 1;
+            return Err(CliError::BadInput(format!(
+                "{name}: line {line}: not valid UTF-8"
+            )));
+        }
+        Ok(Self {
+            blocks: Vec::new(),
+            mapped: Some(mapped),
+        })
+    }
+
+    /// The mapped file's text, if the text is a mapped file.
+    fn mapped_text(&self) -> Option<&str> {
+        // SAFETY: the bytes were checked to be UTF-8 when the text was made (`from_mapped`),
+        // and the mapping does not change while it is held (the module contract of
+        // `Mapped`: inputs are not rewritten while a command reads them).
+        self.mapped
+            .as_ref()
+            .map(|m| unsafe { std::str::from_utf8_unchecked(m.bytes()) })
     }
 
     /// The blocks, in order (see [`columns::read`]).
     pub fn segments(&self) -> Vec<&str> {
-        self.blocks.iter().map(String::as_str).collect()
+        match self.mapped_text() {
+            Some(text) => vec![text],
+            None => self.blocks.iter().map(String::as_str).collect(),
+        }
     }
 
     /// The first block (it holds the first line).
     pub fn first(&self) -> &str {
-        self.blocks.first().map_or("", String::as_str)
+        match self.mapped_text() {
+            Some(text) => text,
+            None => self.blocks.first().map_or("", String::as_str),
+        }
     }
 
     /// The header is read from the first block: one that holds no line of content (a block of
@@ -104,7 +145,10 @@ impl Text {
             blocks.push(block);
             true
         })?;
-        Ok(Self { blocks })
+        Ok(Self {
+            blocks,
+            mapped: None,
+        })
     }
 }
 
@@ -239,8 +283,8 @@ impl SpareBuffers {
     }
 }
 
-/// Blocks standard input may be ahead of the parser (bounds the memory held, 64 MiB).
-const STDIN_BLOCKS_AHEAD: usize = 64;
+/// Blocks standard input may be ahead of the parser (bounds the memory held, 8 MiB).
+const STDIN_BLOCKS_AHEAD: usize = 8;
 
 impl StdinBlocks {
     /// Starts reading standard input.
@@ -374,11 +418,15 @@ impl Iterator for StdinBlocks {
 /// with the checks of [`read_input`] for standard input.
 pub fn read_text(path: &Path) -> Result<Text, CliError> {
     if !is_stdin(path) {
-        // A file is read in blocks too: one string of the whole file would be fresh memory
-        // the size of the file, zeroed and then copied into.
+        // A regular file is mapped; another (a named pipe, a device) is read in blocks too:
+        // one string of the whole file would be fresh memory the size of the file, zeroed
+        // and then copied into.
         let name = path.display().to_string();
         let file = std::fs::File::open(path)
             .map_err(|e| CliError::BadInput(format!("{name}: cannot read: {e}")))?;
+        if let Some(mapped) = Mapped::of(&file) {
+            return Text::from_mapped(mapped, &name);
+        }
         let mut text = Text::read_blocks(file, &name)?.with_header_in_first_block();
         if text.blocks.is_empty() {
             text.blocks.push(String::new());

@@ -17,6 +17,7 @@ pub mod field;
 pub mod fixed;
 pub mod import;
 mod input;
+mod mapped;
 pub mod openapi;
 pub mod reference;
 pub mod serve;

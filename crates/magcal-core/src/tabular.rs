@@ -257,14 +257,28 @@ const POW10_F64: [f64; 23] = [
 /// way the result is bit for bit what `str::parse` gives. `None` for any other text (then
 /// `str::parse` decides).
 pub fn parse_short_decimal(text: &[u8]) -> Option<f64> {
+    match parse_short_decimal_prefix(text) {
+        Some((value, len)) if len == text.len() => Some(value),
+        _ => None,
+    }
+}
+
+/// The short plain decimal (as [`parse_short_decimal`] reads it) that `text` begins with, and
+/// its length in bytes: the longest prefix of the form sign, digits, point, digits; `None`
+/// when that prefix is not a short plain decimal (no digit, a point without a digit after
+/// it, more than 19 digits). A reader of delimited text parses a cell and finds its end in one
+/// pass with it: the cell is that number when the byte after the prefix is the delimiter.
+pub fn parse_short_decimal_prefix(text: &[u8]) -> Option<(f64, usize)> {
     let (negative, digits) = match text {
         [b'-', rest @ ..] => (true, rest),
         [b'+', rest @ ..] => (false, rest),
         _ => (false, text),
     };
+    let sign_len = text.len() - digits.len();
     let mut mantissa: u64 = 0;
     let mut count = 0_usize;
     let mut fraction: Option<usize> = None;
+    let mut len = 0;
     for &b in digits {
         let d = b.wrapping_sub(b'0');
         if d <= 9 {
@@ -276,8 +290,9 @@ pub fn parse_short_decimal(text: &[u8]) -> Option<f64> {
         } else if b == b'.' && fraction.is_none() && count > 0 {
             fraction = Some(count);
         } else {
-            return None;
+            break;
         }
+        len += 1;
     }
     let scale = match fraction {
         None if count > 0 => 0,
@@ -289,7 +304,7 @@ pub fn parse_short_decimal(text: &[u8]) -> Option<f64> {
     } else {
         divide_rounded(mantissa, scale)?
     };
-    Some(if negative { -value } else { value })
+    Some((if negative { -value } else { value }, sign_len + len))
 }
 
 /// `m / 10^scale` correctly rounded to `f64` (ties to even), for `2^53 < m < 2^64` and

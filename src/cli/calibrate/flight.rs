@@ -29,9 +29,16 @@ use super::{
 /// The parsed input.
 struct Input {
     data: FlightData,
+    /// The instants, kept only when an index series is interpolated to them.
     times: Option<Vec<Epoch>>,
     lines: Vec<usize>,
 }
+
+/// An error of the read: a CSV problem (named by its line) or another failure.
+type ReadError = Result<CsvError, CliError>;
+
+/// Receives the parsed rows, part after part, in input order.
+type Consume<'f, 'c> = dyn FnMut(Columns<'c>) -> Result<(), ReadError> + 'f;
 
 fn missing(column: &str, option: &str) -> CliError {
     CliError::BadInput(format!("missing column {column:?}: needed by {option}"))
@@ -44,19 +51,186 @@ enum Position {
     Geodetic([usize; 3]),
 }
 
-/// Reads the input, a text in consecutive segments of whole lines (see [`columns::read`]).
+/// Where each quantity is in the parsed number columns (see [`Selection::numbers`]): the
+/// field at 0..3, then whichever of these the input has and the model needs.
+#[derive(Clone, Copy)]
+struct Layout {
+    /// The reference vector (read when it gives the magnitude or the direction).
+    vector: Option<usize>,
+    /// The reference magnitude, with its column's name.
+    magnitude: Option<(usize, &'static str)>,
+    /// The position (ECEF km, or WGS84 geodetic).
+    position: Option<(usize, Position)>,
+    /// The first channel.
+    channels: usize,
+    /// Whether the unit reference direction is kept (the external models need it).
+    directions: bool,
+    /// Whether the instants are kept (for the index series).
+    times: bool,
+}
+
+/// Rows the assembly of a stream (whose length is not known before its end) makes room for
+/// at the start. Room costs address space only: a page of it costs memory when it is written.
+/// Growing a large vector, on the other hand, copies it into fresh pages, and fresh pages are
+/// the dearest memory there is on a virtual machine (their zeroing took a quarter of a
+/// 10⁶-sample pipeline's time); beyond this many rows the vectors grow as usual.
+const STREAM_ROWS: usize = 1 << 21;
+
+/// The calibration input, assembled part by part as the parts are parsed (each part's columns
+/// are let go at once, so the columns of the whole input are never held next to the result).
+struct Assembly {
+    layout: Layout,
+    data: FlightData,
+    directions: Vec<[f64; 3]>,
+    latitudes: Vec<f64>,
+    times: Vec<Epoch>,
+    lines: Vec<usize>,
+    /// The first instant and the dipole axis at it, from the first row.
+    origin: Option<(Epoch, [f64; 3])>,
+}
+
+impl Assembly {
+    /// An empty assembly with room for `rows` rows (see [`STREAM_ROWS`]).
+    fn new(layout: Layout, channels: &[(usize, String)], rows: usize) -> Self {
+        let room = |wanted: bool| if wanted { rows } else { 0 };
+        let data = FlightData {
+            samples: Vec::with_capacity(rows),
+            time_s: Vec::with_capacity(room(layout.position.is_some() || layout.times)),
+            channels: channels
+                .iter()
+                .map(|(_, name)| Channel {
+                    name: name.clone(),
+                    values: Vec::with_capacity(rows),
+                })
+                .collect(),
+            ..FlightData::default()
+        };
+        Self {
+            layout,
+            data,
+            directions: Vec::with_capacity(room(layout.directions)),
+            latitudes: Vec::with_capacity(room(layout.position.is_some())),
+            times: Vec::with_capacity(room(layout.times)),
+            lines: Vec::with_capacity(rows),
+            origin: None,
+        }
+    }
+
+    /// Appends the rows of one parsed part.
+    fn add(&mut self, part: Columns<'_>) -> Result<(), ReadError> {
+        let layout = self.layout;
+        let column = |i: usize| part.numbers.get(i).map_or(&[][..], Vec::as_slice);
+        let b = [column(0), column(1), column(2)];
+        let vector = layout
+            .vector
+            .map(|at| [column(at), column(at + 1), column(at + 2)]);
+        let magnitude = layout.magnitude.map(|(at, name)| (column(at), name));
+        self.data.samples.reserve(part.len());
+        for k in 0..part.len() {
+            let v = vector.map(|v| [v[0][k], v[1][k], v[2][k]]);
+            let r = match (magnitude, v) {
+                (Some((m, _)), _) => m[k],
+                (None, Some(v)) => (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt(),
+                (None, None) => 0.0,
+            };
+            if r <= 0.0 || r.is_nan() {
+                let line = part.lines[k];
+                return Err(Ok(match magnitude {
+                    Some((_, name)) => {
+                        CsvError::at_cell(line, name, "reference magnitude must be positive")
+                    }
+                    None => CsvError::at_line(line, "reference vector is zero"),
+                }));
+            }
+            if let (true, Some(v)) = (layout.directions, v) {
+                self.directions
+                    .push(v.map(|x| x / r.max(f64::MIN_POSITIVE)));
+            }
+            self.data.samples.push(Sample {
+                measured: [b[0][k], b[1][k], b[2][k]],
+                reference_magnitude: r,
+            });
+        }
+        if let (Some(&t0), None) = (part.times.first(), self.origin) {
+            let axis = flight::dipole_axis_ecef(t0)
+                .map_err(|e| Err(CliError::BadInput(format!("dipole axis at {t0}: {e}"))))?;
+            self.origin = Some((t0, axis));
+        }
+        if let Some((t0, axis)) = self.origin {
+            self.data
+                .time_s
+                .extend(part.times.iter().map(|t| t.seconds_since(t0)));
+            if let Some((at, position)) = layout.position {
+                self.add_latitudes(&part, at, position, &axis)?;
+            }
+        }
+        if layout.times {
+            self.times.extend_from_slice(&part.times);
+        }
+        for (j, channel) in self.data.channels.iter_mut().enumerate() {
+            channel
+                .values
+                .extend_from_slice(column(layout.channels + j));
+        }
+        self.lines.extend_from_slice(&part.lines);
+        Ok(())
+    }
+
+    /// Appends the dipole latitude of each row's position.
+    fn add_latitudes(
+        &mut self,
+        part: &Columns<'_>,
+        at: usize,
+        position: Position,
+        axis: &[f64; 3],
+    ) -> Result<(), ReadError> {
+        let column = |i: usize| part.numbers.get(at + i).map_or(&[][..], Vec::as_slice);
+        let (p0, p1, p2) = (column(0), column(1), column(2));
+        self.latitudes.reserve(part.len());
+        for k in 0..part.len() {
+            let ecef = match position {
+                Position::Ecef(_) => [p0[k], p1[k], p2[k]],
+                Position::Geodetic(_) => Geodetic::new(p0[k], p1[k], p2[k])
+                    .map_err(|e| Ok(CsvError::at_line(part.lines[k], e.to_string())))?
+                    .to_ecef_km(),
+            };
+            self.latitudes
+                .push(flight::magnetic_latitude_deg(&ecef, axis));
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> Result<Input, ReadError> {
+        if self.data.samples.is_empty() {
+            return Err(Ok(CsvError::at_line(0, "no data rows after the header")));
+        }
+        let mut data = self.data;
+        data.dipole_axis = self.origin.map(|(_, axis)| axis);
+        data.reference_direction = self.layout.directions.then_some(self.directions);
+        data.magnetic_latitude_deg =
+            (self.origin.is_some() && self.layout.position.is_some()).then_some(self.latitudes);
+        Ok(Input {
+            data,
+            times: self.layout.times.then_some(self.times),
+            lines: self.lines,
+        })
+    }
+}
+
 /// The calibration input of a CSV whose header is in `first` (the whole text, or its first
-/// block), its columns read by `columns_of` (given the header, the body's start in `first`
-/// and the columns wanted) in consecutive parts of rows.
+/// block), with room for `rows` rows from the start, its columns read by `columns_of` (given the header, the body's start in `first`,
+/// the columns wanted and where to hand each parsed part of rows, in order).
 fn read<'c>(
     first: &str,
+    rows: usize,
     columns_of: impl FnOnce(
         &Header,
         usize,
         Selection<'_>,
-    ) -> Result<Vec<Columns<'c>>, Result<CsvError, CliError>>,
+        &mut Consume<'_, 'c>,
+    ) -> Result<(), ReadError>,
     model: &ModelOptions,
-) -> Result<Input, Result<CsvError, CliError>> {
+) -> Result<Input, ReadError> {
     let (header, body) = columns::header(first).map_err(Ok)?;
     let col = |name: &str| header.position(name);
     let b = [
@@ -127,117 +301,40 @@ fn read<'c>(
             return Err(Err(missing(name, why)));
         }
     }
-    // The number columns, in this order: field, reference vector, magnitude, position,
-    // channels.
+    // The number columns, in this order: field, reference vector (when it gives the
+    // magnitude or the direction the model needs), magnitude, position (only with a time,
+    // which gives the dipole axis), channels.
     let mut numbers: Vec<usize> = b.to_vec();
-    let vector_at = numbers.len();
-    numbers.extend(rvec.into_iter().flatten());
-    let magnitude_at = numbers.len();
-    numbers.extend(rmag.map(|(i, _)| i));
-    let position_at = numbers.len();
-    match position {
-        Some(Position::Ecef(p) | Position::Geodetic(p)) => numbers.extend(p),
-        None => {}
-    }
-    let channels_at = numbers.len();
+    let vector = rvec.filter(|_| needs_vector || rmag.is_none()).map(|v| {
+        numbers.extend(v);
+        numbers.len() - 3
+    });
+    let magnitude = rmag.map(|(i, name)| {
+        numbers.push(i);
+        (numbers.len() - 1, name)
+    });
+    let position = position.filter(|_| time.is_some()).map(|p| {
+        let (Position::Ecef(c) | Position::Geodetic(c)) = p;
+        numbers.extend(c);
+        (numbers.len() - 3, p)
+    });
+    let layout = Layout {
+        vector,
+        magnitude,
+        position,
+        channels: numbers.len(),
+        directions: needs_vector,
+        times: model.external == ExternalModel::Index,
+    };
     numbers.extend(channel_cols.iter().map(|(i, _)| *i));
     let selection = Selection {
         numbers: &numbers,
         time,
         keep_rows: false,
     };
-    let mut parts = columns_of(&header, body, selection)?;
-    let n: usize = parts.iter().map(Columns::len).sum();
-    if n == 0 {
-        return Err(Ok(CsvError::at_line(0, "no data rows after the header")));
-    }
-    let lens: Vec<usize> = parts.iter().map(Columns::len).collect();
-    let lines = joined(&mut parts, |p| std::mem::take(&mut p.lines));
-    // Row `r` of the input is row `k` of part `p`.
-    let rows = || {
-        parts
-            .iter()
-            .zip(&lens)
-            .flat_map(|(p, &len)| (0..len).map(move |k| (p, k)))
-            .enumerate()
-    };
-    let mut samples = Vec::with_capacity(n);
-    let mut dirs = rvec.map(|_| Vec::with_capacity(n));
-    for (r, (p, k)) in rows() {
-        let at = |i: usize| p.numbers[i][k];
-        let measured = [at(0), at(1), at(2)];
-        let vector = rvec.map(|_| [at(vector_at), at(vector_at + 1), at(vector_at + 2)]);
-        let magnitude = match (rmag, vector) {
-            (Some(_), _) => at(magnitude_at),
-            (None, Some(v)) => (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt(),
-            (None, None) => 0.0,
-        };
-        if magnitude <= 0.0 || magnitude.is_nan() {
-            return Err(Ok(match rmag {
-                Some((_, name)) => {
-                    CsvError::at_cell(lines[r], name, "reference magnitude must be positive")
-                }
-                None => CsvError::at_line(lines[r], "reference vector is zero"),
-            }));
-        }
-        if let (Some(d), Some(v)) = (dirs.as_mut(), vector) {
-            d.push(v.map(|x| x / magnitude.max(f64::MIN_POSITIVE)));
-        }
-        samples.push(Sample {
-            measured,
-            reference_magnitude: magnitude,
-        });
-    }
-    let positions: Option<Vec<[f64; 3]>> = match position {
-        None => None,
-        Some(Position::Ecef(_)) => Some(
-            rows()
-                .map(|(_, (p, k))| {
-                    let at = |i: usize| p.numbers[position_at + i][k];
-                    [at(0), at(1), at(2)]
-                })
-                .collect(),
-        ),
-        Some(Position::Geodetic(_)) => {
-            let mut out = Vec::with_capacity(n);
-            for (r, (p, k)) in rows() {
-                let at = |i: usize| p.numbers[position_at + i][k];
-                let geo = Geodetic::new(at(0), at(1), at(2))
-                    .map_err(|e| Ok(CsvError::at_line(lines[r], e.to_string())))?;
-                out.push(geo.to_ecef_km());
-            }
-            Some(out)
-        }
-    };
-    let mut data = FlightData {
-        samples,
-        ..FlightData::default()
-    };
-    for (j, (_, name)) in channel_cols.iter().enumerate() {
-        data.channels.push(Channel {
-            name: name.clone(),
-            values: joined(&mut parts, |p| {
-                std::mem::take(&mut p.numbers[channels_at + j])
-            }),
-        });
-    }
-    let times = time.map(|_| joined(&mut parts, |p| std::mem::take(&mut p.times)));
-    if let Some(t) = &times {
-        let t0 = t[0];
-        data.time_s = t.iter().map(|x| x.seconds_since(t0)).collect();
-        let axis = flight::dipole_axis_ecef(t0)
-            .map_err(|e| Err(CliError::BadInput(format!("dipole axis at {t0}: {e}"))))?;
-        data.dipole_axis = Some(axis);
-        if let Some(p) = &positions {
-            data.magnetic_latitude_deg = Some(
-                p.iter()
-                    .map(|x| flight::magnetic_latitude_deg(x, &axis))
-                    .collect(),
-            );
-        }
-    }
-    data.reference_direction = dirs;
-    Ok(Input { data, times, lines })
+    let mut assembly = Assembly::new(layout, &channel_cols, rows);
+    columns_of(&header, body, selection, &mut |part| assembly.add(part))?;
+    assembly.finish()
 }
 
 /// Runs the flight calibration of `magcal calibrate`.
@@ -249,11 +346,12 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
         let first = blocks.first()?;
         read(
             &first,
-            |header, body, selection| {
+            STREAM_ROWS,
+            |header, body, selection, consume| {
                 let spare = blocks.spare();
                 let batches = std::iter::from_fn(|| blocks.next_batch());
                 let give_back = |batch| spare.give_back(batch);
-                columns::read_stream(&first, header, body, batches, selection, give_back)
+                columns::read_stream(&first, header, body, batches, selection, give_back, consume)
             },
             model,
         )
@@ -263,10 +361,9 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
         let first = segments.first().copied().unwrap_or_default();
         let input = read(
             first,
-            |header, body, selection| {
-                columns::read(&segments, header, body, selection)
-                    .map(|c| vec![c])
-                    .map_err(Ok)
+            0,
+            |header, body, selection, consume| {
+                consume(columns::read(&segments, header, body, selection).map_err(Ok)?)
             },
             model,
         );
@@ -307,24 +404,6 @@ pub(super) fn run(args: &Args, model: &ModelOptions, index: Option<&Path>) -> Re
         TextOrJson::Text => text_report(&result),
     };
     super::super::print_line(&out)
-}
-
-/// One column of every part, taken out by `take` and joined in order (the one part's own
-/// vector when there is one).
-fn joined<T: Clone>(
-    parts: &mut [Columns<'_>],
-    take: impl Fn(&mut Columns<'_>) -> Vec<T>,
-) -> Vec<T> {
-    match parts {
-        [one] => take(one),
-        _ => {
-            let mut out = Vec::new();
-            for part in parts {
-                out.extend_from_slice(&take(part));
-            }
-            out
-        }
-    }
 }
 
 fn map_flight_error(file: &str, lines: &[usize], e: FlightError) -> CliError {
@@ -389,13 +468,12 @@ mod tests {
     use super::*;
 
     /// [`read`] of one whole text.
-    fn read_whole(text: &str, model: &ModelOptions) -> Result<Input, Result<CsvError, CliError>> {
+    fn read_whole(text: &str, model: &ModelOptions) -> Result<Input, ReadError> {
         read(
             text,
-            |header, body, selection| {
-                columns::read(&[text], header, body, selection)
-                    .map(|c| vec![c])
-                    .map_err(Ok)
+            0,
+            |header, body, selection, consume| {
+                consume(columns::read(&[text], header, body, selection).map_err(Ok)?)
             },
             model,
         )
@@ -427,7 +505,15 @@ mod tests {
         let first = input.data.samples[0];
         assert_eq!(first.measured, [-5400.0, -10600.0, -4400.0]);
         assert!((first.reference_magnitude - 29_304.456_192_257_425).abs() < 1e-9);
-        assert!(input.data.reference_direction.is_some());
+        // The direction is kept for the external models only.
+        assert!(input.data.reference_direction.is_none());
+        let external = ModelOptions {
+            external: ExternalModel::Constant,
+            ..ModelOptions::default()
+        };
+        let with_external = read_whole(&field, &external).unwrap_or_else(|e| panic!("{e:?}"));
+        let direction = with_external.data.reference_direction.unwrap()[0];
+        assert!((direction.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-12);
         assert!(input.data.magnetic_latitude_deg.is_some());
         assert_eq!(input.lines[0], 2);
     }
