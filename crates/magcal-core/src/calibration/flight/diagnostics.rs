@@ -63,37 +63,76 @@ fn block9(m: &Matrix, base: usize) -> [[f64; 9]; 9] {
     out
 }
 
-/// The time-ordered normalised residuals e_k, the directions u_k and the original index of
-/// each included sample, computed in parallel chunks.
+/// The time-ordered normalised residuals e_k of the included samples at the final fit, the
+/// directions u_k (kept only when asked: the correlations with channels need them) and the
+/// original index of each.
+#[derive(Debug, Default)]
+pub(crate) struct Series {
+    e: Vec<f64>,
+    dirs: Vec<Vec3>,
+    index: Vec<usize>,
+    with_directions: bool,
+}
+
+impl Series {
+    /// An empty series with room for `room` samples.
+    pub fn with_capacity(room: usize, with_directions: bool) -> Self {
+        Self {
+            e: Vec::with_capacity(room),
+            dirs: Vec::with_capacity(if with_directions { room } else { 0 }),
+            index: Vec::with_capacity(room),
+            with_directions,
+        }
+    }
+
+    /// Appends sample `original` with its residual `e` and direction `u`.
+    pub fn push(&mut self, e: f64, u: Vec3, original: usize) {
+        self.e.push(e);
+        if self.with_directions {
+            self.dirs.push(u);
+        }
+        self.index.push(original);
+    }
+
+    /// Appends the samples of `other`, which follow this series' in time.
+    pub fn append(&mut self, other: Series) {
+        self.e.extend(other.e);
+        self.dirs.extend(other.dirs);
+        self.index.extend(other.index);
+    }
+}
+
+/// The series of the included samples at `fit`, computed in parallel chunks.
 fn residual_series(
     prep: &Prepared,
     included: &[bool],
     fit: &Fit,
     used: usize,
-) -> (Vec<f64>, Vec<Vec3>, Vec<usize>) {
-    type Part = (Vec<f64>, Vec<Vec3>, Vec<usize>);
-    let parts: Vec<Part> = chunks(prep.len())
+    with_directions: bool,
+) -> Series {
+    let parts: Vec<Series> = chunks(prep.len())
         .map(|range| {
-            let mut part: Part = Default::default();
+            let mut part = Series::with_capacity(range.len(), with_directions);
             for_each_residual(prep, included, &fit.theta, fit.levels, range, |k, ek, u| {
-                part.0.push(ek);
-                part.1.push(u);
-                part.2.push(prep.original[k]);
+                part.push(ek, u, prep.original[k]);
             });
             part
         })
         .collect();
-    let (mut e, mut dirs, mut index) = (
-        Vec::with_capacity(used),
-        Vec::with_capacity(used),
-        Vec::with_capacity(used),
-    );
-    for (pe, pd, pi) in parts {
-        e.extend(pe);
-        dirs.extend(pd);
-        index.extend(pi);
+    let mut series = Series::with_capacity(used, with_directions);
+    for part in parts {
+        series.append(part);
     }
-    (e, dirs, index)
+    series
+}
+
+/// The converged fit the result is built from: the prepared problem, the samples it
+/// includes, the fit, and its residual series when a pass already computed it.
+pub(crate) struct Converged<'p> {
+    pub prep: &'p Prepared,
+    pub included: &'p [bool],
+    pub fit: Fit,
+    pub series: Option<Series>,
 }
 
 /// The Newey–West long-run covariance S of the score terms with bandwidth `lags`
@@ -124,18 +163,23 @@ pub(crate) fn assemble(
     data: &FlightData,
     model: &ModelOptions,
     options: &Options,
-    prep: &Prepared,
-    included: &[bool],
-    fit: Fit,
+    converged: Converged<'_>,
     noise_unknown: bool,
     selection: Selection,
     base: &Calibration,
     mut warnings: Vec<Warning>,
 ) -> FlightCalibration {
+    let Converged {
+        prep,
+        included,
+        fit,
+        series,
+    } = converged;
     let n = prep.dim();
     let used = included.iter().filter(|i| **i).count();
     // Residual series and Newey–West in scaled units.
-    let (e, dirs, index) = residual_series(prep, included, &fit, used);
+    let Series { e, dirs, index, .. } = series
+        .unwrap_or_else(|| residual_series(prep, included, &fit, used, !data.channels.is_empty()));
     let lag1 = serial::lag1_autocorrelation(&e);
     let lags = serial::newey_west_lags(e.len(), lag1);
     let long_run = newey_west(prep, included, &fit.theta, fit.levels, lags);

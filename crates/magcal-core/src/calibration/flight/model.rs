@@ -601,21 +601,40 @@ pub(crate) fn for_each_residual(
     }
 }
 
-/// Whether each sample's normalised residual at θ is within `threshold` (robust rounds); in
-/// parallel chunks.
-fn within(prep: &Prepared, theta: &[f64], levels: Levels, threshold: f64) -> Vec<bool> {
+/// Whether each sample's normalised residual at θ is within `threshold` (robust rounds), and
+/// the residual series of the samples within (see [`diag::Series`]; when the round settles,
+/// it is the final fit's series, so the diagnostics need no pass of their own); in parallel
+/// chunks.
+fn within(
+    prep: &Prepared,
+    theta: &[f64],
+    levels: Levels,
+    threshold: f64,
+    with_directions: bool,
+) -> (Vec<bool>, diag::Series) {
     let all = vec![true; prep.len()];
-    let parts: Vec<Vec<bool>> = chunks(prep.len())
+    let parts: Vec<(Vec<bool>, diag::Series)> = chunks(prep.len())
         .map(|range| {
             let mut kept = vec![false; range.len()];
+            let mut series = diag::Series::with_capacity(range.len(), with_directions);
             let start = range.start;
-            for_each_residual(prep, &all, theta, levels, range, |k, e, _| {
-                kept[k - start] = e.abs() <= threshold;
+            for_each_residual(prep, &all, theta, levels, range, |k, e, u| {
+                let inside = e.abs() <= threshold;
+                kept[k - start] = inside;
+                if inside {
+                    series.push(e, u, prep.original[k]);
+                }
             });
-            kept
+            (kept, series)
         })
         .collect();
-    parts.concat()
+    let mut kept = Vec::with_capacity(prep.len());
+    let mut series = diag::Series::with_capacity(prep.len(), with_directions);
+    for (k, s) in parts {
+        kept.extend(k);
+        series.append(s);
+    }
+    (kept, series)
 }
 
 /// Samples of the subsample that the start of a large problem is fitted on.
@@ -819,12 +838,21 @@ fn calibrate_flight_fit(
         options,
     )?;
     let mut unsettled = None;
+    let mut series = None;
+    let with_directions = !data.channels.is_empty();
     if let Some(robust) = options.robust {
         unsettled = Some(robust.max_rounds);
         for _ in 0..robust.max_rounds {
-            let kept = within(&prep, &fit.theta, fit.levels, robust.threshold_sigma);
+            let (kept, kept_series) = within(
+                &prep,
+                &fit.theta,
+                fit.levels,
+                robust.threshold_sigma,
+                with_directions,
+            );
             if kept == included {
                 unsettled = None;
+                series = Some(kept_series);
                 break;
             }
             included = kept;
@@ -845,9 +873,12 @@ fn calibrate_flight_fit(
         data,
         model,
         options,
-        &prep,
-        &included,
-        fit,
+        diag::Converged {
+            prep: &prep,
+            included: &included,
+            fit,
+            series,
+        },
         noise_unknown,
         selection,
         &base,
