@@ -266,13 +266,19 @@ fn fast<'a>(
             .map(|_| vec![0.0; rows])
             .collect(),
         times: if selection.time.is_some() {
-            vec![Epoch::from_unix_ns(0); rows]
+            filled(Epoch::from_unix_ns(0), rows)
         } else {
             Vec::new()
         },
-        lines: (first_line..first_line + rows).collect(),
+        lines: {
+            let mut lines = Vec::with_capacity(rows);
+            (first_line..first_line + rows)
+                .into_par_iter()
+                .collect_into_vec(&mut lines);
+            lines
+        },
         rows: if selection.keep_rows {
-            vec![std::borrow::Cow::Borrowed(""); rows]
+            filled(std::borrow::Cow::Borrowed(""), rows)
         } else {
             Vec::new()
         },
@@ -310,6 +316,14 @@ fn fast<'a>(
         .zip(slots)
         .all(|(text, slots)| parse_piece(text, &roles, selection, slots).is_some());
     parsed.then_some(out)
+}
+
+/// `n` copies of `value`, written in parallel: the first touch of a large column's pages
+/// (their zeroing by the system) is shared by the threads instead of done on one.
+fn filled<T: Clone + Send>(value: T, n: usize) -> Vec<T> {
+    let mut out = Vec::with_capacity(n);
+    out.par_extend(rayon::iter::repeat_n(value, n));
+    out
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
