@@ -8,7 +8,8 @@
 //! - `cli/reference_into_calibrate/1000000`: `magcal reference --ephemeris orbit.oem --times
 //!   telemetry.csv | magcal calibrate --input -` on the 10⁶-sample pass of `benches/scale.rs`
 //!   (10 Hz, telemetry at 0.001 nT), whose service job (`scale/job_end_to_end`) is the
-//!   comparison.
+//!   comparison; `cli/reference_into_calibrate_sigma/1000000` the same with `--sigma-nt`
+//!   given, as the job's sensor gives it.
 //!
 //! Run: `cargo bench --bench cli` (a few minutes; `MAGCAL_BENCH_PIPELINE=N` changes the
 //! pipeline's size; `MAGCAL_BENCH_INPUTS=DIR` writes the inputs to DIR and stops, for
@@ -152,6 +153,7 @@ fn main() {
     let pass = dataset(pipeline, 0.1, 7);
     let oem = write(&base, "orbit.oem", &pass.oem);
     let telemetry = write(&base, "telemetry.csv", &quantized(&pass.telemetry_csv));
+    let sigma = format!("{}", pass.sigma_nt);
     drop(pass);
     if keep.is_some() {
         return;
@@ -180,6 +182,16 @@ fn main() {
             run_pipe(
                 &["reference", "--ephemeris", &oem, "--times", &telemetry],
                 &["calibrate", "--input", "-"],
+            )
+        })
+    });
+    // The job knows the sensor's noise (its `noise_sigma_nt`, the pass's σ): the same
+    // information given to the command.
+    group.bench_function(format!("reference_into_calibrate_sigma/{pipeline}"), |b| {
+        b.iter(|| {
+            run_pipe(
+                &["reference", "--ephemeris", &oem, "--times", &telemetry],
+                &["calibrate", "--input", "-", "--sigma-nt", &sigma],
             )
         })
     });
