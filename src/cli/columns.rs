@@ -311,10 +311,11 @@ fn fast<'a>(
             rows: r,
         });
     }
+    let steps = steps(&roles, selection.keep_rows);
     let parsed = pieces
         .into_par_iter()
         .zip(slots)
-        .all(|(text, slots)| parse_piece(text, &roles, selection, slots).is_some());
+        .all(|(text, slots)| parse_piece(text, &steps, fields, selection, slots).is_some());
     parsed.then_some(out)
 }
 
@@ -331,6 +332,77 @@ enum Role {
     Skip,
     Number(usize),
     Time,
+}
+
+/// What the fast reader does at a field, or at a run of fields, of each line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Step {
+    /// Field `index`, read (or, unselected, checked) on its own.
+    Field { index: usize, role: Role },
+    /// `count` consecutive unselected fields after the first, only counted: when rows are not
+    /// kept their text does not matter (the general reader ignores them too). `to_end`: they
+    /// end the line.
+    Skip { count: usize, to_end: bool },
+}
+
+/// The steps of a line whose fields have `roles`.
+fn steps(roles: &[Role], keep_rows: bool) -> Vec<Step> {
+    let mut out = Vec::with_capacity(roles.len());
+    let mut run = 0;
+    for (index, &role) in roles.iter().enumerate() {
+        if role == Role::Skip && index > 0 && !keep_rows {
+            run += 1;
+            continue;
+        }
+        if run > 0 {
+            out.push(Step::Skip {
+                count: run,
+                to_end: false,
+            });
+            run = 0;
+        }
+        out.push(Step::Field { index, role });
+    }
+    if run > 0 {
+        out.push(Step::Skip {
+            count: run,
+            to_end: true,
+        });
+    }
+    out
+}
+
+/// The offset just after the `m`-th comma (`m` ≥ 1) of `bytes`, read eight bytes at a time;
+/// `None` when there are fewer.
+fn after_commas(bytes: &[u8], m: usize) -> Option<usize> {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let mut left = m;
+    let mut base = 0;
+    let mut words = bytes.chunks_exact(8);
+    for word in &mut words {
+        let word = u64::from_le_bytes(word.try_into().ok()?);
+        // The top bit of each lane that is a comma (exact: no lane borrows from another).
+        let z = word ^ (u64::from(b',') * ONES);
+        let mut commas = !(((z & (0x7F * ONES)).wrapping_add(0x7F * ONES)) | z) & (0x80 * ONES);
+        let n = commas.count_ones() as usize;
+        if n >= left {
+            for _ in 1..left {
+                commas &= commas - 1;
+            }
+            return Some(base + (commas.trailing_zeros() / 8) as usize + 1);
+        }
+        left -= n;
+        base += 8;
+    }
+    for (i, &b) in words.remainder().iter().enumerate() {
+        if b == b',' {
+            left -= 1;
+            if left == 0 {
+                return Some(base + i + 1);
+            }
+        }
+    }
+    None
 }
 
 /// Byte ranges of the pieces of `body`, each a run of whole lines.
@@ -353,11 +425,12 @@ fn cut(body: &[u8]) -> Vec<(usize, usize)> {
 /// and the piece must have exactly as many lines as its slots have rows.
 fn parse_piece<'a>(
     text: &'a str,
-    roles: &[Role],
+    steps: &[Step],
+    fields: usize,
     selection: Selection<'_>,
     mut slots: Slots<'_, 'a>,
 ) -> Option<()> {
-    let last = roles.len().checked_sub(1)?;
+    let last = fields.checked_sub(1)?;
     let mut rest = text.as_bytes();
     let mut offset = 0;
     let mut k = 0;
@@ -376,10 +449,25 @@ fn parse_piece<'a>(
         // Each cell begins at `at`; a number cell is parsed and its end found in one pass
         // when it is a short plain decimal, every other cell is found first.
         let mut at = 0;
-        for (c, role) in roles.iter().enumerate() {
+        for &step in steps {
+            let (c, role) = match step {
+                Step::Field { index, role } => (index, role),
+                Step::Skip { count, to_end } => {
+                    let rest = line.get(at..)?;
+                    if to_end {
+                        if rest.iter().filter(|&&b| b == b',').count() != count - 1 {
+                            return None;
+                        }
+                        at = line.len() + 1;
+                    } else {
+                        at += after_commas(rest, count)?;
+                    }
+                    continue;
+                }
+            };
             let is_last = c == last;
             let rest = line.get(at..)?;
-            if let Role::Number(slot) = *role
+            if let Role::Number(slot) = role
                 && let Some((value, len)) = parse_short_decimal_prefix(rest)
                 && (if is_last {
                     len == rest.len()
@@ -402,7 +490,7 @@ fn parse_piece<'a>(
             if is_trimmed_ascii(first) || is_trimmed_ascii(end) || first == b'#' && c == 0 {
                 return None;
             }
-            match *role {
+            match role {
                 Role::Skip => {}
                 Role::Number(slot) => *slots.numbers.get_mut(slot)?.get_mut(k)? = number(cell)?,
                 Role::Time => *slots.times.get_mut(k)? = Epoch::parse_rfc3339_fixed(cell)?,
@@ -442,6 +530,81 @@ mod tests {
         };
         let fast = read(&[text], &h, start, selection).unwrap();
         (fast, general(text, selection).unwrap())
+    }
+
+    #[test]
+    fn commas_are_found_eight_bytes_at_a_time_as_one_by_one() {
+        let text = b"a,,bc,def,ghij,,klmnopqrstu,v,w,,,xyz,";
+        let commas: Vec<usize> = (0..text.len()).filter(|&i| text[i] == b',').collect();
+        for start in 0..text.len() {
+            let rest = &text[start..];
+            let in_rest: Vec<usize> = commas
+                .iter()
+                .filter(|&&i| i >= start)
+                .map(|i| i - start)
+                .collect();
+            for m in 1..=in_rest.len() + 1 {
+                assert_eq!(
+                    after_commas(rest, m),
+                    in_rest.get(m - 1).map(|i| i + 1),
+                    "{start} {m}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn unselected_fields_after_the_first_run_together_unless_rows_are_kept() {
+        use Role::{Number, Skip, Time};
+        let roles = [Skip, Number(0), Skip, Skip, Time, Skip];
+        assert_eq!(
+            steps(&roles, false),
+            vec![
+                Step::Field {
+                    index: 0,
+                    role: Skip
+                },
+                Step::Field {
+                    index: 1,
+                    role: Number(0)
+                },
+                Step::Skip {
+                    count: 2,
+                    to_end: false
+                },
+                Step::Field {
+                    index: 4,
+                    role: Time
+                },
+                Step::Skip {
+                    count: 1,
+                    to_end: true
+                },
+            ]
+        );
+        assert_eq!(steps(&roles, true).len(), roles.len());
+        // Unselected cells are not checked: spaces and empty cells in them are read as the
+        // general reader reads them.
+        let text = "t,a,b,c\n2026-01-01T00:00:00Z, x ,,1.5\n2026-01-01T00:00:01Z,y,z,2\n";
+        let (h, start) = header(text).unwrap();
+        let s = Selection {
+            numbers: &[3],
+            time: Some(0),
+            keep_rows: false,
+        };
+        let body = [&text[start..]];
+        let fast = fast(&body, 2, 4, s).expect("the fast reader reads it");
+        assert_eq!(fast.numbers, vec![vec![1.5, 2.0]]);
+        assert_eq!(fast.numbers, general(text, s).unwrap().numbers);
+        assert_eq!(read(&[text], &h, start, s).unwrap().times, fast.times);
+        // A wrong field count in a run is still the general reader's to name.
+        let short = "t,a,b,c\n2026-01-01T00:00:00Z,x,1.5\n";
+        let (h, start) = header(short).unwrap();
+        let e = read(&[short], &h, start, s).unwrap_err();
+        assert!(
+            e.to_string().starts_with("line 2: expected 4 fields"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -4,6 +4,8 @@ use crate::calibration::diagnostics::correlation;
 use crate::calibration::quality::{Warning, WarningCode};
 use crate::calibration::{CalibrationError, Fit};
 
+use rayon::prelude::*;
+
 use super::model::Prepared;
 use super::types::{ExternalModel, FlightData, FlightError, ModelOptions, Selection};
 
@@ -258,8 +260,10 @@ pub(crate) fn prepare(
         .iter()
         .map(|name| pick(values(name), reference_of(name)))
         .collect();
+    // The scaled copies are written in parallel: at 10⁶ samples they are 32 MB of fresh
+    // memory, whose first touch is most of their cost.
     let r: Vec<f64> = original
-        .iter()
+        .par_iter()
         .map(|&k| data.samples[k].reference_magnitude * inv)
         .collect();
     let mut warnings = Vec::new();
@@ -290,7 +294,7 @@ pub(crate) fn prepare(
     }
     let prep = Prepared {
         b: original
-            .iter()
+            .par_iter()
             .map(|&k| data.samples[k].measured.map(|v| v * inv))
             .collect(),
         original,
