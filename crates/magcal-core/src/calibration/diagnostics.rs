@@ -348,15 +348,21 @@ pub(crate) fn correlated_warning(lag1: f64, samples: usize, threshold: f64) -> W
 
 /// Pearson correlation of two equally long series; 0 when either is constant.
 pub fn correlation(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len().min(y.len());
+    correlation_by(x, y.len(), |i| y[i])
+}
+
+/// [`correlation`] of `x` with the series of `len_y` values `y(0), y(1), …` (read in place),
+/// with the same sums in the same order.
+pub fn correlation_by(x: &[f64], len_y: usize, y: impl Fn(usize) -> f64) -> f64 {
+    let n = x.len().min(len_y);
     if n < 3 {
         return 0.0;
     }
     let mx = x[..n].iter().sum::<f64>() / n as f64;
-    let my = y[..n].iter().sum::<f64>() / n as f64;
+    let my = (0..n).map(&y).sum::<f64>() / n as f64;
     let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x[..n].iter().zip(&y[..n]) {
-        let (dx, dy) = (a - mx, b - my);
+    for (i, a) in x[..n].iter().enumerate() {
+        let (dx, dy) = (a - mx, y(i) - my);
         sxy += dx * dy;
         sxx += dx * dx;
         syy += dy * dy;

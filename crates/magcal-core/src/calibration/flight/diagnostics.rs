@@ -466,25 +466,25 @@ fn correlations(
             threshold,
         });
     }
+    // The series correlated with are read in place (not copied: at 10⁶ samples each copy
+    // is 8 MB of fresh memory written on one thread).
     if let Some(lat) = &data.magnetic_latitude_deg {
-        let x: Vec<f64> = index.iter().map(|&k| lat[k].abs()).collect();
         out.push(ResidualCorrelation {
             with: "magnetic_latitude".into(),
             target: CorrelationTarget::MagneticLatitude,
-            coefficient: serial::correlation(e, &x),
+            coefficient: serial::correlation_by(e, index.len(), |i| lat[index[i]].abs()),
             bias_signature: None,
             threshold,
         });
     }
-    let t: Vec<f64> = if data.time_s.is_empty() {
-        index.iter().map(|&k| k as f64).collect()
-    } else {
-        index.iter().map(|&k| data.time_s[k]).collect()
+    let time = |i: usize| {
+        let k = index[i];
+        data.time_s.get(k).copied().unwrap_or(k as f64)
     };
     out.push(ResidualCorrelation {
         with: "time".into(),
         target: CorrelationTarget::Time,
-        coefficient: serial::correlation(e, &t),
+        coefficient: serial::correlation_by(e, index.len(), time),
         bias_signature: None,
         threshold,
     });
