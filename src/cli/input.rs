@@ -1,5 +1,6 @@
-//! Reading the command line's inputs: a file or standard input (`-`), in blocks of whole
-//! lines of about [`BLOCK_BYTES`] (never one string of the whole input), standard input on a
+//! Reading the command line's inputs: a regular file mapped (see `mapped`), standard input
+//! (`-`) or another file in blocks of whole lines of about [`BLOCK_BYTES`] (never one string
+//! of the whole input), standard input on a
 //! thread of its own that reads ahead while the command parses (`StdinBlocks`), with the
 //! blocks' buffers handed back for reuse, and errors that name the input and the line.
 
@@ -59,10 +60,10 @@ pub fn read_input(path: &Path) -> Result<String, CliError> {
 }
 
 /// An input's text as consecutive blocks, each a run of whole lines (only the last may end
-/// without a line end): files and standard input are read in blocks of about
-/// [`BLOCK_BYTES`], so that a large input is never copied into one string (fresh memory the
-/// size of the input, zeroed and then copied into; for a pipe, a growing one, each doubling
-/// of which copies what was read).
+/// without a line end): standard input and files that cannot be mapped (a named pipe, a
+/// device) are read in blocks of about [`BLOCK_BYTES`], so that a large input is never
+/// copied into one string (fresh memory the size of the input, zeroed and then copied into;
+/// for a pipe, a growing one, each doubling of which copies what was read).
 ///
 /// A regular file is mapped instead ([`Mapped`]): one block, the file itself, read where the
 /// page cache holds it.
