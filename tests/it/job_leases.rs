@@ -222,6 +222,10 @@ async fn supervise(
         assert!(Instant::now() < deadline, "jobs not done; {aborts} aborts");
         let mut service = spawn();
         let (mut last_answer, mut dumped) = (Instant::now(), false);
+        // The bad job's attempt, stage and progress, and when they last changed: an attempt
+        // that makes no progress for 60 s while the service answers gets its threads dumped
+        // too (a thread stuck after a failed allocation shows there).
+        let (mut last_state, mut last_change) = (String::new(), Instant::now());
         loop {
             if let Some(status) = service.child.try_wait().unwrap() {
                 assert!(!status.success(), "the process died: {status:?}");
@@ -258,6 +262,21 @@ async fn supervise(
                     thread_states(service.pid())
                 );
                 dumped = true;
+            }
+            if let Some((jb, _)) = &jobs {
+                let state = format!("{} {} {}", jb["attempts"], jb["stage"], jb["progress"]);
+                if state != last_state {
+                    (last_state, last_change) = (state, Instant::now());
+                } else if !finished(jb)
+                    && last_change.elapsed() > Duration::from_secs(60)
+                    && !dumped
+                {
+                    eprintln!(
+                        "the bad job has made no progress for 60 s ({last_state}); the service's threads:\n{}",
+                        thread_states(service.pid())
+                    );
+                    dumped = true;
+                }
             }
             if let Some((jb, jg)) = jobs {
                 if finished(&jb) && finished(&jg) {
