@@ -270,13 +270,7 @@ fn fast<'a>(
         } else {
             Vec::new()
         },
-        lines: {
-            let mut lines = Vec::with_capacity(rows);
-            (first_line..first_line + rows)
-                .into_par_iter()
-                .collect_into_vec(&mut lines);
-            lines
-        },
+        lines: (first_line..first_line + rows).into_par_iter().collect(),
         rows: if selection.keep_rows {
             filled(std::borrow::Cow::Borrowed(""), rows)
         } else {

@@ -90,11 +90,7 @@ impl Text {
     /// UTF-8.
     fn from_mapped(mapped: Mapped, name: &str) -> Result<Self, CliError> {
         if let Err(e) = std::str::from_utf8(mapped.bytes()) {
-            let at = e.valid_up_to();
-            let line = memchr::memchr_iter(b'\n', &mapped.bytes()[..at]).count() + 1;
-            return Err(CliError::BadInput(format!(
-                "{name}: line {line}: not valid UTF-8"
-            )));
+            return Err(not_utf8(name, 0, mapped.bytes(), e.valid_up_to()));
         }
         Ok(Self {
             blocks: Vec::new(),
@@ -197,10 +193,12 @@ fn read_blocks_into(
         buffer.truncate(cut);
         if !buffer.is_empty() {
             let block = String::from_utf8(buffer).map_err(|e| {
-                let at = e.utf8_error().valid_up_to();
-                let line =
-                    lines_before + memchr::memchr_iter(b'\n', &e.as_bytes()[..at]).count() + 1;
-                CliError::BadInput(format!("{name}: line {line}: not valid UTF-8"))
+                not_utf8(
+                    name,
+                    lines_before,
+                    e.as_bytes(),
+                    e.utf8_error().valid_up_to(),
+                )
             })?;
             lines_before += memchr::memchr_iter(b'\n', block.as_bytes()).count();
             if !sink(block) {
@@ -213,6 +211,14 @@ fn read_blocks_into(
             return Ok(());
         }
     }
+}
+
+/// The error for `bytes` of input `name` that are UTF-8 up to `valid_up_to` only, naming the
+/// line of the first bad byte (`lines_before` lines of the input precede `bytes`).
+fn not_utf8(name: &str, lines_before: usize, bytes: &[u8], valid_up_to: usize) -> CliError {
+    let head = bytes.get(..valid_up_to).unwrap_or(bytes);
+    let line = lines_before + memchr::memchr_iter(b'\n', head).count() + 1;
+    CliError::BadInput(format!("{name}: line {line}: not valid UTF-8"))
 }
 
 /// Standard input read on a thread of its own in blocks of whole lines and handed over as
@@ -452,6 +458,24 @@ pub fn read_text(path: &Path) -> Result<Text, CliError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mapped_file_is_one_block_and_a_bad_byte_is_named_by_its_line() {
+        let dir = std::env::temp_dir().join(format!("magcal-input-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.csv");
+        std::fs::write(&path, "a,b\n1,2\n").unwrap();
+        let text = read_text(&path).unwrap();
+        assert_eq!(text.segments(), vec!["a,b\n1,2\n"]);
+        assert_eq!(text.first(), "a,b\n1,2\n");
+        std::fs::write(&path, b"a,b\n1,2\n3,\xff\n").unwrap();
+        let e = read_text(&path).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!("{}: line 3: not valid UTF-8", path.display())
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     /// A reader that hands over at most `step` bytes per read, as a pipe does.
     struct Trickle<'a> {

@@ -65,6 +65,8 @@ struct Layout {
     channels: usize,
     /// Whether the unit reference direction is kept (the external models need it).
     directions: bool,
+    /// Whether the time column is read (then each row's seconds from the first row are).
+    time: bool,
     /// Whether the instants are kept (for the index series).
     times: bool,
 }
@@ -95,7 +97,7 @@ impl Assembly {
         let room = |wanted: bool| if wanted { rows } else { 0 };
         let data = FlightData {
             samples: Vec::with_capacity(rows),
-            time_s: Vec::with_capacity(room(layout.position.is_some() || layout.times)),
+            time_s: Vec::with_capacity(room(layout.time)),
             channels: channels
                 .iter()
                 .map(|(_, name)| Channel {
@@ -324,6 +326,7 @@ fn read<'c>(
         position,
         channels: numbers.len(),
         directions: needs_vector,
+        time: time.is_some(),
         times: model.external == ExternalModel::Index,
     };
     numbers.extend(channel_cols.iter().map(|(i, _)| *i));
