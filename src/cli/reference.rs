@@ -315,13 +315,14 @@ fn track_rows(
     first: usize,
 ) -> Result<Vec<u8>, ReferenceError> {
     let mut out = Vec::with_capacity(points.len() * (150 + rows.first().map_or(0, |r| r.len())));
-    for (k, ((row, p), &instant)) in rows.iter().zip(points).zip(times).enumerate() {
-        let geodetic = crate::geodesy::ecef_to_geodetic(p.position_itrf_km).map_err(|source| {
-            ReferenceError::Geodesy {
-                index: first + k,
-                instant,
-                source,
-            }
+    let positions: Vec<[f64; 3]> = points.iter().map(|p| p.position_itrf_km).collect();
+    let geodetics = crate::geodesy::ecef_to_geodetic_many(&positions);
+    let rows = rows.iter().zip(points).zip(times).zip(geodetics);
+    for (k, (((row, p), &instant), geodetic)) in rows.enumerate() {
+        let geodetic = geodetic.map_err(|source| ReferenceError::Geodesy {
+            index: first + k,
+            instant,
+            source,
         })?;
         push_row(
             &mut out,

@@ -163,47 +163,142 @@ pub fn prime_vertical_radius_km(sin_lat: f64) -> f64 {
 /// latitude. On the polar axis (ρ = 0) the latitude is ±90° and the longitude 0. Meant for
 /// points outside the ellipsoid's evolute (more than about 50 km from the centre of the Earth).
 pub fn ecef_to_geodetic(position_ecef_km: [f64; 3]) -> Result<Geodetic, GeodesyError> {
-    check_ecef_finite(position_ecef_km)?;
-    let [x, y, z] = position_ecef_km;
-    let rho = norm2(x, y);
-    if rho == 0.0 {
-        if z == 0.0 {
-            return Err(GeodesyError::AtCentre);
-        }
-        return Ok(Geodetic {
-            lat_deg: 90.0_f64.copysign(z),
-            lon_deg: 0.0,
-            alt_km: z.abs() - WGS84_B_KM,
-        });
-    }
-    let lon = y.atan2(x);
-    // Angles are carried as normalised (sin, cos) pairs, so an iteration costs two square roots
-    // and no trigonometric call; one atan2 gives the latitude at the end.
-    let unit = |s: f64, c: f64| {
-        let n = norm2(s, c);
-        (s / n, c / n)
+    let mut bowring = match Bowring::start(position_ecef_km)? {
+        Ok(bowring) => bowring,
+        Err(on_axis) => return Ok(on_axis),
     };
-    let (mut sb, mut cb) = unit(z, (1.0 - WGS84_F) * rho);
-    let (mut num, mut den) = (z, rho);
-    for _ in 0..16 {
-        num = z + WGS84_EP2 * WGS84_B_KM * sb * sb * sb;
-        den = rho - WGS84_E2 * WGS84_A_KM * cb * cb * cb;
-        let (sl, cl) = unit(num, den.max(0.0));
-        let (nsb, ncb) = unit((1.0 - WGS84_F) * sl, cl);
-        let converged = (nsb * cb - ncb * sb).abs() <= 1e-15;
-        (sb, cb) = (nsb, ncb);
-        if converged {
+    for _ in 0..Bowring::MAX_ROUNDS {
+        if bowring.round() {
             break;
         }
     }
-    let lat = num.atan2(den.max(0.0)).clamp(-FRAC_PI_2, FRAC_PI_2);
-    let (sl, cl) = unit(num, den.max(0.0));
-    let alt_km = rho * cl + z * sl - WGS84_A_KM * (1.0 - WGS84_E2 * sl * sl).sqrt();
-    Ok(Geodetic {
-        lat_deg: lat.to_degrees(),
-        lon_deg: lon.to_degrees(),
-        alt_km,
-    })
+    Ok(bowring.finish())
+}
+
+/// Geodetic coordinates of many ECEF (WGS84 axes) positions in km, each bit for bit what
+/// [`ecef_to_geodetic`] gives it: the iterations of [`GEODETIC_LANES`] positions run side by
+/// side (each stopping at its own last round), so that the processor overlaps their chains of
+/// square roots and divisions, which one position alone leaves waiting on each other.
+pub fn ecef_to_geodetic_many(
+    positions_ecef_km: &[[f64; 3]],
+) -> Vec<Result<Geodetic, GeodesyError>> {
+    let mut out = Vec::with_capacity(positions_ecef_km.len());
+    let (lanes, rest) = positions_ecef_km.as_chunks::<GEODETIC_LANES>();
+    for group in lanes {
+        out.extend(geodetic_lanes(group));
+    }
+    out.extend(rest.iter().map(|&p| ecef_to_geodetic(p)));
+    out
+}
+
+/// Positions whose iterations [`ecef_to_geodetic_many`] runs side by side.
+pub const GEODETIC_LANES: usize = 4;
+
+/// The geodetic coordinates of one group of positions, as [`ecef_to_geodetic_many`] gives them.
+fn geodetic_lanes(
+    positions_ecef_km: &[[f64; 3]; GEODETIC_LANES],
+) -> [Result<Geodetic, GeodesyError>; GEODETIC_LANES] {
+    let mut lanes = [Bowring::default(); GEODETIC_LANES];
+    for (lane, &position) in lanes.iter_mut().zip(positions_ecef_km) {
+        match Bowring::start(position) {
+            Ok(Ok(start)) => *lane = start,
+            // A position off the iteration (not finite, on the axis) takes the whole group
+            // the plain way.
+            _ => return positions_ecef_km.map(ecef_to_geodetic),
+        }
+    }
+    let mut done = [false; GEODETIC_LANES];
+    for _ in 0..Bowring::MAX_ROUNDS {
+        for (lane, done) in lanes.iter_mut().zip(&mut done) {
+            if !*done {
+                *done = lane.round();
+            }
+        }
+        if done.iter().all(|&d| d) {
+            break;
+        }
+    }
+    lanes.map(|lane| Ok(lane.finish()))
+}
+
+/// The state of Bowring's iteration for one position ([`ecef_to_geodetic`]).
+#[derive(Clone, Copy, Default)]
+struct Bowring {
+    rho: f64,
+    z: f64,
+    lon: f64,
+    /// (sin, cos) of the parametric latitude β.
+    sb: f64,
+    cb: f64,
+    /// The numerator and denominator of tan φ of the last round.
+    num: f64,
+    den: f64,
+}
+
+impl Bowring {
+    /// The most rounds made (the iteration stops earlier at any point it is meant for).
+    const MAX_ROUNDS: usize = 16;
+
+    /// The iteration's start at a position; `Ok(Err(g))` on the polar axis, where the answer
+    /// `g` needs no iteration.
+    fn start(position_ecef_km: [f64; 3]) -> Result<Result<Self, Geodetic>, GeodesyError> {
+        check_ecef_finite(position_ecef_km)?;
+        let [x, y, z] = position_ecef_km;
+        let rho = norm2(x, y);
+        if rho == 0.0 {
+            if z == 0.0 {
+                return Err(GeodesyError::AtCentre);
+            }
+            return Ok(Err(Geodetic {
+                lat_deg: 90.0_f64.copysign(z),
+                lon_deg: 0.0,
+                alt_km: z.abs() - WGS84_B_KM,
+            }));
+        }
+        let (sb, cb) = unit(z, (1.0 - WGS84_F) * rho);
+        Ok(Ok(Self {
+            rho,
+            z,
+            lon: y.atan2(x),
+            sb,
+            cb,
+            num: z,
+            den: rho,
+        }))
+    }
+
+    /// One round; whether the latitude has stopped changing.
+    #[inline]
+    fn round(&mut self) -> bool {
+        let (sb, cb) = (self.sb, self.cb);
+        self.num = self.z + WGS84_EP2 * WGS84_B_KM * sb * sb * sb;
+        self.den = self.rho - WGS84_E2 * WGS84_A_KM * cb * cb * cb;
+        let (sl, cl) = unit(self.num, self.den.max(0.0));
+        let (nsb, ncb) = unit((1.0 - WGS84_F) * sl, cl);
+        let converged = (nsb * cb - ncb * sb).abs() <= 1e-15;
+        (self.sb, self.cb) = (nsb, ncb);
+        converged
+    }
+
+    /// The coordinates from the last round's latitude.
+    fn finish(self) -> Geodetic {
+        let den = self.den.max(0.0);
+        let lat = self.num.atan2(den).clamp(-FRAC_PI_2, FRAC_PI_2);
+        let (sl, cl) = unit(self.num, den);
+        let alt_km = self.rho * cl + self.z * sl - WGS84_A_KM * (1.0 - WGS84_E2 * sl * sl).sqrt();
+        Geodetic {
+            lat_deg: lat.to_degrees(),
+            lon_deg: self.lon.to_degrees(),
+            alt_km,
+        }
+    }
+}
+
+/// The (sin, cos) pair of the angle of the vector (c, s): (s, c) / √(s² + c²).
+#[inline]
+fn unit(s: f64, c: f64) -> (f64, f64) {
+    let n = norm2(s, c);
+    (s / n, c / n)
 }
 
 /// √(a² + b²) by the plain formula, which is within an ulp of `f64::hypot` and several times
@@ -355,6 +450,45 @@ mod tests {
             }
         }
         assert!(worst.0 < 1e-11 && worst.1 < 1e-8, "{worst:?}");
+    }
+
+    #[test]
+    fn many_positions_are_each_converted_bit_for_bit_as_one_alone() {
+        // Heights from inside the Earth to beyond GEO (lanes of one group stop at different
+        // rounds), groups holding an axis point, the centre or a NaN, and a remainder.
+        let mut positions = Vec::new();
+        for lat in (-90..=90).step_by(3) {
+            for lon in [-179.0, -45.5, 0.0, 12.25, 180.0] {
+                for alt in [-1000.0, 0.0, 0.3, 420.0, 20_200.0, 400_000.0] {
+                    positions.push(
+                        Geodetic::new(f64::from(lat), lon, alt)
+                            .unwrap()
+                            .to_ecef_km(),
+                    );
+                }
+            }
+        }
+        positions.extend([
+            [0.0, 0.0, 7000.0],
+            [0.0, 0.0, 0.0],
+            [f64::NAN, 1.0, 2.0],
+            [1.0, f64::INFINITY, 2.0],
+            [6878.0, 1.0, -3.0],
+        ]);
+        let many = ecef_to_geodetic_many(&positions);
+        assert_eq!(many.len(), positions.len());
+        for (p, got) in positions.iter().zip(&many) {
+            let alone = ecef_to_geodetic(*p);
+            match (got, &alone) {
+                (Ok(g), Ok(a)) => {
+                    let bits = |g: &Geodetic| [g.lat_deg, g.lon_deg, g.alt_km].map(f64::to_bits);
+                    assert_eq!(bits(g), bits(a), "{p:?}");
+                }
+                // The errors carry the value, which may be NaN: compared as text.
+                _ => assert_eq!(format!("{got:?}"), format!("{alone:?}"), "{p:?}"),
+            }
+        }
+        assert!(many.iter().filter(|g| g.is_err()).count() == 3);
     }
 
     #[test]
