@@ -260,8 +260,10 @@ fn stream_csv(
     })
 }
 
-/// Pieces the computation may be ahead of the output (about 1.4 MB each).
-const PIECES_AHEAD: usize = 16;
+/// Pieces the computation may be ahead of the output (about 1.4 MB each). Few: on two cores
+/// the reader at the other end of the pipe needs the processor time that running ahead would
+/// take, and every piece held is memory that had to be faulted in fresh.
+const PIECES_AHEAD: usize = 4;
 
 /// Computes the pieces of [`stream_csv`] window by window and hands them to the output in
 /// order; stops when the output has stopped (its error is the writer's to tell). A failed
