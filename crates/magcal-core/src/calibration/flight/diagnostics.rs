@@ -28,8 +28,8 @@ pub fn correlation_threshold(samples: usize) -> f64 {
 }
 
 /// Names of the full parameter vector.
-fn names(prep: &Prepared, model: &ModelOptions) -> Vec<String> {
-    let mut out: Vec<String> = PARAMETER_NAMES[..prep.base]
+pub(crate) fn names(base: usize, model: &ModelOptions) -> Vec<String> {
+    let mut out: Vec<String> = PARAMETER_NAMES[..base]
         .iter()
         .map(|s| s.to_string())
         .collect();
@@ -288,7 +288,7 @@ pub(crate) fn assemble(
     // Correlations with what the model does not contain.
     let correlations = correlations(data, model, &e, &dirs, &index);
     let (condition_number, vectors) = dense::equilibrated_condition(&fit.information);
-    let param_names = names(prep, model);
+    let param_names = names(prep.base, model);
     if condition_number > quality::ILL_CONDITIONED {
         let weakest: Vec<&str> = (0..n)
             .filter(|&i| vectors.at(i, 0).abs() >= 0.3)
@@ -428,7 +428,7 @@ pub(crate) fn assemble(
     }
 }
 
-fn correlations(
+pub(crate) fn correlations(
     data: &FlightData,
     model: &ModelOptions,
     e: &[f64],
@@ -491,7 +491,7 @@ fn correlations(
     out
 }
 
-fn correlate_warning(c: &ResidualCorrelation) -> Warning {
+pub(crate) fn correlate_warning(c: &ResidualCorrelation) -> Warning {
     let strength = match c.bias_signature {
         Some(sig) => format!("correlation {:.3}, bias signature {sig:.3}", c.coefficient),
         None => format!("correlation {:.3}", c.coefficient),

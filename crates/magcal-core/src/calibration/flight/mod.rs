@@ -28,6 +28,7 @@ mod diagnostics;
 mod geometry;
 mod index;
 pub(crate) mod model;
+mod plain;
 mod prepare;
 mod types;
 

@@ -642,7 +642,10 @@ const START_SAMPLES: usize = 65_536;
 
 /// Calibrates with the flight model of `model` on `data`.
 ///
-/// Steps: validate the data and the options (missing, non-finite, constant or collinear
+/// A model with nothing beyond the 9 parameters (no channel terms, no external field, no
+/// selection; σ isotropic or unknown) is the plain pipeline's consistent fit, what a job
+/// without a flight model computes, with the flight diagnostics added (see `plain`).
+/// Otherwise the steps are: validate the data and the options (missing, non-finite, constant or collinear
 /// channels are errors naming them); select the samples (latitude cut, mask); the start: the
 /// 9-parameter consistent fit (extra terms zero), then the extended model, both on an evenly
 /// spaced subsample of at most 65,536 selected samples (the `centered_step` and
@@ -658,6 +661,10 @@ pub fn calibrate_flight(
     options: &Options,
     model: &ModelOptions,
 ) -> Result<FlightCalibration, FlightError> {
+    if model.is_plain() && !matches!(noise, Noise::PerSample(_)) {
+        super::prepare::validate(data, model)?;
+        return super::plain::calibrate(data, noise, options, model);
+    }
     let (options, selection) = resolve_auto(data, noise, options)?;
     let options = &options;
     // The fit is resolved: the split-window check runs beside the fit of the whole window.

@@ -45,7 +45,7 @@ pub(crate) fn channel<'a>(data: &'a FlightData, name: &str) -> Option<&'a [f64]>
         .map(|c| c.values.as_slice())
 }
 
-fn validate(data: &FlightData, model: &ModelOptions) -> Result<(), FlightError> {
+pub(crate) fn validate(data: &FlightData, model: &ModelOptions) -> Result<(), FlightError> {
     let n = data.samples.len();
     for (index, s) in data.samples.iter().enumerate() {
         if s.measured.iter().any(|v| !v.is_finite()) {

@@ -209,6 +209,80 @@ fn a_large_problem_starts_on_a_subsample_and_recovers_every_parameter() {
 }
 
 #[test]
+fn a_plain_model_is_the_plain_fit_with_flight_diagnostics_and_counts_repeats_over_every_sample() {
+    // 150,000 samples: more than the flight model's start subsample holds, so a repeat count
+    // taken on a subsample would miss every repeat.
+    let plain = ModelOptions::default();
+    let mut data = exact_data(150_000, &truth(ExternalModel::None), &plain);
+    data.time_s = (0..data.samples.len()).map(|k| k as f64 * 0.1).collect();
+    let noise = Noise::Isotropic { sigma: 1e-3 };
+    let options = Options::default();
+    let c = calibrate_flight(&data, noise, &options, &plain).unwrap();
+    let direct = crate::calibration::calibrate(
+        &data.samples,
+        noise,
+        &Options {
+            method: crate::calibration::Method::Consistent,
+            ..options
+        },
+    )
+    .unwrap();
+    assert_eq!(c.calibration.parameters(), direct.parameters());
+    assert_eq!(c.calibration.covariance, direct.covariance);
+    assert_eq!(c.parameter_names.len(), 9);
+    assert_eq!(c.covariance_full.len(), 9);
+    assert_eq!(c.selection.used, data.samples.len());
+    let with: Vec<&str> = c
+        .calibration
+        .diagnostics
+        .correlations
+        .iter()
+        .map(|r| r.with.as_str())
+        .collect();
+    assert_eq!(with, ["temp_c", "coil_a", "time"]);
+    // The channels drive no term of the data: their correlations are small.
+    for r in &c.calibration.diagnostics.correlations {
+        assert!(r.coefficient.abs() < r.threshold, "{r:?}");
+    }
+    // Every vector written twice in a row: the same fit, every repeat counted and warned.
+    let mut twice = FlightData {
+        dipole_axis: data.dipole_axis,
+        ..FlightData::default()
+    };
+    for (k, s) in data.samples.iter().enumerate() {
+        twice.samples.extend([*s, *s]);
+        twice.time_s.extend([data.time_s[k], data.time_s[k] + 0.05]);
+    }
+    twice.channels = data
+        .channels
+        .iter()
+        .map(|ch| Channel {
+            name: ch.name.clone(),
+            values: ch.values.iter().flat_map(|&v| [v, v]).collect(),
+        })
+        .collect();
+    let d = calibrate_flight(&twice, noise, &options, &plain).unwrap();
+    assert_eq!(
+        d.calibration.diagnostics.repeated_samples,
+        data.samples.len()
+    );
+    assert!(
+        d.calibration
+            .warnings
+            .iter()
+            .any(|w| w.code == crate::calibration::quality::WarningCode::RepeatedSamples)
+    );
+    for (a, b) in d
+        .calibration
+        .parameters()
+        .iter()
+        .zip(c.calibration.parameters())
+    {
+        assert!((a - b).abs() <= 1e-9 * b.abs().max(1e-3), "{a} vs {b}");
+    }
+}
+
+#[test]
 fn chunked_newey_west_equals_one_serial_pass() {
     use crate::calibration::diagnostics::NeweyWest;
     let external = ExternalModel::Constant;

@@ -1,0 +1,120 @@
+//! The flight result of a model with nothing beyond the 9 parameters (no channel terms, no
+//! external field, no selection): the plain pipeline's calibration
+//! ([`crate::calibration::calibrate`], what a job without a flight model runs), with the
+//! flight diagnostics added from its residuals: the correlations with the unmodelled
+//! channels, the |magnetic latitude| and time, and their warnings.
+//!
+//! So the same data give the same numbers through the command line's flight model and
+//! through a job, and the plain pipeline's treatment of repeated samples, outliers and noise
+//! holds for flight data too.
+
+use rayon::prelude::*;
+
+use crate::calibration::linalg::{self, Vec3};
+use crate::calibration::{self as cal, Method, Noise, Options};
+
+use super::diagnostics::{correlate_warning, correlations, names};
+use super::types::{
+    ExternalEstimate, ExternalModel, FlightCalibration, FlightData, FlightError, ModelOptions,
+    Selection,
+};
+
+/// Samples per parallel task of the residual pass.
+const CHUNK: usize = 1 << 15;
+
+/// Calibrates `data` (validated) with the plain pipeline, as the consistent method, and
+/// wraps the result with the flight diagnostics (see the module documentation).
+pub(crate) fn calibrate(
+    data: &FlightData,
+    noise: Noise<'_>,
+    options: &Options,
+    model: &ModelOptions,
+) -> Result<FlightCalibration, FlightError> {
+    let options = Options {
+        method: Method::Consistent,
+        ..*options
+    };
+    let mut calibration = cal::calibrate(&data.samples, noise, &options)?;
+    let (e, dirs, index) = residual_series(data, &calibration);
+    let found = correlations(data, model, &e, &dirs, &index);
+    for c in &found {
+        let strongest = c.coefficient.abs().max(c.bias_signature.unwrap_or(0.0));
+        if strongest > c.threshold {
+            calibration.warnings.push(correlate_warning(c));
+        }
+    }
+    calibration.diagnostics.correlations = found;
+    let base = calibration.estimated.len();
+    let block = |m: &[[f64; 9]; 9]| -> Vec<Vec<f64>> {
+        m[..base].iter().map(|row| row[..base].to_vec()).collect()
+    };
+    let covariance_full = block(&calibration.covariance);
+    let covariance_full_newey_west = block(&calibration.diagnostics.covariance_newey_west);
+    Ok(FlightCalibration {
+        parameter_names: names(base, model),
+        covariance_full,
+        covariance_full_newey_west,
+        aux: Vec::new(),
+        aux_scale: Vec::new(),
+        external: ExternalEstimate {
+            model: ExternalModel::None,
+            scale: None,
+            vector_nt: None,
+            sigma3: None,
+        },
+        selection: Selection {
+            used: data.samples.len(),
+            excluded_latitude: 0,
+            excluded_mask: 0,
+        },
+        calibration,
+    })
+}
+
+/// The residuals |(I+D)B_k − b| − |R_k| of the samples the fit kept (every sample not in
+/// `rejected_indices`), in time order, with the calibrated directions (only when there are
+/// channels to correlate with) and each residual's sample index. Correlations need neither
+/// the noise scale nor the level shift, which are the same for every sample.
+fn residual_series(
+    data: &FlightData,
+    calibration: &cal::Calibration,
+) -> (Vec<f64>, Vec<Vec3>, Vec<usize>) {
+    let mut rejected = vec![false; data.samples.len()];
+    for &k in &calibration.rejected_indices {
+        if let Some(r) = rejected.get_mut(k) {
+            *r = true;
+        }
+    }
+    let with_directions = !data.channels.is_empty();
+    let (m, b) = (calibration.correction, calibration.bias);
+    let parts: Vec<(Vec<f64>, Vec<Vec3>, Vec<usize>)> = (0..data.samples.len().div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let range = c * CHUNK..((c + 1) * CHUNK).min(data.samples.len());
+            let mut part = (Vec::new(), Vec::new(), Vec::new());
+            for k in range.filter(|&k| !rejected[k]) {
+                let s = &data.samples[k];
+                let a: Vec3 = std::array::from_fn(|i| linalg::dot(&m[i], &s.measured) - b[i]);
+                let rho = linalg::norm3(&a);
+                part.0.push(rho - s.reference_magnitude);
+                if with_directions {
+                    part.1.push(a.map(|v| v / rho.max(f64::MIN_POSITIVE)));
+                }
+                part.2.push(k);
+            }
+            part
+        })
+        .collect();
+    let kept = data.samples.len() - calibration.rejected_indices.len();
+    let mut series = (
+        Vec::with_capacity(kept),
+        Vec::with_capacity(if with_directions { kept } else { 0 }),
+        Vec::with_capacity(kept),
+    );
+    for (e, dirs, index) in parts {
+        series.0.extend(e);
+        series.1.extend(dirs);
+        series.2.extend(index);
+    }
+    series
+}
