@@ -4,7 +4,7 @@
 //! Two readers give the same result. The fast one cuts the body into pieces of about
 //! [`PIECE_BYTES`] at line ends and parses them in parallel (rayon): `memchr` splitting, the
 //! short-decimal and fixed-layout time fast paths of the core (`tabular::parse_short_decimal`,
-//! `Epoch::parse_rfc3339_fixed`), `str::parse` for longer numbers. It declines (returns `None`)
+//! `Epoch::parse_rfc3339_fixed_on`, which reads a date once for the rows of its day), `str::parse` for longer numbers. It declines (returns `None`)
 //! at the first line that is not plain: a blank or comment line, a cell with surrounding
 //! whitespace, a wrong field count, a cell that is not a finite number or a time of the fixed
 //! layout. The general reader ([`crate::tabular::Table`]) then reads the whole input, and
@@ -428,6 +428,8 @@ fn parse_piece<'a>(
     let mut rest = text.as_bytes();
     let mut offset = 0;
     let mut k = 0;
+    // Consecutive rows are mostly of one day: their dates are read once.
+    let mut day = crate::time::LastDay::default();
     while !rest.is_empty() {
         let (raw, next) = match memchr::memchr(b'\n', rest) {
             Some(p) => (rest.get(..p)?, rest.get(p + 1..)?),
@@ -487,7 +489,9 @@ fn parse_piece<'a>(
             match role {
                 Role::Skip => {}
                 Role::Number(slot) => *slots.numbers.get_mut(slot)?.get_mut(k)? = number(cell)?,
-                Role::Time => *slots.times.get_mut(k)? = Epoch::parse_rfc3339_fixed(cell)?,
+                Role::Time => {
+                    *slots.times.get_mut(k)? = Epoch::parse_rfc3339_fixed_on(cell, &mut day)?;
+                }
             }
         }
         if selection.keep_rows {

@@ -127,61 +127,52 @@ impl Epoch {
     /// of range: the general parser then decides (and names the problem). Whenever it returns
     /// an instant, it is the one [`Self::parse_rfc3339`] returns.
     pub fn parse_rfc3339_fixed(text: &[u8]) -> Option<Self> {
-        let &[
-            y0,
-            y1,
-            y2,
-            y3,
-            b'-',
-            m0,
-            m1,
-            b'-',
-            d0,
-            d1,
-            b'T',
-            h0,
-            h1,
-            b':',
-            i0,
-            i1,
-            b':',
-            s0,
-            s1,
-            ref rest @ ..,
-        ] = text
+        let (&[y0, y1, y2, y3, b'-', m0, m1, b'-', d0, d1], rest) = text.split_first_chunk()?
         else {
             return None;
         };
         let digits = |a, b| two_digits(a, b).and_then(|v| u32::try_from(v).ok());
         let year = two_digits(y0, y1)? * 100 + two_digits(y2, y3)?;
         let (month, day) = (digits(m0, m1)?, digits(d0, d1)?);
-        let (hour, minute, second) = (digits(h0, h1)?, digits(i0, i1)?, digits(s0, s1)?);
-        let nanos = match rest {
-            [b'Z'] => 0,
-            [b'.', frac @ .., b'Z'] if (1..=9).contains(&frac.len()) => {
-                let mut value = 0_i64;
-                for &b in frac {
-                    let d = b.wrapping_sub(b'0');
-                    if d > 9 {
-                        return None;
-                    }
-                    value = value * 10 + i64::from(d);
-                }
-                value * 10_i64.pow(9 - frac.len() as u32)
-            }
-            _ => return None,
-        };
+        let time = FixedTime::parse(rest)?;
         let civil = Civil {
             year,
             month,
             day,
-            hour,
-            minute,
-            second,
-            nanos,
+            hour: time.hour,
+            minute: time.minute,
+            second: time.second,
+            nanos: time.nanos,
         };
         civil.check().ok()?;
         civil.to_epoch().ok()
+    }
+
+    /// [`Self::parse_rfc3339_fixed`] for a run of instants, most of them on the day of the one
+    /// before: when `text` has the date of the last instant read through `day`, only its time
+    /// of day is read (and checked); otherwise the whole text, and `day` then remembers its
+    /// date. The instant is always the one [`Self::parse_rfc3339_fixed`] returns.
+    pub fn parse_rfc3339_fixed_on(text: &[u8], day: &mut LastDay) -> Option<Self> {
+        if let (Some(midnight_s), Some((date, rest))) = (day.midnight_s, text.split_first_chunk())
+            && *date == day.date
+        {
+            let time = FixedTime::parse(rest)?;
+            if time.hour > 23 || time.minute > 59 || time.second > 59 {
+                return None;
+            }
+            let of_day =
+                i64::from(time.hour) * 3600 + i64::from(time.minute) * 60 + i64::from(time.second);
+            return (midnight_s + of_day)
+                .checked_mul(NANOS_PER_SECOND)
+                .and_then(|ns| ns.checked_add(time.nanos))
+                .map(Self::from_unix_ns);
+        }
+        let epoch = Self::parse_rfc3339_fixed(text)?;
+        let (date, _) = text.split_first_chunk()?;
+        day.date = *date;
+        let seconds = epoch.unix_ns.div_euclid(NANOS_PER_SECOND);
+        day.midnight_s = Some(seconds.div_euclid(SECONDS_PER_DAY) * SECONDS_PER_DAY);
+        Some(epoch)
     }
 
     /// Parses a calendar date-time without a zone designator, `YYYY-MM-DDTHH:MM:SS[.f...]`, or
@@ -272,6 +263,54 @@ impl<'de> serde::Deserialize<'de> for Epoch {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let text = <std::borrow::Cow<'de, str>>::deserialize(d)?;
         Epoch::parse_rfc3339(&text).map_err(serde::de::Error::custom)
+    }
+}
+
+/// The day of the last instant [`Epoch::parse_rfc3339_fixed_on`] read: its `YYYY-MM-DD`
+/// text and its midnight (Unix seconds); nothing before the first.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LastDay {
+    date: [u8; 10],
+    midnight_s: Option<i64>,
+}
+
+/// The `THH:MM:SS[.f]Z` end of the fixed layout (1 to 9 fractional digits), its fields not
+/// yet checked against their ranges.
+struct FixedTime {
+    hour: u32,
+    minute: u32,
+    second: u32,
+    nanos: i64,
+}
+
+impl FixedTime {
+    fn parse(text: &[u8]) -> Option<Self> {
+        let &[b'T', h0, h1, b':', i0, i1, b':', s0, s1, ref rest @ ..] = text else {
+            return None;
+        };
+        let digits = |a, b| two_digits(a, b).and_then(|v| u32::try_from(v).ok());
+        let (hour, minute, second) = (digits(h0, h1)?, digits(i0, i1)?, digits(s0, s1)?);
+        let nanos = match rest {
+            [b'Z'] => 0,
+            [b'.', frac @ .., b'Z'] if (1..=9).contains(&frac.len()) => {
+                let mut value = 0_i64;
+                for &b in frac {
+                    let d = b.wrapping_sub(b'0');
+                    if d > 9 {
+                        return None;
+                    }
+                    value = value * 10 + i64::from(d);
+                }
+                value * 10_i64.pow(9 - frac.len() as u32)
+            }
+            _ => return None,
+        };
+        Some(Self {
+            hour,
+            minute,
+            second,
+            nanos,
+        })
     }
 }
 
@@ -560,6 +599,14 @@ mod tests {
             );
             let fast = Epoch::parse_rfc3339_fixed(text.as_bytes());
             let general = Epoch::parse_rfc3339(&text).ok();
+            // Read after an instant of the same day, and of another day, through a LastDay.
+            for before in [format!("{year:04}-{month:02}-{day:02}T00:00:00Z"), "2026-06-01T12:00:00Z".to_string()] {
+                let mut last = LastDay::default();
+                let first = Epoch::parse_rfc3339_fixed_on(before.as_bytes(), &mut last);
+                proptest::prop_assert_eq!(first, Epoch::parse_rfc3339_fixed(before.as_bytes()));
+                let cached = Epoch::parse_rfc3339_fixed_on(text.as_bytes(), &mut last);
+                proptest::prop_assert_eq!(cached, fast, "{} after {}", text, before);
+            }
             let fixed = sep == "T" && zone == "Z" && (!dot || (1..=9).contains(&(frac.len() - 1)));
             if fixed {
                 proptest::prop_assert_eq!(fast, general, "{}", text);
