@@ -14,6 +14,13 @@
 //! Run: `cargo bench --bench cli` (a few minutes; `MAGCAL_BENCH_PIPELINE=N` changes the
 //! pipeline's size; `MAGCAL_BENCH_INPUTS=DIR` writes the inputs to DIR and stops, for
 //! running the commands by hand).
+//!
+//! `MAGCAL_BENCH_PAIRED=RUNS` measures the ratio itself instead (a harness figure, not
+//! criterion): it starts `magcal serve` on a SQLite file, ingests the pass, and then runs, in
+//! turn, RUNS times, the service's job over the pass (`scale/job_end_to_end`: from submission
+//! to success) and the σ-given pipeline on the same pass, so that both see the same moments of
+//! a machine whose speed drifts by a third within minutes; it prints the best and median of
+//! each and the median of the paired ratios (`cli/pipeline_vs_job/N`).
 
 #[path = "../tests/it/support/mod.rs"]
 mod support;
@@ -21,11 +28,14 @@ mod support;
 #[path = "common/pass.rs"]
 mod pass;
 
+#[path = "common/service.rs"]
+mod service;
+
 use std::fmt::Write as _;
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput};
 use magcal::geomag::igrf::Igrf14;
@@ -136,6 +146,74 @@ fn run_pipe(first: &[&str], second: &[&str]) {
     assert!(a.wait().unwrap().success(), "{first:?}");
 }
 
+/// The files of the pipeline and the pass's σ.
+struct Pipeline<'a> {
+    oem: &'a str,
+    telemetry: &'a str,
+    sigma: &'a str,
+}
+
+impl Pipeline<'_> {
+    /// Runs the σ-given pipeline once; returns its wall time, s.
+    fn run(&self) -> f64 {
+        let t = Instant::now();
+        run_pipe(
+            &["reference", "--ephemeris", self.oem, "--times", self.telemetry],
+            &["calibrate", "--input", "-", "--sigma-nt", self.sigma],
+        );
+        t.elapsed().as_secs_f64()
+    }
+}
+
+/// The median of `v` (the upper one of an even count).
+fn median(v: &[f64]) -> f64 {
+    let mut sorted = v.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted[sorted.len() / 2]
+}
+
+/// `MAGCAL_BENCH_PAIRED`: the service's job and the pipeline on the same pass, in turn, `runs`
+/// times (see the module documentation); the database lives in `dir`.
+fn paired(runs: usize, pass: &Dataset, pipeline: &Pipeline<'_>, dir: &Path) {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let database = dir.join("paired.db");
+    let csv = quantized(&pass.telemetry_csv);
+    runtime.block_on(async {
+        let server = support::binary::Binary::start(&database, &[]);
+        service::setup(&server, "mag", pass).await;
+        let (status, body) = server
+            .post_body("/satellites/sat/sensors/mag/telemetry", "text/csv", csv)
+            .await;
+        assert_eq!(status, 200, "{body}");
+        // A fresh process, as `postgres` times its jobs: the ingest's memory is not the job's.
+        let server = server.restart(&[]);
+        let (mut jobs, mut pipes) = (Vec::new(), Vec::new());
+        for _ in 0..runs {
+            jobs.push(service::job(&server, "mag", pass).await);
+            pipes.push(pipeline.run());
+        }
+        let ratios: Vec<f64> = pipes.iter().zip(&jobs).map(|(p, j)| p / j).collect();
+        let best = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+        println!(
+            "cli/pipeline_vs_job/{}: pipeline (σ given) best {:.3} s, median {:.3} s; job \
+             (SQLite) best {:.3} s, median {:.3} s; paired ratios median {:.2}, best/best \
+             {:.2}; {runs} pairs, pipeline {pipes:.3?}, job {jobs:.3?}",
+            pass.telemetry_csv.lines().count() - 1,
+            best(&pipes),
+            median(&pipes),
+            best(&jobs),
+            median(&jobs),
+            median(&ratios),
+            best(&pipes) / best(&jobs),
+        );
+    });
+    let _ = std::fs::remove_file(&database);
+}
+
 fn main() {
     let pipeline: usize = std::env::var("MAGCAL_BENCH_PIPELINE")
         .ok()
@@ -154,12 +232,24 @@ fn main() {
     let oem = write(&base, "orbit.oem", &pass.oem);
     let telemetry = write(&base, "telemetry.csv", &quantized(&pass.telemetry_csv));
     let sigma = format!("{}", pass.sigma_nt);
-    drop(pass);
     if keep.is_some() {
         return;
     }
     let s = |p: &PathBuf| p.to_str().unwrap().to_string();
     let (samples, points, oem, telemetry) = (s(&samples), s(&points), s(&oem), s(&telemetry));
+    if let Some(runs) = std::env::var("MAGCAL_BENCH_PAIRED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        let pipeline = Pipeline {
+            oem: &oem,
+            telemetry: &telemetry,
+            sigma: &sigma,
+        };
+        paired(runs, &pass, &pipeline, base.as_path());
+        return;
+    }
+    drop(pass);
 
     let mut c = Criterion::default()
         .configure_from_args()

@@ -21,12 +21,16 @@ mod support;
 #[path = "common/pass.rs"]
 mod pass;
 
+#[path = "common/service.rs"]
+mod service;
+
 use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use magcal::store::{JobStatus, Store};
 use pass::{bodies, quantized};
+use service::{job, setup, window};
 use serde_json::json;
 use support::binary::Binary;
 use support::db::{Kind, TestDb};
@@ -44,51 +48,6 @@ fn name(kind: Kind) -> &'static str {
         Kind::Sqlite => "sqlite",
         Kind::Postgres => "postgres",
     }
-}
-
-/// Creates satellite `sat` (once, with the dataset's ephemeris) and sensor `sensor`.
-async fn setup(server: &Binary, sensor: &str, data: &Dataset) {
-    let (s, v) = server.post_json("/satellites", &json!({"id": "sat"})).await;
-    assert!(s == 201 || s == 409, "satellite: {s} {v}");
-    if s == 201 {
-        let (s, v) = server
-            .post_body(
-                "/satellites/sat/ephemerides",
-                "text/plain",
-                data.oem.clone(),
-            )
-            .await;
-        assert_eq!(s, 201, "{v}");
-    }
-    let (s, v) = server
-        .post_json(
-            "/satellites/sat/sensors",
-            &json!({"id": sensor, "noise_sigma_nt": data.sigma_nt}),
-        )
-        .await;
-    assert_eq!(s, 201, "sensor: {v}");
-}
-
-fn window(sensor: &str, data: &Dataset) -> serde_json::Value {
-    json!({"satellite": "sat", "sensor": sensor, "start": data.first.to_rfc3339(),
-           "end": data.last.checked_add_ns(1).unwrap().to_rfc3339()})
-}
-
-/// Submits a job over the whole dataset and waits for its success; returns the seconds.
-async fn job(server: &Binary, sensor: &str, data: &Dataset) -> f64 {
-    let t = Instant::now();
-    let (s, job) = server.post_json("/jobs", &window(sensor, data)).await;
-    assert_eq!(s, 202, "{job}");
-    let id = job["id"].as_str().unwrap().to_string();
-    let done = loop {
-        let (_, j) = server.get(&format!("/jobs/{id}")).await;
-        if j["status"] != "queued" && j["status"] != "running" {
-            break j;
-        }
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    };
-    assert_eq!(done["status"], "succeeded", "{done}");
-    t.elapsed().as_secs_f64()
 }
 
 fn best(v: &[f64], highest: bool) -> f64 {
