@@ -158,7 +158,13 @@ impl Pipeline<'_> {
     fn run(&self) -> f64 {
         let t = Instant::now();
         run_pipe(
-            &["reference", "--ephemeris", self.oem, "--times", self.telemetry],
+            &[
+                "reference",
+                "--ephemeris",
+                self.oem,
+                "--times",
+                self.telemetry,
+            ],
             &["calibrate", "--input", "-", "--sigma-nt", self.sigma],
         );
         t.elapsed().as_secs_f64()

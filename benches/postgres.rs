@@ -30,8 +30,8 @@ use std::time::{Duration, Instant};
 
 use magcal::store::{JobStatus, Store};
 use pass::{bodies, quantized};
-use service::{job, setup, window};
 use serde_json::json;
+use service::{job, setup, window};
 use support::binary::Binary;
 use support::db::{Kind, TestDb};
 use support::{Dataset, dataset};

@@ -55,4 +55,3 @@ pub async fn job(server: &Binary, sensor: &str, data: &Dataset) -> f64 {
     assert_eq!(done["status"], "succeeded", "{done}");
     t.elapsed().as_secs_f64()
 }
-

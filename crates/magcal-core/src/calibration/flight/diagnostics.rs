@@ -286,7 +286,7 @@ pub(crate) fn assemble(
     let chi_value: f64 = e.iter().map(|v| v * v).sum();
     let chi_square = (!noise_unknown).then(|| ChiSquare::new(chi_value, used.saturating_sub(n)));
     // Correlations with what the model does not contain.
-    let correlations = correlations(data, model, &e, &dirs, &index);
+    let correlations = correlations(data, model, &e, &dirs, SampleIndex::Of(&index));
     let (condition_number, vectors) = dense::equilibrated_condition(&fit.information);
     let param_names = names(prep.base, model);
     if condition_number > quality::ILL_CONDITIONED {
@@ -428,12 +428,31 @@ pub(crate) fn assemble(
     }
 }
 
+/// Which sample each residual of a series is: every sample in order, or the listed ones.
+#[derive(Clone, Copy)]
+pub(crate) enum SampleIndex<'a> {
+    /// Residual i is sample i.
+    Every,
+    /// Residual i is sample `of[i]`.
+    Of(&'a [usize]),
+}
+
+impl SampleIndex<'_> {
+    /// The sample of residual `i`.
+    fn at(self, i: usize) -> usize {
+        match self {
+            Self::Every => i,
+            Self::Of(of) => of[i],
+        }
+    }
+}
+
 pub(crate) fn correlations(
     data: &FlightData,
     model: &ModelOptions,
     e: &[f64],
     dirs: &[Vec3],
-    index: &[usize],
+    index: SampleIndex<'_>,
 ) -> Vec<ResidualCorrelation> {
     let threshold = correlation_threshold(e.len());
     let mut out = Vec::new();
@@ -446,7 +465,7 @@ pub(crate) fn correlations(
         let Some(values) = channel(data, &c.name) else {
             continue;
         };
-        let x: Vec<f64> = index.iter().map(|&k| values[k]).collect();
+        let x: Vec<f64> = (0..e.len()).map(|i| values[index.at(i)]).collect();
         let mean = x.iter().sum::<f64>() / x.len().max(1) as f64;
         let signature = (0..3)
             .map(|i| {
@@ -472,19 +491,19 @@ pub(crate) fn correlations(
         out.push(ResidualCorrelation {
             with: "magnetic_latitude".into(),
             target: CorrelationTarget::MagneticLatitude,
-            coefficient: serial::correlation_by(e, index.len(), |i| lat[index[i]].abs()),
+            coefficient: serial::correlation_by(e, e.len(), |i| lat[index.at(i)].abs()),
             bias_signature: None,
             threshold,
         });
     }
     let time = |i: usize| {
-        let k = index[i];
+        let k = index.at(i);
         data.time_s.get(k).copied().unwrap_or(k as f64)
     };
     out.push(ResidualCorrelation {
         with: "time".into(),
         target: CorrelationTarget::Time,
-        coefficient: serial::correlation_by(e, index.len(), time),
+        coefficient: serial::correlation_by(e, e.len(), time),
         bias_signature: None,
         threshold,
     });

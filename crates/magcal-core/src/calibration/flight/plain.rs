@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use crate::calibration::linalg::{self, Vec3};
 use crate::calibration::{self as cal, Method, Noise, Options};
 
-use super::diagnostics::{correlate_warning, correlations, names};
+use super::diagnostics::{SampleIndex, correlate_warning, correlations, names};
 use super::types::{
     ExternalEstimate, ExternalModel, FlightCalibration, FlightData, FlightError, ModelOptions,
     Selection,
@@ -36,7 +36,8 @@ pub(crate) fn calibrate(
     };
     let mut calibration = cal::calibrate(&data.samples, noise, &options)?;
     let (e, dirs, index) = residual_series(data, &calibration);
-    let found = correlations(data, model, &e, &dirs, &index);
+    let index = index.as_deref().map_or(SampleIndex::Every, SampleIndex::Of);
+    let found = correlations(data, model, &e, &dirs, index);
     for c in &found {
         let strongest = c.coefficient.abs().max(c.bias_signature.unwrap_or(0.0));
         if strongest > c.threshold {
@@ -73,39 +74,65 @@ pub(crate) fn calibrate(
 
 /// The residuals |(I+D)B_k − b| − |R_k| of the samples the fit kept (every sample not in
 /// `rejected_indices`), in time order, with the calibrated directions (only when there are
-/// channels to correlate with) and each residual's sample index. Correlations need neither
-/// the noise scale nor the level shift, which are the same for every sample.
+/// channels to correlate with) and, when some samples were rejected, each residual's sample
+/// index. Correlations need neither the noise scale nor the level shift, which are the same
+/// for every sample. Without rejections (the common case) the series are written in place,
+/// in parallel, without the per-chunk parts a filtered series is gathered from.
 fn residual_series(
     data: &FlightData,
     calibration: &cal::Calibration,
-) -> (Vec<f64>, Vec<Vec3>, Vec<usize>) {
-    let mut rejected = vec![false; data.samples.len()];
+) -> (Vec<f64>, Vec<Vec3>, Option<Vec<usize>>) {
+    let n = data.samples.len();
+    let with_directions = !data.channels.is_empty();
+    let (m, b) = (calibration.correction, calibration.bias);
+    let calibrated = |k: usize| -> (f64, Vec3) {
+        let s = &data.samples[k];
+        let a: Vec3 = std::array::from_fn(|i| linalg::dot(&m[i], &s.measured) - b[i]);
+        let rho = linalg::norm3(&a);
+        (
+            rho - s.reference_magnitude,
+            a.map(|v| v / rho.max(f64::MIN_POSITIVE)),
+        )
+    };
+    if calibration.rejected_indices.is_empty() {
+        let mut e = vec![0.0; n];
+        let mut dirs = vec![[0.0; 3]; if with_directions { n } else { 0 }];
+        e.par_chunks_mut(CHUNK).enumerate().for_each(|(c, part)| {
+            for (i, v) in part.iter_mut().enumerate() {
+                *v = calibrated(c * CHUNK + i).0;
+            }
+        });
+        dirs.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, part)| {
+                for (i, u) in part.iter_mut().enumerate() {
+                    *u = calibrated(c * CHUNK + i).1;
+                }
+            });
+        return (e, dirs, None);
+    }
+    let mut rejected = vec![false; n];
     for &k in &calibration.rejected_indices {
         if let Some(r) = rejected.get_mut(k) {
             *r = true;
         }
     }
-    let with_directions = !data.channels.is_empty();
-    let (m, b) = (calibration.correction, calibration.bias);
-    let parts: Vec<(Vec<f64>, Vec<Vec3>, Vec<usize>)> = (0..data.samples.len().div_ceil(CHUNK))
+    let parts: Vec<(Vec<f64>, Vec<Vec3>, Vec<usize>)> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
-            let range = c * CHUNK..((c + 1) * CHUNK).min(data.samples.len());
             let mut part = (Vec::new(), Vec::new(), Vec::new());
-            for k in range.filter(|&k| !rejected[k]) {
-                let s = &data.samples[k];
-                let a: Vec3 = std::array::from_fn(|i| linalg::dot(&m[i], &s.measured) - b[i]);
-                let rho = linalg::norm3(&a);
-                part.0.push(rho - s.reference_magnitude);
+            for k in (c * CHUNK..((c + 1) * CHUNK).min(n)).filter(|&k| !rejected[k]) {
+                let (d, u) = calibrated(k);
+                part.0.push(d);
                 if with_directions {
-                    part.1.push(a.map(|v| v / rho.max(f64::MIN_POSITIVE)));
+                    part.1.push(u);
                 }
                 part.2.push(k);
             }
             part
         })
         .collect();
-    let kept = data.samples.len() - calibration.rejected_indices.len();
+    let kept = n - calibration.rejected_indices.len();
     let mut series = (
         Vec::with_capacity(kept),
         Vec::with_capacity(if with_directions { kept } else { 0 }),
@@ -116,5 +143,5 @@ fn residual_series(
         series.1.extend(dirs);
         series.2.extend(index);
     }
-    series
+    (series.0, series.1, Some(series.2))
 }

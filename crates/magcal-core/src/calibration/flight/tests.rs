@@ -244,6 +244,22 @@ fn a_plain_model_is_the_plain_fit_with_flight_diagnostics_and_counts_repeats_ove
     for r in &c.calibration.diagnostics.correlations {
         assert!(r.coefficient.abs() < r.threshold, "{r:?}");
     }
+    // Gross outliers are rejected, and the correlations read the samples kept.
+    let mut spoiled = data.clone();
+    for k in (0..spoiled.samples.len()).step_by(15_000) {
+        spoiled.samples[k].measured = spoiled.samples[k].measured.map(|v| 1.5 * v);
+    }
+    let r = calibrate_flight(&spoiled, noise, &options, &plain).unwrap();
+    assert_eq!(r.calibration.samples.rejected, 10);
+    assert_eq!(r.calibration.diagnostics.correlations.len(), 3);
+    for (a, b) in r
+        .calibration
+        .parameters()
+        .iter()
+        .zip(c.calibration.parameters())
+    {
+        assert!((a - b).abs() <= 1e-6 * b.abs().max(1e-3), "{a} vs {b}");
+    }
     // Every vector written twice in a row: the same fit, every repeat counted and warned.
     let mut twice = FlightData {
         dipole_axis: data.dipole_axis,
