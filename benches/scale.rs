@@ -23,6 +23,9 @@ mod support;
 #[path = "common/pass.rs"]
 mod pass;
 
+#[path = "common/service.rs"]
+mod service;
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -78,25 +81,7 @@ async fn job(server: &Binary, sensor: &str, data: &Dataset) -> (f64, u64) {
     let pid = server.child.id();
     std::fs::write(format!("/proc/{pid}/clear_refs"), "5").unwrap();
     let before = status_kib(pid, "VmRSS:");
-    let t = Instant::now();
-    let (s, job) = server
-        .post_json(
-            "/jobs",
-            &json!({"satellite": "sat", "sensor": sensor, "start": data.first.to_rfc3339(),
-                    "end": data.last.checked_add_ns(1).unwrap().to_rfc3339()}),
-        )
-        .await;
-    assert_eq!(s, 202, "{job}");
-    let id = job["id"].as_str().unwrap().to_string();
-    let done = loop {
-        let (_, j) = server.get(&format!("/jobs/{id}")).await;
-        if j["status"] != "queued" && j["status"] != "running" {
-            break j;
-        }
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    };
-    let secs = t.elapsed().as_secs_f64();
-    assert_eq!(done["status"], "succeeded", "{done}");
+    let secs = service::job(server, sensor, data).await;
     let peak = status_kib(pid, "VmHWM:");
     (secs, peak.saturating_sub(before))
 }
