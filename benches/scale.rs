@@ -51,13 +51,7 @@ fn mib(kib: u64) -> f64 {
 async fn setup(server: &Binary, sensor: &str, data: &Dataset) {
     let (s, v) = server.post_json("/satellites", &json!({"id": "sat"})).await;
     assert!(s == 201 || s == 409, "satellite: {s} {v}");
-    let (s, v) = server
-        .post_json(
-            "/satellites/sat/sensors",
-            &json!({"id": sensor, "noise_sigma_nt": data.sigma_nt}),
-        )
-        .await;
-    assert_eq!(s, 201, "sensor: {v}");
+    service::create_sensor(server, sensor, data).await;
 }
 
 /// Ingests `bodies` into `sensor`; returns the seconds it took.

@@ -24,6 +24,11 @@ pub async fn setup(server: &Binary, sensor: &str, data: &Dataset) {
             .await;
         assert_eq!(s, 201, "{v}");
     }
+    create_sensor(server, sensor, data).await;
+}
+
+/// Creates sensor `sensor` of satellite `sat` with the dataset's noise σ.
+pub async fn create_sensor(server: &Binary, sensor: &str, data: &Dataset) {
     let (s, v) = server
         .post_json(
             "/satellites/sat/sensors",

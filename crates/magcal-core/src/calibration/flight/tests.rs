@@ -252,14 +252,7 @@ fn a_plain_model_is_the_plain_fit_with_flight_diagnostics_and_counts_repeats_ove
     let r = calibrate_flight(&spoiled, noise, &options, &plain).unwrap();
     assert_eq!(r.calibration.samples.rejected, 10);
     assert_eq!(r.calibration.diagnostics.correlations.len(), 3);
-    for (a, b) in r
-        .calibration
-        .parameters()
-        .iter()
-        .zip(c.calibration.parameters())
-    {
-        assert!((a - b).abs() <= 1e-6 * b.abs().max(1e-3), "{a} vs {b}");
-    }
+    assert_close(&r, &c, 1e-6);
     // Every vector written twice in a row: the same fit, every repeat counted and warned.
     let mut twice = FlightData {
         dipole_axis: data.dipole_axis,
@@ -288,13 +281,19 @@ fn a_plain_model_is_the_plain_fit_with_flight_diagnostics_and_counts_repeats_ove
             .iter()
             .any(|w| w.code == crate::calibration::quality::WarningCode::RepeatedSamples)
     );
-    for (a, b) in d
+    assert_close(&d, &c, 1e-9);
+}
+
+/// Every (b, D) parameter of `got` within `relative` of `want`'s (absolutely for those below
+/// 1e-3).
+fn assert_close(got: &FlightCalibration, want: &FlightCalibration, relative: f64) {
+    let pairs = got
         .calibration
         .parameters()
-        .iter()
-        .zip(c.calibration.parameters())
-    {
-        assert!((a - b).abs() <= 1e-9 * b.abs().max(1e-3), "{a} vs {b}");
+        .into_iter()
+        .zip(want.calibration.parameters());
+    for (a, b) in pairs {
+        assert!((a - b).abs() <= relative * b.abs().max(1e-3), "{a} vs {b}");
     }
 }
 
