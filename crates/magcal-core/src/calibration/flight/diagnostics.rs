@@ -131,6 +131,9 @@ fn residual_series(
 pub(crate) struct Converged<'p> {
     pub prep: &'p Prepared,
     pub included: &'p [bool],
+    /// Whether each selected sample repeats the vector of the one before it (left out of
+    /// every pass, not counted as rejected).
+    pub repeated: &'p [bool],
     pub fit: Fit,
     pub series: Option<Series>,
 }
@@ -172,9 +175,11 @@ pub(crate) fn assemble(
     let Converged {
         prep,
         included,
+        repeated,
         fit,
         series,
     } = converged;
+    let repeats = repeated.iter().filter(|r| **r).count();
     let n = prep.dim();
     let used = included.iter().filter(|i| **i).count();
     // Residual series and Newey–West in scaled units.
@@ -316,9 +321,12 @@ pub(crate) fn assemble(
     if let Some(c) = chi_square.filter(|c| !c.consistent) {
         warnings.push(Warning::poor_fit(&c));
     }
-    let rejected = selection.used - used;
+    let rejected = selection.used - used - repeats;
     if rejected * 20 > selection.used {
         warnings.push(Warning::many_rejected(rejected, selection.used));
+    }
+    if repeats * 10 > data.samples.len() {
+        warnings.push(Warning::repeated_samples(repeats, data.samples.len()));
     }
     if correlated {
         warnings.push(serial::correlated_warning(lag1, used, threshold));
@@ -364,14 +372,14 @@ pub(crate) fn assemble(
         covariance_newey_west: block9(&newey_west, prep.base),
         correlations,
         newey_west_rule: serial::BandwidthRule::AndrewsAr1Bartlett,
-        repeated_samples: base.diagnostics.repeated_samples,
+        repeated_samples: repeats,
         halves: None,
     };
     let mut rejected_indices: Vec<usize> = prep
         .original
         .iter()
-        .zip(included)
-        .filter(|(_, inc)| !**inc)
+        .zip(included.iter().zip(repeated))
+        .filter(|(_, (inc, repeat))| !**inc && !**repeat)
         .map(|(k, _)| *k)
         .collect();
     rejected_indices.sort_unstable();

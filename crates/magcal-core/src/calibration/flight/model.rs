@@ -607,18 +607,18 @@ pub(crate) fn for_each_residual(
 /// chunks.
 fn within(
     prep: &Prepared,
+    eligible: &[bool],
     theta: &[f64],
     levels: Levels,
     threshold: f64,
     with_directions: bool,
 ) -> (Vec<bool>, diag::Series) {
-    let all = vec![true; prep.len()];
     let parts: Vec<(Vec<bool>, diag::Series)> = chunks(prep.len())
         .map(|range| {
             let mut kept = vec![false; range.len()];
             let mut series = diag::Series::with_capacity(range.len(), with_directions);
             let start = range.start;
-            for_each_residual(prep, &all, theta, levels, range, |k, e, u| {
+            for_each_residual(prep, eligible, theta, levels, range, |k, e, u| {
                 let inside = e.abs() <= threshold;
                 kept[k - start] = inside;
                 if inside {
@@ -793,7 +793,14 @@ fn calibrate_flight_fit(
     // The start: the 9-parameter fit, then the extended model, on an evenly spaced subsample
     // (all samples when there are few), so that the full passes start next to the solution.
     let stride = prep.len().div_ceil(START_SAMPLES).max(1);
-    let start_subset: Vec<bool> = (0..prep.len()).map(|k| k % stride == 0).collect();
+    // A vector repeating the one before it (a stream read faster than the sensor updates) is
+    // not independent information: it enters no pass, as in the plain pipeline.
+    let marks = cal::repeated::mark(&data.samples);
+    let repeated: Vec<bool> = prep.original.iter().map(|&k| marks[k]).collect();
+    let eligible: Vec<bool> = repeated.iter().map(|r| !r).collect();
+    let start_subset: Vec<bool> = (0..prep.len())
+        .map(|k| k % stride == 0 && eligible[k])
+        .collect();
     let selected: Vec<cal::Sample> = prep
         .original
         .iter()
@@ -835,7 +842,7 @@ fn calibrate_flight_fit(
         )?;
         start = coarse.theta;
     }
-    let mut included = vec![true; prep.len()];
+    let mut included = eligible.clone();
     let mut fit = iterate(
         &prep,
         &included,
@@ -852,6 +859,7 @@ fn calibrate_flight_fit(
         for _ in 0..robust.max_rounds {
             let (kept, kept_series) = within(
                 &prep,
+                &eligible,
                 &fit.theta,
                 fit.levels,
                 robust.threshold_sigma,
@@ -883,6 +891,7 @@ fn calibrate_flight_fit(
         diag::Converged {
             prep: &prep,
             included: &included,
+            repeated: &repeated,
             fit,
             series,
         },

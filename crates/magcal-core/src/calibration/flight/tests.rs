@@ -254,23 +254,7 @@ fn a_plain_model_is_the_plain_fit_with_flight_diagnostics_and_counts_repeats_ove
     assert_eq!(r.calibration.diagnostics.correlations.len(), 3);
     assert_close(&r, &c, 1e-6);
     // Every vector written twice in a row: the same fit, every repeat counted and warned.
-    let mut twice = FlightData {
-        dipole_axis: data.dipole_axis,
-        ..FlightData::default()
-    };
-    for (k, s) in data.samples.iter().enumerate() {
-        twice.samples.extend([*s, *s]);
-        twice.time_s.extend([data.time_s[k], data.time_s[k] + 0.05]);
-    }
-    twice.channels = data
-        .channels
-        .iter()
-        .map(|ch| Channel {
-            name: ch.name.clone(),
-            values: ch.values.iter().flat_map(|&v| [v, v]).collect(),
-        })
-        .collect();
-    let d = calibrate_flight(&twice, noise, &options, &plain).unwrap();
+    let d = calibrate_flight(&written_twice(&data), noise, &options, &plain).unwrap();
     assert_eq!(
         d.calibration.diagnostics.repeated_samples,
         data.samples.len()
@@ -282,6 +266,64 @@ fn a_plain_model_is_the_plain_fit_with_flight_diagnostics_and_counts_repeats_ove
             .any(|w| w.code == crate::calibration::quality::WarningCode::RepeatedSamples)
     );
     assert_close(&d, &c, 1e-9);
+}
+
+/// `data` with every sample written twice in a row (as a stream read faster than the sensor
+/// updates gives it): each vector and channel value repeated, times 0.05 s apart.
+fn written_twice(data: &FlightData) -> FlightData {
+    let twice = |v: &[f64]| v.iter().flat_map(|&x| [x, x]).collect::<Vec<f64>>();
+    FlightData {
+        samples: data.samples.iter().flat_map(|&s| [s, s]).collect(),
+        time_s: data.time_s.iter().flat_map(|&t| [t, t + 0.05]).collect(),
+        channels: data
+            .channels
+            .iter()
+            .map(|c| Channel {
+                name: c.name.clone(),
+                values: twice(&c.values),
+            })
+            .collect(),
+        reference_direction: data
+            .reference_direction
+            .as_ref()
+            .map(|r| r.iter().flat_map(|&u| [u, u]).collect()),
+        index_nt: data.index_nt.as_deref().map(twice),
+        magnetic_latitude_deg: data.magnetic_latitude_deg.as_deref().map(twice),
+        dipole_axis: data.dipole_axis,
+    }
+}
+
+#[test]
+fn the_extended_model_counts_repeats_over_every_sample_and_learns_nothing_from_them() {
+    // 2 × 60,000 samples: more than the start subsample holds.
+    let external = ExternalModel::Constant;
+    let m = model(external);
+    let data = exact_data(60_000, &truth(external), &m);
+    let noise = Noise::Isotropic { sigma: 1e-3 };
+    let options = Options::default();
+    let once = calibrate_flight(&data, noise, &options, &m).unwrap();
+    let twice = calibrate_flight(&written_twice(&data), noise, &options, &m).unwrap();
+    assert_eq!(once.calibration.diagnostics.repeated_samples, 0);
+    assert_eq!(twice.calibration.diagnostics.repeated_samples, 60_000);
+    assert_eq!(twice.calibration.samples.used, 60_000);
+    assert_eq!(twice.calibration.samples.rejected, 0);
+    assert!(
+        twice
+            .calibration
+            .warnings
+            .iter()
+            .any(|w| w.code == crate::calibration::quality::WarningCode::RepeatedSamples)
+    );
+    assert_close(&twice, &once, 1e-9);
+    // The repeats carry no information: the same 3σ, not 1/√2 of it.
+    for (a, b) in twice
+        .calibration
+        .sigma3
+        .iter()
+        .zip(&once.calibration.sigma3)
+    {
+        assert!((a - b).abs() <= 0.05 * b, "{a} vs {b}");
+    }
 }
 
 /// Every (b, D) parameter of `got` within `relative` of `want`'s (absolutely for those below
