@@ -43,15 +43,24 @@ pub(crate) fn analyse(
     covariance: &[[f64; 9]; 9],
 ) -> Observability {
     let bias: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| covariance[i][j]));
-    let (values, vectors) = linalg::symmetric_eigen(&bias);
-    let weakest_bias_direction = [vectors[0][2], vectors[1][2], vectors[2][2]];
+    let (weakest_bias_direction, weakest_bias_sigma3) = weakest_bias(&bias);
     let (axes, rms) = direction_spread(problem, included, params);
     Observability {
         weakest_bias_direction,
-        weakest_bias_sigma3: 3.0 * values[2].max(0.0).sqrt(),
+        weakest_bias_sigma3,
         field_direction_axes: axes,
         field_direction_rms: rms,
     }
+}
+
+/// The weakest-determined direction of the bias (sensor axes, unit) and its 3σ, from the
+/// bias block of a covariance: its largest eigenvalue's eigenvector and 3·√λ.
+pub(crate) fn weakest_bias(bias_covariance: &[[f64; 3]; 3]) -> ([f64; 3], f64) {
+    let (values, vectors) = linalg::symmetric_eigen(bias_covariance);
+    (
+        [vectors[0][2], vectors[1][2], vectors[2][2]],
+        3.0 * values[2].max(0.0).sqrt(),
+    )
 }
 
 /// Principal axes and RMS of the calibrated unit directions u_k about their mean.

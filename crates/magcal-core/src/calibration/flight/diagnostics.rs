@@ -383,6 +383,15 @@ pub(crate) fn assemble(
         .map(|(k, _)| *k)
         .collect();
     rejected_indices.sort_unstable();
+    // The field's spread is the start's (a property of the geometry, seen as well on its
+    // subsample); the weakest bias direction is that of the reported covariance of all samples.
+    let mut observability = base.observability.clone();
+    let bias_block: [[f64; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| reported.at(i, j)));
+    (
+        observability.weakest_bias_direction,
+        observability.weakest_bias_sigma3,
+    ) = crate::calibration::observability::weakest_bias(&bias_block);
     let calibration = Calibration {
         method: Method::Consistent,
         fit: options.fit,
@@ -419,7 +428,7 @@ pub(crate) fn assemble(
         rejected_indices,
         centered_step: base.centered_step,
         direction_spread_deg: base.direction_spread_deg,
-        observability: base.observability.clone(),
+        observability,
         fit_selection: None,
         diagnostics,
         warnings,

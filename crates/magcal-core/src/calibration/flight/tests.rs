@@ -206,6 +206,13 @@ fn a_large_problem_starts_on_a_subsample_and_recovers_every_parameter() {
             c.parameter_names[i]
         );
     }
+    // The weakest bias direction's 3σ is that of the reported covariance of all samples, not
+    // of the start's subsample (√3 wider here).
+    let cov = &c.calibration.covariance;
+    let bias: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| cov[i][j]));
+    let want = 3.0 * linalg::symmetric_eigen(&bias).0[2].sqrt();
+    let got = c.calibration.observability.weakest_bias_sigma3;
+    assert!((got - want).abs() <= 1e-9 * want, "{got} vs {want}");
 }
 
 #[test]
