@@ -461,9 +461,8 @@ mod tests {
 
     #[test]
     fn a_mapped_file_is_one_block_and_a_bad_byte_is_named_by_its_line() {
-        let dir = std::env::temp_dir().join(format!("magcal-input-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("t.csv");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
         std::fs::write(&path, "a,b\n1,2\n").unwrap();
         let text = read_text(&path).unwrap();
         assert_eq!(text.segments(), vec!["a,b\n1,2\n"]);
@@ -474,7 +473,6 @@ mod tests {
             e.to_string(),
             format!("{}: line 3: not valid UTF-8", path.display())
         );
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// A reader that hands over at most `step` bytes per read, as a pipe does.

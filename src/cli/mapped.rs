@@ -81,15 +81,13 @@ mod tests {
 
     #[test]
     fn a_mapped_file_reads_as_its_bytes_and_an_empty_one_is_not_mapped() {
-        let dir = std::env::temp_dir().join(format!("magcal-mapped-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("a.csv");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.csv");
         std::fs::write(&path, "a,b\n1,2\n").unwrap();
         let map = Mapped::of(&File::open(&path).unwrap()).unwrap();
         assert_eq!(map.bytes(), b"a,b\n1,2\n");
         std::fs::write(&path, "").unwrap();
         assert!(Mapped::of(&File::open(&path).unwrap()).is_none());
-        assert!(Mapped::of(&File::open(&dir).unwrap()).is_none());
-        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(Mapped::of(&File::open(dir.path()).unwrap()).is_none());
     }
 }

@@ -157,9 +157,6 @@ impl Epoch {
             && *date == day.date
         {
             let time = FixedTime::parse(rest)?;
-            if time.hour > 23 || time.minute > 59 || time.second > 59 {
-                return None;
-            }
             let of_day =
                 i64::from(time.hour) * 3600 + i64::from(time.minute) * 60 + i64::from(time.second);
             return (midnight_s + of_day)
@@ -274,8 +271,8 @@ pub struct LastDay {
     midnight_s: Option<i64>,
 }
 
-/// The `THH:MM:SS[.f]Z` end of the fixed layout (1 to 9 fractional digits), its fields not
-/// yet checked against their ranges.
+/// The `THH:MM:SS[.f]Z` end of the fixed layout (1 to 9 fractional digits), a UTC time of
+/// day (hours below 24, minutes and seconds below 60, as [`Civil`] checks them).
 struct FixedTime {
     hour: u32,
     minute: u32,
@@ -290,6 +287,9 @@ impl FixedTime {
         };
         let digits = |a, b| two_digits(a, b).and_then(|v| u32::try_from(v).ok());
         let (hour, minute, second) = (digits(h0, h1)?, digits(i0, i1)?, digits(s0, s1)?);
+        if hour > 23 || minute > 59 || second > 59 {
+            return None;
+        }
         let nanos = match rest {
             [b'Z'] => 0,
             [b'.', frac @ .., b'Z'] if (1..=9).contains(&frac.len()) => {

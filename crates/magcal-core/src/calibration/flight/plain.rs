@@ -76,8 +76,8 @@ pub(crate) fn calibrate(
 /// `rejected_indices`), in time order, with the calibrated directions (only when there are
 /// channels to correlate with) and, when some samples were rejected, each residual's sample
 /// index. Correlations need neither the noise scale nor the level shift, which are the same
-/// for every sample. Without rejections (the common case) the series are written in place,
-/// in parallel, without the per-chunk parts a filtered series is gathered from.
+/// for every sample. Every sample's residual is written in place, in parallel chunks; the
+/// rejected ones (rarely any) are dropped after.
 fn residual_series(
     data: &FlightData,
     calibration: &cal::Calibration,
@@ -85,30 +85,32 @@ fn residual_series(
     let n = data.samples.len();
     let with_directions = !data.channels.is_empty();
     let (m, b) = (calibration.correction, calibration.bias);
-    let calibrated = |k: usize| -> (f64, Vec3) {
-        let s = &data.samples[k];
-        let a: Vec3 = std::array::from_fn(|i| linalg::dot(&m[i], &s.measured) - b[i]);
-        let rho = linalg::norm3(&a);
-        (
-            rho - s.reference_magnitude,
-            a.map(|v| v / rho.max(f64::MIN_POSITIVE)),
-        )
+    // The calibrated vector of sample k and its length.
+    let calibrated = |k: usize| -> (Vec3, f64) {
+        let a: Vec3 = std::array::from_fn(|i| linalg::dot(&m[i], &data.samples[k].measured) - b[i]);
+        (a, linalg::norm3(&a))
     };
-    if calibration.rejected_indices.is_empty() {
-        let mut e = vec![0.0; n];
-        let mut dirs = vec![[0.0; 3]; if with_directions { n } else { 0 }];
-        e.par_chunks_mut(CHUNK).enumerate().for_each(|(c, part)| {
-            for (i, v) in part.iter_mut().enumerate() {
-                *v = calibrated(c * CHUNK + i).0;
+    let residual = |k: usize, rho: f64| rho - data.samples[k].reference_magnitude;
+    let mut e = vec![0.0; n];
+    let mut dirs = vec![[0.0; 3]; if with_directions { n } else { 0 }];
+    if with_directions {
+        let chunks = e.par_chunks_mut(CHUNK).zip(dirs.par_chunks_mut(CHUNK));
+        chunks.enumerate().for_each(|(c, (e, dirs))| {
+            for (i, (v, u)) in e.iter_mut().zip(dirs).enumerate() {
+                let k = c * CHUNK + i;
+                let (a, rho) = calibrated(k);
+                (*v, *u) = (residual(k, rho), a.map(|x| x / rho.max(f64::MIN_POSITIVE)));
             }
         });
-        dirs.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, part)| {
-                for (i, u) in part.iter_mut().enumerate() {
-                    *u = calibrated(c * CHUNK + i).1;
-                }
-            });
+    } else {
+        e.par_chunks_mut(CHUNK).enumerate().for_each(|(c, e)| {
+            for (i, v) in e.iter_mut().enumerate() {
+                let k = c * CHUNK + i;
+                *v = residual(k, calibrated(k).1);
+            }
+        });
+    }
+    if calibration.rejected_indices.is_empty() {
         return (e, dirs, None);
     }
     let mut rejected = vec![false; n];
@@ -117,31 +119,12 @@ fn residual_series(
             *r = true;
         }
     }
-    let parts: Vec<(Vec<f64>, Vec<Vec3>, Vec<usize>)> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let mut part = (Vec::new(), Vec::new(), Vec::new());
-            for k in (c * CHUNK..((c + 1) * CHUNK).min(n)).filter(|&k| !rejected[k]) {
-                let (d, u) = calibrated(k);
-                part.0.push(d);
-                if with_directions {
-                    part.1.push(u);
-                }
-                part.2.push(k);
-            }
-            part
-        })
-        .collect();
-    let kept = n - calibration.rejected_indices.len();
-    let mut series = (
-        Vec::with_capacity(kept),
-        Vec::with_capacity(if with_directions { kept } else { 0 }),
-        Vec::with_capacity(kept),
-    );
-    for (e, dirs, index) in parts {
-        series.0.extend(e);
-        series.1.extend(dirs);
-        series.2.extend(index);
-    }
-    (series.0, series.1, Some(series.2))
+    let index: Vec<usize> = (0..n).filter(|&k| !rejected[k]).collect();
+    let e = index.iter().map(|&k| e[k]).collect();
+    let dirs = if with_directions {
+        index.iter().map(|&k| dirs[k]).collect()
+    } else {
+        dirs
+    };
+    (e, dirs, Some(index))
 }
